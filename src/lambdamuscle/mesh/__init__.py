@@ -1,0 +1,1 @@
+"""Meshes: the in-memory mesh description, generators, readers, quality checks, sets, fibres."""
