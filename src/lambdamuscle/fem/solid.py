@@ -1,0 +1,450 @@
+"""The quasi-static large-deformation solid problem: materials on cell sets, fibres,
+boundary conditions and loads, assembled into residual and exact tangent forms.
+
+Total Lagrangian. With the mixed formulation (three-field Hu-Washizu, Simo-Taylor 1991;
+FEBio's default for uncoupled laws), the unknowns are (u, p, Jt) and the residuals
+
+    R_u = int (dW_dev/dF + s dlam_bar/dF + p J F^-T) : Grad v dV - f_ext(v)
+    R_p = int (J(u) - Jt) q dV
+    R_J = int (U'(Jt) - p) r dV
+
+(stationarity of int W_dev + U(Jt) + p (J - Jt) dV). With p, Jt cell-wise constant on
+hexahedra this is the mean-dilatation Q1/P0 element. The displacement-only formulation uses
+R_u with p = U'(J(u)). The fibre stress s(lam_bar) of the laws (and of the active muscle
+laws, through :meth:`SolidProblem.add_fibre_stress`) enters as s dlam_bar/dF.
+Tangents are UFL's exact Gateaux derivatives.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from lambdamuscle._dolfinx import MPI, PETSc, basix, dolfinx, ufl
+from lambdamuscle.fem.boundary import (
+    BoundaryError,
+    Dirichlet,
+    NodalForce,
+    Pressure,
+    Traction,
+    point_marker,
+    value_at,
+)
+from lambdamuscle.fem.fe_mesh import FEMesh
+from lambdamuscle.fem.spaces import create_spaces
+from lambdamuscle.materials.base import UncoupledMaterial, volumetric_pressure
+from lambdamuscle.materials.kinematics import Kinematics
+from lambdamuscle.solvers.newton import NewtonOptions, NewtonResult, NewtonSolver
+
+
+@dataclass
+class MaterialRegion:
+    """A law on a named cell set of the mesh."""
+
+    cell_set: str
+    material: UncoupledMaterial
+
+
+class ModelError(ValueError):
+    """The model is inconsistent: missing fibres, uncovered cells, unknown sets."""
+
+
+def collapse(sub):
+    """(collapsed space, parent dofs of its dofs) for a subspace (DOLFINx 0.11 returns the
+    map as a list of blocks)."""
+    V, mapping = sub.collapse()
+    if isinstance(mapping, list | tuple):
+        if len(mapping) != 1:
+            raise RuntimeError("collapse: expected one block")
+        mapping = mapping[0]
+    return V, np.asarray(mapping, dtype=np.int32)
+
+
+def _unit_rows(v: np.ndarray, what: str) -> np.ndarray:
+    v = np.asarray(v, dtype=np.float64).reshape(-1, 3)
+    n = np.linalg.norm(v, axis=1)
+    bad = np.flatnonzero(~np.isfinite(n) | (n < 1e-12))
+    if len(bad):
+        raise ModelError(
+            f"{what}: {len(bad)} fibre direction(s) of zero or non-finite length "
+            f"(first at index {bad[0]}: {v[bad[0]].tolist()}); fibre vectors must be nonzero"
+        )
+    return v / n[:, None]
+
+
+class SolidProblem:
+    """A solid of one or more materials; ``solve()`` finds equilibrium at ``self.time``."""
+
+    def __init__(
+        self,
+        fm: FEMesh,
+        regions: Sequence[MaterialRegion],
+        *,
+        fibres: np.ndarray | Sequence[float] | Callable[[np.ndarray], np.ndarray] | None = None,
+        fibre_sampling: str = "cell",
+        formulation: str = "mixed",
+        dirichlet: Sequence[Dirichlet] = (),
+        loads: Sequence[NodalForce | Traction | Pressure] = (),
+        quadrature_degree: int | None = None,
+        newton: NewtonOptions | None = None,
+    ):
+        self.fm = fm
+        self.mesh = fm.mesh
+        self.regions = list(regions)
+        self.formulation = formulation
+        sc = create_spaces(fm, formulation, quadrature_degree)
+        self.W = sc.space
+        self.mixed = sc.mixed
+        self.quadrature_degree = sc.quadrature_degree
+        self.output_degree = sc.output_degree
+        self.w = dolfinx.fem.Function(self.W, name="state")
+        self.time = 0.0
+        self.newton_options = newton or NewtonOptions()
+        self._fibre_terms: dict[int, list[Callable]] = {}
+        self._build_cell_tags()
+        self._dx = ufl.Measure(
+            "dx", domain=self.mesh, subdomain_data=self.cell_tags,
+            metadata={"quadrature_degree": self.quadrature_degree},
+        )
+        self.a0 = self._build_fibres(fibres, fibre_sampling)
+        self._constants = [self._material_constants(r.material) for r in self.regions]
+        if self.mixed:
+            Vj, self._j_map = collapse(self.W.sub(2))
+            self.w.x.array[self._j_map] = 1.0
+        self.dirichlet = list(dirichlet)
+        self.loads = list(loads)
+        self._solver: NewtonSolver | None = None
+
+    # ------------------------------------------------------------------ set-up
+    def _build_cell_tags(self) -> None:
+        fm = self.fm
+        n = fm.num_local_cells
+        owner = np.full(n, -1, dtype=np.int32)
+        for tag, region in enumerate(self.regions):
+            if region.cell_set not in fm.cell_sets:
+                import difflib
+                close = difflib.get_close_matches(region.cell_set, list(fm.cell_sets), n=1)
+                hint = f" (did you mean {close[0]!r}?)" if close else ""
+                raise ModelError(
+                    f"material {region.material.name!r} is on unknown cell set "
+                    f"{region.cell_set!r}{hint}; known: {', '.join(sorted(fm.cell_sets))}"
+                )
+            cells = fm.cell_sets[region.cell_set]
+            total = fm.comm.allreduce(len(cells), op=MPI.SUM)
+            if total == 0:
+                raise ModelError(f"material {region.material.name!r}: cell set "
+                                 f"{region.cell_set!r} is empty")
+            clash = cells[owner[cells] >= 0]
+            if len(clash):
+                other = self.regions[owner[clash[0]]].cell_set
+                raise ModelError(
+                    f"cell sets {other!r} and {region.cell_set!r} both carry a material "
+                    f"({len(clash)} cells in both); each cell takes exactly one material"
+                )
+            owner[cells] = tag
+        missing = int(fm.comm.allreduce(int(np.sum(owner < 0)), op=MPI.SUM))
+        if missing:
+            raise ModelError(f"{missing} cells have no material; every cell needs one "
+                             "(add a region on the remaining cells)")
+        cells = np.arange(n, dtype=np.int32)
+        self.cell_tags = dolfinx.mesh.meshtags(self.mesh, self.mesh.topology.dim, cells, owner)
+        self.region_cells = [np.flatnonzero(owner == t).astype(np.int32)
+                             for t in range(len(self.regions))]
+
+    def _build_fibres(self, fibres, sampling: str):
+        need = [r for r in self.regions if r.material.has_fibres]
+        if fibres is None and self.fm.cell_fibres is None:
+            if need:
+                raise ModelError(
+                    f"missing fibre directions: material {need[0].material.name!r} on cell set "
+                    f"{need[0].cell_set!r} needs them (give fibres= or per-cell fibres in the mesh)"
+                )
+            return None
+        mesh = self.mesh
+        if sampling == "cell":
+            V0 = dolfinx.fem.functionspace(mesh, ("DG", 0, (3,)))
+            a0 = dolfinx.fem.Function(V0, name="fibre_reference")
+            ncell = self.fm.num_local_cells
+            if fibres is None:
+                vals = _unit_rows(self.fm.cell_fibres, "mesh cell fibres")
+            elif callable(fibres):
+                mid = dolfinx.mesh.compute_midpoints(mesh, 3, np.arange(ncell, dtype=np.int32))
+                vals = _unit_rows(fibres(mid), "fibres(x) at cell centroids")
+            else:
+                vals = np.broadcast_to(_unit_rows(fibres, "fibres"), (ncell, 3))
+            dofs = V0.dofmap.list[:ncell, 0]
+            a0.x.array.reshape(-1, 3)[dofs] = vals
+            a0.x.scatter_forward()
+            return a0
+        if sampling == "quadrature":
+            if fibres is None or not callable(fibres):
+                if fibres is None:
+                    raise ModelError("fibre_sampling = 'quadrature' needs fibres as a function "
+                                     "of x (the mesh's per-cell fibres are per cell)")
+            qe = basix.ufl.quadrature_element(mesh.basix_cell(), value_shape=(3,),
+                                              degree=self.quadrature_degree)
+            Q = dolfinx.fem.functionspace(mesh, qe)
+            a0 = dolfinx.fem.Function(Q, name="fibre_reference")
+            pts = qe.custom_quadrature()[0] if hasattr(qe, "custom_quadrature") else None
+            if pts is None:
+                pts, _ = basix.make_quadrature(mesh.basix_cell(), self.quadrature_degree)
+            ncell = self.fm.num_local_cells
+            xq = dolfinx.fem.Expression(ufl.SpatialCoordinate(mesh), pts).eval(
+                mesh, np.arange(ncell, dtype=np.int32)).reshape(-1, 3)
+            if callable(fibres):
+                vals = _unit_rows(fibres(xq), "fibres(x) at quadrature points")
+            else:
+                vals = np.broadcast_to(_unit_rows(fibres, "fibres"), xq.shape)
+            a0.x.array[:] = vals.reshape(-1)[: a0.x.array.size]
+            return a0
+        raise ModelError(f"fibre_sampling = {sampling!r}: allowed 'cell', 'quadrature'")
+
+    def _material_constants(self, mat: UncoupledMaterial) -> dict:
+        c = {}
+        for name, value in mat.parameters().items():
+            if isinstance(value, float):
+                c[name] = dolfinx.fem.Constant(self.mesh, PETSc.ScalarType(value))
+        for name, value in mat.derived_constants().items():
+            c[name] = dolfinx.fem.Constant(self.mesh, PETSc.ScalarType(value))
+        return c
+
+    def set_material_parameter(self, region: int, name: str, value: float) -> None:
+        """Change a parameter between steps without recompiling."""
+        mat = self.regions[region].material
+        setattr(mat, name, float(value))
+        self._constants[region][name].value = float(value)
+        for k, v in mat.derived_constants().items():
+            self._constants[region][k].value = v
+
+    def add_fibre_stress(self, region: int, term: Callable[[Kinematics], object]) -> None:
+        """Add a fibre stress s(kin) (Pa, per reference area along the fibre, in terms of
+        lam_bar) on a region: it enters as s dlam_bar/dF (the active-muscle slot)."""
+        if self._solver is not None:
+            raise RuntimeError("add_fibre_stress must come before the first solve")
+        self._fibre_terms.setdefault(region, []).append(term)
+
+    # ------------------------------------------------------------------ forms
+    def fields(self):
+        if self.mixed:
+            u, p, Jt = ufl.split(self.w)
+            return u, p, Jt
+        return self.w, None, None
+
+    def kinematics(self, u=None):
+        if u is None:
+            u = self.fields()[0]
+        F = ufl.variable(ufl.Identity(3) + ufl.grad(u))
+        return Kinematics(F, self.a0)
+
+    def first_piola(self, region: int, kin: Kinematics, p=None):
+        """Total first Piola stress of a region (deviatoric + fibre + volumetric)."""
+        mat = self.regions[region].material
+        c = self._constants[region]
+        P = ufl.diff(mat.deviatoric_energy(kin, c), kin.F)
+        s = mat.fibre_stress(kin.lam_bar, c) if mat.has_fibres else None
+        for term in self._fibre_terms.get(region, []):
+            extra = term(kin)
+            s = extra if s is None else s + extra
+        if s is not None:
+            P = P + s * ufl.diff(kin.lam_bar, kin.F)
+        if p is None:
+            p = volumetric_pressure(kin.J, c["kappa"], mat.volumetric)
+        return P + p * ufl.diff(kin.J, kin.F)
+
+    def _residual_form(self):
+        u, p, Jt = self.fields()
+        tests = ufl.TestFunctions(self.W) if self.mixed else (ufl.TestFunction(self.W),)
+        v = tests[0]
+        kin = self.kinematics(u)
+        R = 0
+        for tag, region in enumerate(self.regions):
+            dx = self._dx(tag)
+            P = self.first_piola(tag, kin, p if self.mixed else None)
+            R = R + ufl.inner(P, ufl.grad(v)) * dx
+            if self.mixed:
+                mat = region.material
+                q, r = tests[1], tests[2]
+                kappa = self._constants[tag]["kappa"]
+                R = R + (kin.J - Jt) * q * dx
+                R = R + (volumetric_pressure(Jt, kappa, mat.volumetric) - p) * r * dx
+        R = R + self._surface_load_forms(kin, v)
+        return R
+
+    def _surface_load_forms(self, kin, v):
+        surface = [ld for ld in self.loads if isinstance(ld, Traction | Pressure)]
+        self._load_scales = []
+        if not surface:
+            return 0
+        fdim = self.mesh.topology.dim - 1
+        facets, tags = [], []
+        for i, ld in enumerate(surface):
+            f = dolfinx.mesh.locate_entities_boundary(self.mesh, fdim,
+                                                      point_marker(self.fm, ld.where))
+            if self.mesh.comm.allreduce(len(f), op=MPI.SUM) == 0:
+                raise BoundaryError(f"{type(ld).__name__} on {ld.where!r}: no boundary facet "
+                                    "has all its nodes there")
+            facets.append(f)
+            tags.append(np.full(len(f), i + 1, dtype=np.int32))
+        allf = np.concatenate(facets)
+        order = np.argsort(allf)
+        ft = dolfinx.mesh.meshtags(self.mesh, fdim, allf[order], np.concatenate(tags)[order])
+        ds = ufl.Measure("ds", domain=self.mesh, subdomain_data=ft,
+                         metadata={"quadrature_degree": self.quadrature_degree})
+        N = ufl.FacetNormal(self.mesh)
+        form = 0
+        for i, ld in enumerate(surface):
+            scale = dolfinx.fem.Constant(self.mesh, PETSc.ScalarType(0.0))
+            self._load_scales.append((scale, ld))
+            if isinstance(ld, Traction):
+                t0 = ufl.as_vector([float(c) for c in ld.traction])
+                form = form - scale * ufl.dot(t0, v) * ds(i + 1)
+            else:
+                traction = -float(ld.pressure) * kin.J * ufl.inv(kin.F).T * N
+                form = form - scale * ufl.dot(traction, v) * ds(i + 1)
+        return form
+
+    def _collapsed_component(self, i: int):
+        sub = self.W.sub(0).sub(i) if self.mixed else self.W.sub(i)
+        Vi, mapping = collapse(sub)
+        return sub, Vi, mapping
+
+    def locate_component_dofs(self, where, component: int):
+        """(dofs in W, dofs in the collapsed component space, that space, subspace)."""
+        sub, Vi, mapping = self._collapsed_component(component)
+        marker = point_marker(self.fm, where)
+        coords = Vi.tabulate_dof_coordinates()
+        local = np.flatnonzero(marker(coords.T)).astype(np.int32)
+        return mapping[local], local, Vi, sub
+
+    def _build_bcs(self) -> None:
+        self._bc_values = []
+        bcs = []
+        for d in self.dirichlet:
+            wd, vd, Vi, sub = self.locate_component_dofs(d.where, d.component)
+            if self.mesh.comm.allreduce(len(wd), op=MPI.SUM) == 0:
+                raise BoundaryError(f"Dirichlet u{d.component} on {d.where!r}: no node found")
+            if d.field is None:
+                g = dolfinx.fem.Constant(self.mesh, PETSc.ScalarType(0.0))
+                bcs.append(dolfinx.fem.dirichletbc(g, wd, sub))
+            else:
+                g = dolfinx.fem.Function(Vi)
+                bcs.append(dolfinx.fem.dirichletbc(g, [wd, vd], sub))
+            self._bc_values.append((g, d))
+        self.bcs = bcs
+        self._nodal = []
+        n_owned = self.W.dofmap.index_map.size_local * self.W.dofmap.index_map_bs
+        for ld in self.loads:
+            if isinstance(ld, NodalForce):
+                per_comp = []
+                for i in range(3):
+                    wd, _, _, _ = self.locate_component_dofs(ld.where, i)
+                    per_comp.append(wd[wd < n_owned])
+                total = self.mesh.comm.allreduce(sum(len(x) for x in per_comp), op=MPI.SUM)
+                if total == 0:
+                    raise BoundaryError(f"NodalForce on {ld.where!r}: no node found")
+                self._nodal.append((per_comp, ld))
+
+    def _add_nodal_forces(self, b: np.ndarray) -> None:
+        for per_comp, ld in self._nodal:
+            s = value_at(ld.scale, self.time)
+            for i in range(3):
+                b[per_comp[i]] -= s * ld.force[i]
+
+    def build(self) -> None:
+        """Compile forms, boundary conditions and the Newton solver (once)."""
+        if self._solver is not None:
+            return
+        self._build_bcs()
+        R = self._residual_form()
+        dw = ufl.TrialFunction(self.W)
+        K = ufl.derivative(R, self.w, dw)
+        self.residual_form = dolfinx.fem.form(R)
+        self.jacobian_form = dolfinx.fem.form(K)
+        self._solver = NewtonSolver(self.residual_form, self.jacobian_form, self.w, self.bcs,
+                                    self.newton_options,
+                                    add_to_residual=self._add_nodal_forces if self._nodal else None)
+        self.set_time(self.time)
+
+    # ------------------------------------------------------------------ solving
+    def set_time(self, t: float) -> None:
+        """Set boundary values and loads to their values at time t."""
+        self.time = float(t)
+        if self._solver is None:
+            return
+        for g, d in self._bc_values:
+            if d.field is None:
+                g.value = value_at(d.value, t)
+            else:
+                g.interpolate(lambda x, d=d: d.field(x, t))
+        for scale, ld in self._load_scales:
+            scale.value = value_at(ld.scale, t)
+
+    def solve(self) -> NewtonResult:
+        self.build()
+        return self._solver.solve()
+
+    def save_state(self) -> np.ndarray:
+        return self.w.x.array.copy()
+
+    def restore_state(self, state: np.ndarray) -> None:
+        self.w.x.array[:] = state
+
+    # ------------------------------------------------------------------ results
+    def internal_force_vector(self) -> PETSc.Vec:
+        """R(w) without boundary-condition modification (reaction forces on fixed dofs)."""
+        self.build()
+        b = dolfinx.fem.petsc.create_vector(self.W)
+        with b.localForm() as bl:
+            bl.set(0.0)
+        dolfinx.fem.petsc.assemble_vector(b, self.residual_form)
+        if self._nodal:
+            self._add_nodal_forces(b.array_w)
+        b.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
+        return b
+
+    def reaction_force(self, where) -> np.ndarray:
+        """Sum of the residual (= reaction) over the nodes of ``where``, per component (N)."""
+        b = self.internal_force_vector()
+        n_owned = self.W.dofmap.index_map.size_local * self.W.dofmap.index_map_bs
+        out = np.zeros(3)
+        for i in range(3):
+            wd, _, _, _ = self.locate_component_dofs(where, i)
+            out[i] = b.array_r[wd[wd < n_owned]].sum()
+        b.destroy()
+        return self.mesh.comm.allreduce(out, op=MPI.SUM)
+
+    def integrate(self, expr_per_region: Callable[[int, Kinematics, object], object]) -> float:
+        """sum over regions of int expr dV (reference volume)."""
+        u, p, Jt = self.fields()
+        kin = self.kinematics(u)
+        total = 0
+        for tag in range(len(self.regions)):
+            total = total + expr_per_region(tag, kin, p) * self._dx(tag)
+        val = dolfinx.fem.assemble_scalar(dolfinx.fem.form(total))
+        return self.mesh.comm.allreduce(val, op=MPI.SUM)
+
+    def reference_volume(self) -> float:
+        return self.integrate(lambda tag, kin, p: 1.0)
+
+    def average_first_piola(self) -> np.ndarray:
+        """Volume average of the first Piola stress (Pa), 3x3 (one form, DG0 tensor test)."""
+        if not hasattr(self, "_avg_form"):
+            T0 = dolfinx.fem.functionspace(self.mesh, ("DG", 0, (3, 3)))
+            tau = ufl.TestFunction(T0)
+            u, p, Jt = self.fields()
+            kin = self.kinematics(u)
+            form = sum(ufl.inner(self.first_piola(t, kin, p if self.mixed else None), tau)
+                       * self._dx(t) for t in range(len(self.regions)))
+            self._avg_form = dolfinx.fem.form(form)
+            self._avg_nown = T0.dofmap.index_map.size_local
+        vec = dolfinx.fem.assemble_vector(self._avg_form)
+        vec.scatter_reverse(dolfinx.la.InsertMode.add)
+        local = vec.array[: self._avg_nown * 9].reshape(-1, 9).sum(axis=0)
+        total = self.mesh.comm.allreduce(local, op=MPI.SUM)
+        return total.reshape(3, 3) / self.reference_volume()
+
+    def cauchy(self, tag: int, kin: Kinematics, p=None):
+        P = self.first_piola(tag, kin, p)
+        return P * kin.F.T / kin.J
