@@ -116,6 +116,7 @@ class SolidProblem:
         self.dirichlet = list(dirichlet)
         self.loads = list(loads)
         self._solver: NewtonSolver | None = None
+        self._schedules: list[tuple[int, str, Callable[[float], float]]] = []
 
     # ------------------------------------------------------------------ set-up
     def _build_cell_tags(self) -> None:
@@ -217,6 +218,13 @@ class SolidProblem:
         self._constants[region][name].value = float(value)
         for k, v in mat.derived_constants().items():
             self._constants[region][k].value = v
+
+    def schedule_parameter(self, region: int, name: str, value: Callable[[float], float]) -> None:
+        """Make a material parameter a function of time (e.g. Blemker's activation)."""
+        if name not in self._constants[region]:
+            raise ModelError(f"region {region}: material {self.regions[region].material.name!r} "
+                             f"has no parameter {name!r}")
+        self._schedules.append((region, name, value))
 
     def add_fibre_stress(self, region: int, term: Callable[[Kinematics], object]) -> None:
         """Add a fibre stress s(kin) (Pa, per reference area along the fibre, in terms of
@@ -380,6 +388,8 @@ class SolidProblem:
                 g.interpolate(lambda x, d=d: d.field(x, t))
         for scale, ld in self._load_scales:
             scale.value = value_at(ld.scale, t)
+        for region, name, f in self._schedules:
+            self.set_material_parameter(region, name, float(f(t)))
 
     def solve(self) -> NewtonResult:
         self.build()
@@ -428,22 +438,38 @@ class SolidProblem:
     def reference_volume(self) -> float:
         return self.integrate(lambda tag, kin, p: 1.0)
 
-    def average_first_piola(self) -> np.ndarray:
-        """Volume average of the first Piola stress (Pa), 3x3 (one form, DG0 tensor test)."""
-        if not hasattr(self, "_avg_form"):
+    def _average_tensor(self, key: str, builder) -> np.ndarray:
+        """Volume average over the reference body of a 3x3 tensor field built per region by
+        ``builder(tag, kin, p)`` (one compiled form, tested with DG0 tensors)."""
+        cache = self.__dict__.setdefault("_avg_forms", {})
+        if key not in cache:
             T0 = dolfinx.fem.functionspace(self.mesh, ("DG", 0, (3, 3)))
             tau = ufl.TestFunction(T0)
             u, p, Jt = self.fields()
             kin = self.kinematics(u)
-            form = sum(ufl.inner(self.first_piola(t, kin, p if self.mixed else None), tau)
-                       * self._dx(t) for t in range(len(self.regions)))
-            self._avg_form = dolfinx.fem.form(form)
-            self._avg_nown = T0.dofmap.index_map.size_local
-        vec = dolfinx.fem.assemble_vector(self._avg_form)
+            form = sum(ufl.inner(builder(t, kin, p if self.mixed else None), tau) * self._dx(t)
+                       for t in range(len(self.regions)))
+            cache[key] = (dolfinx.fem.form(form), T0.dofmap.index_map.size_local)
+        form, n_owned = cache[key]
+        vec = dolfinx.fem.assemble_vector(form)
         vec.scatter_reverse(dolfinx.la.InsertMode.add)
-        local = vec.array[: self._avg_nown * 9].reshape(-1, 9).sum(axis=0)
+        local = vec.array[: n_owned * 9].reshape(-1, 9).sum(axis=0)
         total = self.mesh.comm.allreduce(local, op=MPI.SUM)
-        return total.reshape(3, 3) / self.reference_volume()
+        if "_V0" not in self.__dict__:
+            self._V0 = self.reference_volume()
+        return total.reshape(3, 3) / self._V0
+
+    def average_first_piola(self) -> np.ndarray:
+        """Volume average of the first Piola stress P (Pa)."""
+        return self._average_tensor("P", self.first_piola)
+
+    def average_cauchy(self) -> np.ndarray:
+        """Reference-volume average of the Cauchy stress sigma (Pa); equals sigma for a
+        homogeneous state."""
+        return self._average_tensor("sigma", self.cauchy)
+
+    def average_deformation_gradient(self) -> np.ndarray:
+        return self._average_tensor("F", lambda t, kin, p: kin.F)
 
     def cauchy(self, tag: int, kin: Kinematics, p=None):
         P = self.first_piola(tag, kin, p)

@@ -1,0 +1,1 @@
+"""The ``lambdamuscle`` command line."""

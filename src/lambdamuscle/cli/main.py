@@ -1,0 +1,48 @@
+"""Entry point of the ``lambdamuscle`` command."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import traceback
+
+from lambdamuscle import __version__
+from lambdamuscle.cli import demo_cmd, material_test_cmd
+from lambdamuscle.cli.errors import UsageError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="lambdamuscle",
+        description="3D finite element muscle mechanics: the Distributed Feldman (lambda) "
+                    "model and Hill-type muscle on DOLFINx.",
+    )
+    parser.add_argument("--version", action="version", version=f"lambdamuscle {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    material_test_cmd.add_parser(sub)
+    demo_cmd.add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print("lambdamuscle: interrupted", file=sys.stderr)
+        return 130
+    except (UsageError, ValueError, KeyError, FileNotFoundError, RuntimeError) as exc:
+        if args.debug:
+            traceback.print_exc()
+        msg = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+        print(f"lambdamuscle {args.command}: error: {msg}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Ready-made numerical experiments behind the command-line tools."""

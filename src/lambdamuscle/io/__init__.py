@@ -1,0 +1,1 @@
+"""Results out: XDMF time series for ParaView, CSV curves, written as the run goes."""

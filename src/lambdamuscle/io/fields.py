@@ -1,0 +1,65 @@
+"""Derived fields of a solid problem, sampled per cell (DG0) for output:
+
+    J                 det F
+    fibre_stretch     lam = |F a0|
+    fibre_stress      Cauchy stress along the current fibre, a . sigma a (Pa)
+    von_mises         sqrt(3/2 dev(sigma) : dev(sigma)) (Pa)
+and the displacement, interpolated into Lagrange of the mesh's geometric degree.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lambdamuscle._dolfinx import dolfinx, ufl
+
+
+class FieldSampler:
+    def __init__(self, problem):
+        self.problem = problem
+        mesh = problem.mesh
+        self.Vu = dolfinx.fem.functionspace(mesh, ("Lagrange", problem.output_degree, (3,)))
+        self.u = dolfinx.fem.Function(self.Vu, name="displacement")
+        Q0 = dolfinx.fem.functionspace(mesh, ("DG", 0))
+        names = ["J", "von_mises"]
+        if problem.a0 is not None:
+            names += ["fibre_stretch", "fibre_stress"]
+        self.cell_fields = {n: dolfinx.fem.Function(Q0, name=n) for n in names}
+        pts = Q0.element.interpolation_points
+        u, p, _ = problem.fields()
+        kin = problem.kinematics(u)
+        self._exprs = []
+        for tag in range(len(problem.regions)):
+            sigma = problem.cauchy(tag, kin, p if problem.mixed else None)
+            dev = sigma - ufl.tr(sigma) / 3.0 * ufl.Identity(3)
+            e = {"J": kin.J, "von_mises": ufl.sqrt(1.5 * ufl.inner(dev, dev))}
+            if problem.a0 is not None:
+                e["fibre_stretch"] = kin.lam
+                e["fibre_stress"] = ufl.dot(kin.a, sigma * kin.a)
+            cells = problem.region_cells[tag]
+            self._exprs.append(
+                (cells, {n: dolfinx.fem.Expression(x, pts) for n, x in e.items()}))
+        if problem.mixed:
+            self._u_sub = problem.w.sub(0).collapse()
+        self._u_expr = None
+
+    def update(self) -> None:
+        pr = self.problem
+        if pr.mixed:
+            src = pr.w.sub(0).collapse()
+        else:
+            src = pr.w
+        self.u.interpolate(src)
+        for cells, exprs in self._exprs:
+            for name, ex in exprs.items():
+                self.cell_fields[name].interpolate(ex, cells0=cells)
+        for f in self.cell_fields.values():
+            f.x.scatter_forward()
+
+    def functions(self) -> list:
+        return [self.u, *self.cell_fields.values()]
+
+    def cell_values(self, name: str) -> np.ndarray:
+        f = self.cell_fields[name]
+        n = f.function_space.dofmap.index_map.size_local
+        return f.x.array[:n]
