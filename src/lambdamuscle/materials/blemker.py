@@ -106,8 +106,8 @@ class Blemker(UncoupledMaterial):
             )
 
     def shear_modulus(self) -> float:
-        # small-strain shear moduli: along-fibre g1-type and cross-fibre g2-type terms
-        return max(self.g1, self.g2)
+        # small-strain shear moduli: 2 g1 along the fibres, 2 g2 across them
+        return 2.0 * max(self.g1, self.g2)
 
     def deviatoric_energy(self, kin, c):
         I4 = kin.I4bar

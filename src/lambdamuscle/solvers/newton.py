@@ -36,6 +36,8 @@ DEFAULT_PETSC_OPTIONS = {
 class NewtonOptions:
     rtol: float = 1e-9
     atol: float = 1e-12
+    #: an update smaller than stol * |w| ends the iteration (round-off floor reached)
+    stol: float = 1e-14
     max_iterations: int = 20
     line_search: bool = True
     min_alpha: float = 1.0 / 64.0
@@ -181,6 +183,8 @@ class NewtonSolver:
                 merit = math.hypot(free, fixed)
             alphas.append(alpha)
             norms.append(free)
+            step_norm = alpha * self.dw.norm()
+            at_roundoff = step_norm <= o.stol * x.norm() and self._dirichlet_ok(fixed)
             self._log(f"  newton {it}: |R| = {free:.3e}  |R_dirichlet| = {fixed:.3e}"
                       f"  alpha = {alpha:g}")
             if not math.isfinite(merit):
@@ -193,6 +197,9 @@ class NewtonSolver:
                                     f" x {norms[1]:.3e} after the first update)",
                                     dict(self.timings))
             ref = max(ref, free)
+            if at_roundoff and math.isfinite(free):
+                return NewtonResult(True, it, norms, alphas,
+                                    "converged (update at round-off level)", dict(self.timings))
         if self._dirichlet_ok(fixed) and free <= max(o.rtol * ref, o.atol):
             return NewtonResult(True, o.max_iterations, norms, alphas, "converged",
                                 dict(self.timings))
