@@ -39,7 +39,6 @@ def _problem(law, formulation, cell_type="hexahedron", stretch=1.2):
         return 1e-3 * np.vstack([(stretch - 1.0) * X + 0.1 * Y * Z,
                                  -0.08 * Y + 0.05 * X * Y, 0.06 * X * Z - 0.05 * Z])
 
-    Vu, umap = pr._collapsed_component(0)[1:], None
     if pr.mixed:
         sub = pr.W.sub(0)
         V, mapping = sub.collapse()

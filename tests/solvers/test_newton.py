@@ -14,7 +14,7 @@ from lambdamuscle.fem.solid import MaterialRegion, SolidProblem
 from lambdamuscle.materials import make_material
 from lambdamuscle.mesh.generators import box_mesh
 from lambdamuscle.solvers.newton import NewtonOptions
-from lambdamuscle.solvers.stepping import StepControl, StepFailure, run_steps
+from lambdamuscle.solvers.stepping import StepControl, StepFailedError, run_steps
 
 
 def _twisted_block(formulation="mixed", newton=None, law="neo-hookean", shear=1e-3, pull=0.6e-3):
@@ -66,7 +66,7 @@ def test_step_cutting_recovers_a_too_large_step():
 def test_unsolvable_step_reports_clearly():
     pr = _twisted_block(newton=NewtonOptions(max_iterations=2), shear=3e-3, pull=-1.5e-3)
     control = StepControl(t_end=1.0, dt=1.0, dt_min=0.5)
-    with pytest.raises(StepFailure) as info:
+    with pytest.raises(StepFailedError) as info:
         run_steps(pr, control)
     msg = str(info.value)
     assert "t = 0" in msg and "Residual history" in msg and "What to try" in msg

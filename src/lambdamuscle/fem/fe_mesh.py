@@ -52,10 +52,16 @@ class FEMesh:
         return im.size_local + im.num_ghosts
 
     def bounding_box_diagonal(self) -> float:
-        x = self.mesh.geometry.x
-        lo = self.comm.allreduce(x.min(axis=0) if len(x) else np.full(3, np.inf), op=MPI.MIN)
-        hi = self.comm.allreduce(x.max(axis=0) if len(x) else np.full(3, -np.inf), op=MPI.MAX)
-        return float(np.linalg.norm(hi - lo))
+        """Diagonal of the mesh's bounding box (collective; cached)."""
+        if "_bbox_diag" not in self.__dict__:
+            x = self.mesh.geometry.x
+            lo = x.min(axis=0) if len(x) else np.full(3, np.inf)
+            hi = x.max(axis=0) if len(x) else np.full(3, -np.inf)
+            glo, ghi = np.empty(3), np.empty(3)
+            self.comm.Allreduce(np.ascontiguousarray(lo, dtype=np.float64), glo, op=MPI.MIN)
+            self.comm.Allreduce(np.ascontiguousarray(hi, dtype=np.float64), ghi, op=MPI.MAX)
+            self._bbox_diag = float(np.linalg.norm(ghi - glo))
+        return self._bbox_diag
 
 
 def create_fe_mesh(md: MeshData, comm=MPI.COMM_WORLD) -> FEMesh:
@@ -67,7 +73,9 @@ def create_fe_mesh(md: MeshData, comm=MPI.COMM_WORLD) -> FEMesh:
     basix_name, degree, ctype, nnodes = _DOLFINX_CELL[md.cell_type]
     cells = np.asarray(md.cells, dtype=np.int64)
     if cells.ndim != 2 or cells.shape[1] != nnodes:
-        raise ValueError(f"cells: expected shape (n, {nnodes}) for {md.cell_type}, got {cells.shape}")
+        raise ValueError(
+            f"cells: expected shape (n, {nnodes}) for {md.cell_type}, got {cells.shape}"
+        )
     perm = dolfinx.io.utils.cell_perm_vtk(ctype, nnodes)
     cells = cells[:, perm]
     element = basix.ufl.element("Lagrange", basix_name, degree, shape=(3,))
@@ -78,7 +86,7 @@ def create_fe_mesh(md: MeshData, comm=MPI.COMM_WORLD) -> FEMesh:
         x = np.empty((0, 3), dtype=np.float64)
     partitioner = None
     if comm.size > 1:
-        partitioner = dolfinx.mesh.create_cell_partitioner(dolfinx.mesh.GhostMode.shared_facet)
+        partitioner = dolfinx.mesh.create_cell_partitioner(dolfinx.mesh.GhostMode.shared_facet, 2)
     mesh = dolfinx.mesh.create_mesh(comm, cells, element, x, partitioner=partitioner)
     tdim = mesh.topology.dim
     mesh.topology.create_connectivity(tdim - 1, tdim)

@@ -180,10 +180,9 @@ class SolidProblem:
             a0.x.scatter_forward()
             return a0
         if sampling == "quadrature":
-            if fibres is None or not callable(fibres):
-                if fibres is None:
-                    raise ModelError("fibre_sampling = 'quadrature' needs fibres as a function "
-                                     "of x (the mesh's per-cell fibres are per cell)")
+            if fibres is None:
+                raise ModelError("fibre_sampling = 'quadrature' needs fibres as a function "
+                                 "of x (the mesh's per-cell fibres are per cell)")
             qe = basix.ufl.quadrature_element(mesh.basix_cell(), value_shape=(3,),
                                               degree=self.quadrature_degree)
             Q = dolfinx.fem.functionspace(mesh, qe)

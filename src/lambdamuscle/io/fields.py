@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from lambdamuscle._dolfinx import dolfinx, ufl
+from lambdamuscle.fem.solid import collapse
 
 
 class FieldSampler:
@@ -40,16 +41,16 @@ class FieldSampler:
             self._exprs.append(
                 (cells, {n: dolfinx.fem.Expression(x, pts) for n, x in e.items()}))
         if problem.mixed:
-            self._u_sub = problem.w.sub(0).collapse()
-        self._u_expr = None
+            V, self._u_map = collapse(problem.W.sub(0))
+            self._u_src = dolfinx.fem.Function(V)
 
     def update(self) -> None:
         pr = self.problem
         if pr.mixed:
-            src = pr.w.sub(0).collapse()
+            self._u_src.x.array[:] = pr.w.x.array[self._u_map]
+            self.u.interpolate(self._u_src)
         else:
-            src = pr.w
-        self.u.interpolate(src)
+            self.u.interpolate(pr.w)
         for cells, exprs in self._exprs:
             for name, ex in exprs.items():
                 self.cell_fields[name].interpolate(ex, cells0=cells)

@@ -99,7 +99,7 @@ class UncoupledMaterial(ABC):
                 stacklevel=3,
             )
 
-    def _validate(self) -> None:
+    def _validate(self) -> None:  # noqa: B027 (optional hook)
         """Law-specific checks beyond signs (override)."""
 
     @classmethod

@@ -12,7 +12,8 @@ Fibre stress s = dF_fibre/dlam_bar (Pa), x = lam_bar / lofl:
     f_p = 0                                   lam_bar <= lofl
         = p1 (exp(p2 (x - 1)) - 1)            lofl < lam_bar < lam_max
         = P3 x + P4                           lam_bar >= lam_max  (C1 continuation)
-          P3 = p1 p2 exp(p2 (lam_max/lofl - 1)),  P4 = p1 (exp(p2 (lam_max/lofl - 1)) - 1) - P3 lam_max/lofl
+          P3 = p1 p2 exp(p2 (lam_max/lofl - 1))
+          P4 = p1 (exp(p2 (lam_max/lofl - 1)) - 1) - P3 lam_max/lofl
     f_a = 9 (x - 0.4)^2    0.4 < x <= 0.6
         = 1 - 4 (1 - x)^2  0.6 < x < 1.4
         = 9 (x - 1.6)^2    1.4 <= x < 1.6,   0 outside (0.4, 1.6)
@@ -70,7 +71,8 @@ def blemker_passive_fibre(lam_bar, p1, p2, lofl, lam_max):
     return ufl.conditional(
         ufl.le(lam_bar, lofl),
         0.0,
-        ufl.conditional(ufl.lt(lam_bar, lam_max), p1 * (ufl.exp(p2 * (x - 1.0)) - 1.0), P3 * x + P4),
+        ufl.conditional(ufl.lt(lam_bar, lam_max),
+                        p1 * (ufl.exp(p2 * (x - 1.0)) - 1.0), P3 * x + P4),
     )
 
 
@@ -124,7 +126,8 @@ class Blemker(UncoupledMaterial):
 
     def active_fibre_stress(self, lam_bar, c):
         """The Hill slot at constant activation: smax a f_a(lam_bar/lofl) / lofl."""
-        return c["smax"] * c["activation"] * blemker_active_force_length(lam_bar / c["lofl"]) / c["lofl"]
+        fa = blemker_active_force_length(lam_bar / c["lofl"])
+        return c["smax"] * c["activation"] * fa / c["lofl"]
 
     def fibre_stress(self, lam_bar, c):
         return self.passive_fibre_stress(lam_bar, c) + self.active_fibre_stress(lam_bar, c)

@@ -3,7 +3,8 @@
 Solves R(w) = 0 with the exact tangent K = dR/dw (UFL). At iteration k
 
     K(w_k) dw = R(w_k)        (Dirichlet rows: dw = w_k - g)
-    w_{k+1} = w_k - alpha dw,  alpha = 1, 1/2, 1/4, ... until ||R(w_{k+1})|| < (1 - 1e-4 alpha) ||R(w_k)||
+    w_{k+1} = w_k - alpha dw,  alpha = 1, 1/2, 1/4, ...
+    until ||R(w_{k+1})|| < (1 - 1e-4 alpha) ||R(w_k)||
 
 Convergence: ||R_free(w_k)|| <= max(rtol * R_ref, atol) with R_free the residual off the
 Dirichlet rows and R_ref the largest such norm met in the step (at k = 0, after lifting the

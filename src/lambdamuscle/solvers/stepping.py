@@ -69,7 +69,7 @@ class StepSummary:
         return max(self.steps, key=lambda s: s.wall) if self.steps else None
 
 
-class StepFailure(RuntimeError):
+class StepFailedError(RuntimeError):
     """A step could not be solved even at the minimum step size."""
 
     def __init__(self, t: float, dt: float, result: NewtonResult, details: str = ""):
@@ -128,7 +128,7 @@ def run_steps(problem, control: StepControl,
             problem.restore_state(state)
             problem.set_time(t)
             if dt_try * control.cut < control.dt_min * (1.0 - 1e-9):
-                raise StepFailure(t, dt_try, result, details)
+                raise StepFailedError(t, dt_try, result, details)
             dt_try *= control.cut
             cuts += 1
         t = t + dt_try if abs(nxt - (t + dt_try)) > eps else nxt
