@@ -2,17 +2,18 @@
 # Create .venv with Python >= 3.12 and install lambdamuscle (editable) with its test tools.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+ok_python() {  # runs, and is Python >= 3.12
+    "$1" -c 'import sys; sys.exit(0 if sys.version_info >= (3, 12) else 1)' >/dev/null 2>&1
+}
 find_python() {
-    for cand in python3.13 python3.12; do
-        if command -v "$cand" >/dev/null 2>&1; then command -v "$cand"; return 0; fi
+    for cand in python3.12 python3.13 python3; do
+        p=$(command -v "$cand" 2>/dev/null) && ok_python "$p" && { echo "$p"; return 0; }
     done
     if command -v pyenv >/dev/null 2>&1; then
-        for v in $(pyenv versions --bare 2>/dev/null | grep -E '^3\.(1[2-9])' | sort -rV); do
-            p=$(PYENV_VERSION="$v" pyenv which python3 2>/dev/null) && { echo "$p"; return 0; }
+        for v in $(pyenv versions --bare 2>/dev/null | grep -E '^3\.1[2-9]' | sort -V); do
+            p=$(PYENV_VERSION="$v" pyenv which python3 2>/dev/null) && ok_python "$p" \
+                && { echo "$p"; return 0; }
         done
-    fi
-    if python3 -c 'import sys; sys.exit(0 if sys.version_info >= (3, 12) else 1)' 2>/dev/null; then
-        command -v python3; return 0
     fi
     return 1
 }
