@@ -117,6 +117,10 @@ class SolidProblem:
         self.loads = list(loads)
         self._solver: NewtonSolver | None = None
         self._schedules: list[tuple[int, str, Callable[[float], float]]] = []
+        self._residual_terms: list[Callable] = []
+        self._time_hooks: list[Callable[[float], None]] = []
+        self._commit_hooks: list[Callable[[float], None]] = []
+        self._state_holders: list = []
 
     # ------------------------------------------------------------------ set-up
     def _build_cell_tags(self) -> None:
@@ -225,6 +229,27 @@ class SolidProblem:
                              f"has no parameter {name!r}")
         self._schedules.append((region, name, value))
 
+    def add_residual_term(self, builder: Callable) -> None:
+        """Add ``builder(problem, u, v)`` (a UFL form, linear in the test function v) to R_u:
+        inertia, damping, body forces. Must come before the first solve."""
+        if self._solver is not None:
+            raise RuntimeError("add_residual_term must come before the first solve")
+        self._residual_terms.append(builder)
+
+    def add_time_hook(self, hook: Callable[[float], None]) -> None:
+        """``hook(t)`` runs in set_time(t), after the boundary values (e.g. to update
+        time-step constants or command signals)."""
+        self._time_hooks.append(hook)
+
+    def add_commit_hook(self, hook: Callable[[float], None]) -> None:
+        """``hook(t)`` runs when a step to time t has converged (history, velocities)."""
+        self._commit_hooks.append(hook)
+
+    def add_state_holder(self, holder) -> None:
+        """An object with ``save() -> state`` and ``restore(state)``, saved and restored with
+        the solution (checkpoints, step cut-back)."""
+        self._state_holders.append(holder)
+
     def add_fibre_stress(self, region: int, term: Callable[[Kinematics], object]) -> None:
         """Add a fibre stress s(kin) (Pa, per reference area along the fibre, in terms of
         lam_bar) on a region: it enters as s dlam_bar/dF (the active-muscle slot)."""
@@ -277,6 +302,8 @@ class SolidProblem:
                 R = R + (kin.J - Jt) * q * dx
                 R = R + (volumetric_pressure(Jt, kappa, mat.volumetric) - p) * r * dx
         R = R + self._surface_load_forms(kin, v)
+        for builder in self._residual_terms:
+            R = R + builder(self, u, v)
         return R
 
     def _surface_load_forms(self, kin, v):
@@ -389,16 +416,26 @@ class SolidProblem:
             scale.value = value_at(ld.scale, t)
         for region, name, f in self._schedules:
             self.set_material_parameter(region, name, float(f(t)))
+        for hook in self._time_hooks:
+            hook(self.time)
 
     def solve(self) -> NewtonResult:
         self.build()
         return self._solver.solve()
 
-    def save_state(self) -> np.ndarray:
-        return self.w.x.array.copy()
+    def commit_step(self) -> None:
+        """The step to self.time converged: advance histories (called by the stepper)."""
+        for hook in self._commit_hooks:
+            hook(self.time)
 
-    def restore_state(self, state: np.ndarray) -> None:
-        self.w.x.array[:] = state
+    def save_state(self):
+        return (self.w.x.array.copy(), [h.save() for h in self._state_holders])
+
+    def restore_state(self, state) -> None:
+        w, held = state
+        self.w.x.array[:] = w
+        for h, s in zip(self._state_holders, held, strict=True):
+            h.restore(s)
 
     # ------------------------------------------------------------------ results
     def internal_force_vector(self) -> PETSc.Vec:

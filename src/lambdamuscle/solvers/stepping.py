@@ -132,6 +132,8 @@ def run_steps(problem, control: StepControl,
             dt_try *= control.cut
             cuts += 1
         t = t + dt_try if abs(nxt - (t + dt_try)) > eps else nxt
+        if hasattr(problem, "commit_step"):
+            problem.commit_step()
         step += 1
         rec = StepRecord(step, t, dt_try, result.iterations, cuts, time.perf_counter() - t0,
                          list(result.residual_norms))
