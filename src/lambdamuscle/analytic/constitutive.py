@@ -189,8 +189,11 @@ def _e(s):
     return np.asarray(s)[..., None, None]
 
 
-def cauchy_stress(law, params, F, a0=(1.0, 0.0, 0.0), volumetric="log"):
-    """Cauchy stress sigma = (2/J) dev(T) + U'(J) I for F of shape (3, 3) or (..., 3, 3)."""
+def cauchy_stress(law, params, F, a0=(1.0, 0.0, 0.0), volumetric="log", extra_fibre_stress=None):
+    """Cauchy stress sigma = (2/J) dev(T) + U'(J) I for F of shape (3, 3) or (..., 3, 3).
+
+    ``extra_fibre_stress(lam_bar)``: an added fibre traction s (an active muscle law), with
+    Cauchy stress (lam_bar s / J) dev(a x a)."""
     key = canonical_law(law)
     p = as_params(key, params)
     _check_vol(volumetric)
@@ -202,14 +205,17 @@ def cauchy_stress(law, params, F, a0=(1.0, 0.0, 0.0), volumetric="log"):
         + _e(k.I4 * W4) * _outer(k.a, k.a)
         + _e(k.I4 * W5) * (_outer(k.a, k.Ba) + _outer(k.Ba, k.a))
     )
+    if extra_fibre_stress is not None:
+        s = np.asarray(extra_fibre_stress(k.lam), dtype=float)
+        T = T + _e(0.5 * k.lam * s) * _outer(k.a, k.a)
     pressure = volumetric_pressure(k.J, p.kappa, volumetric)
     return _e(2.0 / k.J) * _dev(T) + _e(pressure) * np.eye(3)
 
 
-def first_piola(law, params, F, a0=(1.0, 0.0, 0.0), volumetric="log"):
+def first_piola(law, params, F, a0=(1.0, 0.0, 0.0), volumetric="log", extra_fibre_stress=None):
     """First Piola-Kirchhoff stress P = J sigma F^{-T} (force per reference area)."""
     F = np.asarray(F, dtype=float)
-    sigma = cauchy_stress(law, params, F, a0, volumetric)
+    sigma = cauchy_stress(law, params, F, a0, volumetric, extra_fibre_stress)
     J = np.linalg.det(F)
     return J[..., None, None] * sigma @ np.swapaxes(np.linalg.inv(F), -1, -2)
 

@@ -106,8 +106,9 @@ def _pack(cls, arr, outs, names):
     return cls(**data)
 
 
-def uniaxial(law, params, stretch, volumetric="log"):
-    """F = diag(l, t, t), fibres along x, t from sigma22 = sigma33 = 0."""
+def uniaxial(law, params, stretch, volumetric="log", extra_fibre_stress=None):
+    """F = diag(l, t, t), fibres along x, t from sigma22 = sigma33 = 0; optionally with an
+    added fibre traction ``extra_fibre_stress(lam_bar)`` (an active law)."""
     key = canonical_law(law)
     p = as_params(key, params)
 
@@ -117,12 +118,13 @@ def uniaxial(law, params, stretch, volumetric="log"):
 
         def resid(u):
             t = math.exp(u)
-            return cauchy_stress(key, p, np.diag([lam, t, t]), E1, volumetric)[1, 1]
+            return cauchy_stress(key, p, np.diag([lam, t, t]), E1, volumetric,
+                                 extra_fibre_stress)[1, 1]
 
         t = math.exp(_solve_log_stretch(resid, -0.5 * math.log(lam), what="uniaxial lateral"))
         F = np.diag([lam, t, t])
-        s = cauchy_stress(key, p, F, E1, volumetric)
-        P = first_piola(key, p, F, E1, volumetric)
+        s = cauchy_stress(key, p, F, E1, volumetric, extra_fibre_stress)
+        P = first_piola(key, p, F, E1, volumetric, extra_fibre_stress)
         return lam, t, lam * t * t, P[0, 0], s[0, 0], s, P
 
     arr, outs = _loop(stretch, one)

@@ -35,16 +35,25 @@ def parse_range(text: str) -> np.ndarray:
     return values
 
 
-def parse_sets(items: list[str]) -> dict[str, float | str]:
-    out: dict[str, float | str] = {}
+STRING_PARAMS = ("volumetric", "cap", "force_length")
+BOOL_PARAMS = ("force_velocity",)
+
+
+def parse_sets(items: list[str]) -> dict[str, float | str | bool]:
+    out: dict[str, float | str | bool] = {}
     for item in items:
         if "=" not in item:
             raise UsageError(f"--set {item!r}: expected PARAM=VALUE, e.g. --set mu=1000")
         key, _, raw = item.partition("=")
         key = key.strip()
         raw = raw.strip()
-        if key == "volumetric":
+        if key in STRING_PARAMS:
             out[key] = raw
+            continue
+        if key in BOOL_PARAMS:
+            if raw.lower() not in ("true", "false", "1", "0", "on", "off"):
+                raise UsageError(f"--set {item!r}: {key} must be true or false")
+            out[key] = raw.lower() in ("true", "1", "on")
             continue
         try:
             value = float(raw)
@@ -65,7 +74,9 @@ def add_parser(sub) -> None:
                     "simple shear the stretch argument is the shear amount gamma.",
     )
     p.add_argument("--passive", required=True, help=f"passive law: {', '.join(MATERIALS)}")
-    p.add_argument("--active", default=None, help=f"active muscle law: {', '.join(ACTIVE_LAWS)}")
+    p.add_argument("--active", default=None,
+                   help=f"active muscle law: {', '.join(ACTIVE_LAWS)} (quasi-static: the "
+                        "current stretch; delay, mu, tau and f_V do not act)")
     p.add_argument("--set", action="append", default=[], metavar="PARAM=VALUE",
                    help="a law parameter (repeatable), e.g. --set mu=1000 --set kappa=1e6")
     p.add_argument("--mode", choices=MODES, default="uniaxial")
@@ -78,20 +89,83 @@ def add_parser(sub) -> None:
     p.set_defaults(func=run)
 
 
+def split_parameters(passive: str, active: str | None, params: dict):
+    """Route --set values: to the passive law, the active law, or both where both have the
+    parameter with the same meaning (lofl, smax); 'activation' goes to the active Hill law
+    only. A name both laws use differently (mu: shear modulus / reflex damping) needs a
+    prefix: passive.mu=..., active.mu=... (or the law's name: dfm.mu=...)."""
+    from lambdamuscle.materials.registry import material_class
+    from lambdamuscle.muscle.params import DFMParams, HillParams, parameter_names
+
+    passive_names = set(material_class(passive).parameter_names())
+    if active is None:
+        return params, {}
+    active_cls = DFMParams if active == "dfm" else HillParams
+    active_names = set(parameter_names(active_cls)) - {"name"}
+    p_out, a_out = {}, {}
+    same_meaning = {"lofl", "smax", "activation"}
+    for key, value in params.items():
+        prefix, dot, bare = key.partition(".")
+        if dot:
+            if prefix in ("passive", passive):
+                if bare not in passive_names:
+                    raise UsageError(f"--set {key}: {passive} has no parameter {bare!r}; "
+                                     f"allowed: {', '.join(sorted(passive_names))}")
+                p_out[bare] = value
+            elif prefix in ("active", active):
+                if bare not in active_names:
+                    raise UsageError(f"--set {key}: {active} has no parameter {bare!r}; "
+                                     f"allowed: {', '.join(sorted(active_names))}")
+                a_out[bare] = value
+            else:
+                raise UsageError(f"--set {key}: prefix {prefix!r} must be 'passive', 'active', "
+                                 f"{passive!r} or {active!r}")
+            continue
+        in_p, in_a = key in passive_names, key in active_names
+        if in_p and in_a and key not in same_meaning:
+            raise UsageError(f"--set {key}: both {passive} and {active} have a parameter "
+                             f"{key!r} with different meanings; write passive.{key}=... or "
+                             f"active.{key}=...")
+        if not (in_p or in_a):
+            import difflib
+            close = difflib.get_close_matches(key, sorted(passive_names | active_names), n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise UsageError(f"--set {key}: not a parameter of {passive} or {active}{hint}; "
+                             f"{passive}: {', '.join(sorted(passive_names))}; {active}: "
+                             f"{', '.join(sorted(active_names))}")
+        if in_a:
+            a_out[key] = value
+        if in_p and not (in_a and key == "activation"):
+            p_out[key] = value
+    return p_out, a_out
+
+
+def make_active_law(active: str, params: dict):
+    from lambdamuscle.muscle.params import DFMParams, HillParams
+
+    if active == "dfm":
+        if "sigma_max" not in params:
+            raise UsageError("--active dfm: give --set sigma_max=... (Pa) and k=... (or c and "
+                             "l0), and lambda_star=...")
+        return DFMParams(**params)
+    if "smax" not in params:
+        raise UsageError("--active hill: give --set smax=... (Pa) and activation=...")
+    params = dict(params)
+    params.setdefault("activation", 1.0)
+    return HillParams(**params)
+
+
 def run(args: argparse.Namespace) -> int:
-    if args.active is not None:
-        if args.active not in ACTIVE_LAWS:
-            raise UsageError(f"--active {args.active!r}: allowed {', '.join(ACTIVE_LAWS)}")
-        raise UsageError(
-            f"--active {args.active}: the active muscle laws (DFM and Hill-type) are not "
-            "available in this version yet; run the passive law alone"
-        )
+    if args.active is not None and args.active not in ACTIVE_LAWS:
+        raise UsageError(f"--active {args.active!r}: allowed {', '.join(ACTIVE_LAWS)}")
     params = parse_sets(args.set)
-    material = make_material(args.passive, **params)
+    p_params, a_params = split_parameters(args.passive, args.active, params)
+    material = make_material(args.passive, **p_params)
+    active = make_active_law(args.active, a_params) if args.active else None
     levels = parse_range(args.stretch)
     rows = run_material_test(material, args.mode, levels, cell_type=args.cell_type,
                              cells_per_edge=1 if args.cell_type == "hexahedron" else 2,
-                             formulation=args.formulation)
+                             formulation=args.formulation, active=active)
     columns = ["stretch", "P11", "sigma11", "J"]
     comps = [f"{i + 1}{j + 1}" for i in range(3) for j in range(3)]
     if args.all_components:

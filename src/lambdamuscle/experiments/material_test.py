@@ -58,8 +58,10 @@ def run_material_test(material: UncoupledMaterial, mode: str, levels: Sequence[f
                       edge: float = 1e-3, cells_per_edge: int = 1, cell_type: str = "hexahedron",
                       formulation: str = "mixed", max_increment: float = 0.05,
                       configure: Callable[[SolidProblem], None] | None = None,
-                      newton: NewtonOptions | None = None) -> list[MaterialTestRow]:
-    """Run the homogeneous test and return one row per load level."""
+                      newton: NewtonOptions | None = None,
+                      active=None) -> list[MaterialTestRow]:
+    """Run the homogeneous test and return one row per load level. ``active``: a muscle law
+    (DFMParams or HillParams) acting on the whole cube, quasi-static (the current stretch)."""
     if mode not in MODES:
         raise ValueError(f"mode = {mode!r}: allowed {', '.join(MODES)}")
     levels = [float(v) for v in levels]
@@ -90,9 +92,12 @@ def run_material_test(material: UncoupledMaterial, mode: str, levels: Sequence[f
             bcs.append(Dirichlet("ymax", 1, lambda t: (s_of_t(t) - 1.0) * L))
     problem = SolidProblem(
         fm, [MaterialRegion("all", material)],
-        fibres=(1.0, 0.0, 0.0) if material.has_fibres else None,
+        fibres=(1.0, 0.0, 0.0) if (material.has_fibres or active is not None) else None,
         formulation=formulation, dirichlet=bcs, newton=newton,
     )
+    if active is not None:
+        from lambdamuscle.muscle.fe_muscle import FEMuscle, Muscle
+        FEMuscle(problem, Muscle("active", "all", active), dynamic=False)
     if configure is not None:
         configure(problem)
     rows: list[MaterialTestRow] = []
