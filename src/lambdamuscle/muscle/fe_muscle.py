@@ -102,12 +102,7 @@ class FEMuscle:
     def fibre_stress(self, kin):
         lam = kin.lam_bar
         law = self.law
-        if isinstance(law, DFMParams):
-            s = self._dfm(lam, law)
-        else:
-            s = self._hill(lam, law)
-        self._s_ufl = s
-        return s
+        return self._dfm(lam, law) if isinstance(law, DFMParams) else self._hill(lam, law)
 
     def _delayed(self, lam):
         lam_d = self.theta * lam + (1.0 - self.theta) * self.lam_hist
