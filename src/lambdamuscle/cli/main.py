@@ -7,7 +7,7 @@ import sys
 import traceback
 
 from lambdamuscle import __version__
-from lambdamuscle.cli import demo_cmd, figures_cmd, material_test_cmd
+from lambdamuscle.cli import antagonist_cmd, demo_cmd, figures_cmd, material_test_cmd
 from lambdamuscle.cli.errors import UsageError
 
 
@@ -23,6 +23,7 @@ def build_parser() -> argparse.ArgumentParser:
     material_test_cmd.add_parser(sub)
     demo_cmd.add_parser(sub)
     figures_cmd.add_parsers(sub)
+    antagonist_cmd.add_parser(sub)
     return parser
 
 
