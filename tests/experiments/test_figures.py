@@ -11,6 +11,11 @@ from lambdamuscle.cli.main import main
 from lambdamuscle.experiments.figures import FigureSettings, figure1, figure2
 
 
+def _rows(path):
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
 @pytest.fixture(scope="module")
 def fig1(tmp_path_factory):
     out = tmp_path_factory.mktemp("fig1")
@@ -20,7 +25,7 @@ def fig1(tmp_path_factory):
 
 def test_fig1_csv(fig1):
     out, _ = fig1
-    rows = list(csv.DictReader(open(out / "fig1.csv")))
+    rows = _rows(out / "fig1.csv")
     assert list(rows[0]) == ["model", "lambda_star", "stretch", "stress"]
     assert {r["model"] for r in rows} == {"dfm", "dfm+passive"}
     assert len(rows) == 2 * 2 * 17
@@ -36,7 +41,7 @@ def test_fig1_shift_right_below_rest_left_above(fig1):
 
 def test_fig1_dfm_alone_is_the_raw_law(fig1):
     out, summary = fig1
-    rows = [r for r in csv.DictReader(open(out / "fig1.csv")) if r["model"] == "dfm"
+    rows = [r for r in _rows(out / "fig1.csv") if r["model"] == "dfm"
             and float(r["lambda_star"]) == 0.8]
     lam = np.array([float(r["stretch"]) for r in rows])
     P = np.array([float(r["stress"]) for r in rows])
@@ -49,7 +54,7 @@ def test_fig1_dfm_alone_is_the_raw_law(fig1):
 def test_fig2_cap_and_csv(tmp_path):
     s = FigureSettings(points=17, lambda_stars=(0.8, 1.1), activations=(0.5, 1.0))
     summary = figure2(s, tmp_path)
-    rows = list(csv.DictReader(open(tmp_path / "fig2.csv")))
+    rows = _rows(tmp_path / "fig2.csv")
     assert list(rows[0]) == ["model", "level", "stretch", "stress"]
     assert {r["model"] for r in rows} == {"hill", "dfm"}
     assert summary["max_dfm_over_mvc"] < 1.001  # the cap holds

@@ -14,6 +14,7 @@ import numpy as np
 
 from lambdamuscle._dolfinx import MPI, basix, dolfinx
 from lambdamuscle.mesh.meshdata import MeshData
+from lambdamuscle.mesh.wedges import arrange_wedges
 
 _DOLFINX_CELL = {
     "hexahedron": ("hexahedron", 1, dolfinx.mesh.CellType.hexahedron, 8),
@@ -64,6 +65,11 @@ class FEMesh:
         return self._bbox_diag
 
 
+def _has_repeated_nodes(cells: np.ndarray) -> bool:
+    s = np.sort(np.asarray(cells), axis=1)
+    return bool(np.any(s[:, 1:] == s[:, :-1]))
+
+
 def create_fe_mesh(md: MeshData, comm=MPI.COMM_WORLD) -> FEMesh:
     """Distribute ``md`` over ``comm`` as a DOLFINx mesh (VTK -> DOLFINx node order)."""
     if md.cell_type not in _DOLFINX_CELL:
@@ -71,6 +77,9 @@ def create_fe_mesh(md: MeshData, comm=MPI.COMM_WORLD) -> FEMesh:
             f"cell_type = {md.cell_type!r}: allowed are {', '.join(_DOLFINX_CELL)}"
         )
     basix_name, degree, ctype, nnodes = _DOLFINX_CELL[md.cell_type]
+    if md.cell_type == "hexahedron" and _has_repeated_nodes(md.cells):
+        # wedges written as degenerate hexahedra: no two may double the same edge
+        md = arrange_wedges(md)
     cells = np.asarray(md.cells, dtype=np.int64)
     if cells.ndim != 2 or cells.shape[1] != nnodes:
         raise ValueError(

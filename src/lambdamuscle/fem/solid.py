@@ -62,14 +62,18 @@ def collapse(sub):
     return V, np.asarray(mapping, dtype=np.int32)
 
 
-def _unit_rows(v: np.ndarray, what: str) -> np.ndarray:
-    v = np.asarray(v, dtype=np.float64).reshape(-1, 3)
+def _unit_rows(v: np.ndarray, what: str, labels=None) -> np.ndarray:
+    """Normalise rows; ``labels[i]`` names row i in errors (e.g. the mesh cell index)."""
+    v = np.asarray(v, dtype=np.float64)
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise ModelError(f"{what}: expected 3-vectors, got an array of shape {v.shape}")
     n = np.linalg.norm(v, axis=1)
     bad = np.flatnonzero(~np.isfinite(n) | (n < 1e-12))
     if len(bad):
+        where = labels(bad[0]) if labels is not None else f"index {bad[0]}"
         raise ModelError(
             f"{what}: {len(bad)} fibre direction(s) of zero or non-finite length "
-            f"(first at index {bad[0]}: {v[bad[0]].tolist()}); fibre vectors must be nonzero"
+            f"(first at {where}: {v[bad[0]].tolist()}); fibre vectors must be nonzero"
         )
     return v / n[:, None]
 
@@ -143,10 +147,12 @@ class SolidProblem:
                                  f"{region.cell_set!r} is empty")
             clash = cells[owner[cells] >= 0]
             if len(clash):
-                other = self.regions[owner[clash[0]]].cell_set
+                other_tag = owner[clash[0]]
+                other = self.regions[other_tag].cell_set
+                shared = int(np.sum(owner[clash] == other_tag))
                 raise ModelError(
                     f"cell sets {other!r} and {region.cell_set!r} both carry a material "
-                    f"({len(clash)} cells in both); each cell takes exactly one material"
+                    f"({shared} cells in both); each cell takes exactly one material"
                 )
             owner[cells] = tag
         missing = int(fm.comm.allreduce(int(np.sum(owner < 0)), op=MPI.SUM))
@@ -172,13 +178,31 @@ class SolidProblem:
             V0 = dolfinx.fem.functionspace(mesh, ("DG", 0, (3,)))
             a0 = dolfinx.fem.Function(V0, name="fibre_reference")
             ncell = self.fm.num_local_cells
+            orig = self.fm.original_cell_index
+
+            def cell_label(i):
+                return f"mesh cell index {int(orig[i])}"
+
             if fibres is None:
-                vals = _unit_rows(self.fm.cell_fibres, "mesh cell fibres")
+                vals = _unit_rows(self.fm.cell_fibres, "mesh cell fibres", cell_label)
             elif callable(fibres):
                 mid = dolfinx.mesh.compute_midpoints(mesh, 3, np.arange(ncell, dtype=np.int32))
-                vals = _unit_rows(fibres(mid), "fibres(x) at cell centroids")
+                vals = _unit_rows(np.asarray(fibres(mid), dtype=float).reshape(-1, 3),
+                                  "fibres(x) at cell centroids", cell_label)
             else:
-                vals = np.broadcast_to(_unit_rows(fibres, "fibres"), (ncell, 3))
+                arr = np.asarray(fibres, dtype=float)
+                if arr.shape == (3,):
+                    vals = np.broadcast_to(_unit_rows(arr[None, :], "fibres"), (ncell, 3))
+                else:
+                    n_mesh = self.fm.comm.allreduce(
+                        int(orig[: self.mesh.topology.index_map(3).size_local].max(initial=-1)),
+                        op=MPI.MAX) + 1
+                    if arr.ndim != 2 or arr.shape[1] != 3 or arr.shape[0] < n_mesh:
+                        raise ModelError(
+                            f"fibres: expected one 3-vector for the whole mesh or one per mesh "
+                            f"cell ({n_mesh} x 3), got shape {arr.shape}")
+                    unit = _unit_rows(arr, "fibres", lambda i: f"mesh cell index {i}")
+                    vals = unit[orig]
             dofs = V0.dofmap.list[:ncell, 0]
             a0.x.array.reshape(-1, 3)[dofs] = vals
             a0.x.scatter_forward()
@@ -197,11 +221,20 @@ class SolidProblem:
             ncell = self.fm.num_local_cells
             xq = dolfinx.fem.Expression(ufl.SpatialCoordinate(mesh), pts).eval(
                 mesh, np.arange(ncell, dtype=np.int32)).reshape(-1, 3)
+            nq = xq.shape[0] // max(ncell, 1)
+            orig = self.fm.original_cell_index
+
+            def point_label(i):
+                return f"quadrature point {i % nq} of mesh cell index {int(orig[i // nq])}"
+
             if callable(fibres):
-                vals = _unit_rows(fibres(xq), "fibres(x) at quadrature points")
+                vals = _unit_rows(np.asarray(fibres(xq), dtype=float).reshape(-1, 3),
+                                  "fibres(x) at quadrature points", point_label)
             else:
-                vals = np.broadcast_to(_unit_rows(fibres, "fibres"), xq.shape)
-            a0.x.array[:] = vals.reshape(-1)[: a0.x.array.size]
+                vals = np.broadcast_to(_unit_rows(np.asarray(fibres, float).reshape(1, 3),
+                                                  "fibres"), xq.shape)
+            dofs = Q.dofmap.list[:ncell].reshape(-1)
+            a0.x.array.reshape(-1, 3)[dofs] = vals
             return a0
         raise ModelError(f"fibre_sampling = {sampling!r}: allowed 'cell', 'quadrature'")
 

@@ -52,7 +52,7 @@ def force_length(x, kind: str = "blemker", gamma: float = 0.45, ops=NP):
 def force_velocity_thelen(v_norm, af: float = 0.25, flen: float = 1.4, ops=NP):
     """f_V of the normalised fibre velocity vn = v / ((0.25 + 0.75 a) vmax)."""
     c = 2.0 + 2.0 / af
-    vs = ops.max(v_norm, -1.0)
+    vs = ops.min(ops.max(v_norm, -1.0), 0.0)
     short = (1.0 + vs) / (1.0 - vs / af)
     vl = ops.max(v_norm, 0.0)
     longer = (flen - 1.0 + c * vl * flen) / (flen - 1.0 + c * vl)
