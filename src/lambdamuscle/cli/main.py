@@ -7,7 +7,7 @@ import sys
 import traceback
 
 from lambdamuscle import __version__
-from lambdamuscle.cli import antagonist_cmd, demo_cmd, figures_cmd, material_test_cmd
+from lambdamuscle.cli import antagonist_cmd, face_cmd, figures_cmd, material_test_cmd
 from lambdamuscle.cli.errors import UsageError
 
 
@@ -21,7 +21,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show tracebacks on errors")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     material_test_cmd.add_parser(sub)
-    demo_cmd.add_parser(sub)
+    face_cmd.add_parsers(sub)
     figures_cmd.add_parsers(sub)
     antagonist_cmd.add_parser(sub)
     return parser

@@ -4,14 +4,16 @@
     fibre_stretch     lam = |F a0|
     fibre_stress      Cauchy stress along the current fibre, a . sigma a (Pa)
     von_mises         sqrt(3/2 dev(sigma) : dev(sigma)) (Pa)
-and the displacement, interpolated into Lagrange of the mesh's geometric degree.
+and the displacement, interpolated into Lagrange of the mesh's geometric degree. The cell
+values are quadrature-weighted averages over the problem's own quadrature points (where the
+per-point muscle history lives).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from lambdamuscle._dolfinx import dolfinx, ufl
+from lambdamuscle._dolfinx import basix, dolfinx, ufl
 from lambdamuscle.fem.solid import collapse
 
 
@@ -26,7 +28,8 @@ class FieldSampler:
         if problem.a0 is not None:
             names += ["fibre_stretch", "fibre_stress"]
         self.cell_fields = {n: dolfinx.fem.Function(Q0, name=n) for n in names}
-        pts = Q0.element.interpolation_points
+        pts, wts = basix.make_quadrature(mesh.basix_cell(), problem.quadrature_degree)
+        self._weights = wts / wts.sum()
         u, p, _ = problem.fields()
         kin = problem.kinematics(u)
         self._exprs = []
@@ -51,9 +54,15 @@ class FieldSampler:
             self.u.interpolate(self._u_src)
         else:
             self.u.interpolate(pr.w)
+        mesh = pr.mesh
         for cells, exprs in self._exprs:
+            if len(cells) == 0:
+                continue
             for name, ex in exprs.items():
-                self.cell_fields[name].interpolate(ex, cells0=cells)
+                f = self.cell_fields[name]
+                vals = np.asarray(ex.eval(mesh, cells)).reshape(len(cells), -1)
+                dofs = f.function_space.dofmap.list[cells, 0]
+                f.x.array[dofs] = vals @ self._weights
         for f in self.cell_fields.values():
             f.x.scatter_forward()
 

@@ -5,7 +5,8 @@ Models), loaded from a folder laid out like ``../shared/data/badin-face/``.
   318 degenerate hexahedra = wedges kept as such);
 - fixed nodes: ``edge_nodes.nodenum`` (cut boundary), ``nose_nodes_to_fix.txt``,
   ``zygomatic_ligament_attachments.txt`` and ``face_jaw_attachments.txt`` (0-based indices;
-  the jaw is static here, so its nodes are fixed too);
+  the jaw is static here, so its nodes are fixed too), less the free lip nodes (the nose list
+  holds 15 of them);
 - orbicularis oris rings ``oop/*_elements.txt`` as cell sets ``oop_<ring>`` (e.g. ``oop_7M``);
   the muscle ring (default 7M) gets fibres along the closed loop through its element
   centroids (wedges skipped), the other cells the tissue law only;
@@ -63,6 +64,9 @@ def load_badin_face(folder: str | Path, ring: str = "7M") -> FaceModelData:
     node_set_from_ids(md, read_id_list(_need(folder, "face_jaw_attachments.txt"), base=0),
                       name="jaw")
     node_set_from_ids(md, read_id_list(_need(folder, "lip_free_nodes.nodenum")), name="lips")
+    # the lips must stay free: drop lip nodes from the fixed sets (15 nose nodes are lip nodes)
+    for name in FIXED_SETS:
+        md.node_sets[name] = np.setdiff1d(md.node_sets[name], md.node_sets["lips"])
     oop = folder / "oop"
     if not oop.is_dir():
         raise FaceDataError(f"face model folder {folder}: missing the oop/ ring folder")

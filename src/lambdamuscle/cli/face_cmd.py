@@ -1,0 +1,97 @@
+"""``lambdamuscle face``, ``fig3`` and ``demo``: lip protrusion by the orbicularis oris."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from lambdamuscle.experiments.protrusion import ProtrusionSettings, run_protrusion
+
+
+def _common(p, t_end: float, dt: float) -> None:
+    p.add_argument("--t-end", type=float, default=t_end, help=f"end time (s, default {t_end})")
+    p.add_argument("--dt", type=float, default=dt, help=f"time step (s, default {dt})")
+    p.add_argument("--dfm-lambda-final", type=float, default=None,
+                   help="final DFM threshold lambda* of the command ramp")
+    p.add_argument("--write-every", type=int, default=10, help="XDMF output every N steps")
+    p.add_argument("--no-progress", action="store_true")
+
+
+def add_parsers(sub) -> None:
+    p = sub.add_parser("face", help="lip protrusion on a face model folder (Badin layout)")
+    p.add_argument("--mesh-dir", required=True, help="folder laid out like the Badin face data")
+    p.add_argument("--model", choices=("dfm", "hill"), required=True)
+    p.add_argument("--ring", default="7M", help="orbicularis oris ring (default 7M)")
+    p.add_argument("--out", required=True)
+    _common(p, 1.0, 0.005)
+    p.set_defaults(func=run_face)
+
+    p = sub.add_parser("fig3", help="Figure 3: DFM and Hill protrusion on the face model")
+    p.add_argument("--mesh-dir", required=True)
+    p.add_argument("--ring", default="7M")
+    p.add_argument("--out", required=True)
+    _common(p, 1.0, 0.005)
+    p.set_defaults(func=run_fig3_cmd)
+
+    p = sub.add_parser("demo", help="quick demo: DFM vs Hill lip protrusion on the built-in "
+                                    "lips model (no files needed)")
+    p.add_argument("--out", default="out/demo")
+    p.add_argument("--resolution", type=int, default=1, help="lips mesh resolution (1-4)")
+    _common(p, 0.6, 0.005)
+    p.set_defaults(func=run_demo)
+
+
+def _settings(args, model: str = "hill") -> ProtrusionSettings:
+    s = ProtrusionSettings(model=model, t_end=args.t_end, dt=args.dt,
+                           write_every=args.write_every, show_progress=not args.no_progress)
+    if args.dfm_lambda_final is not None:
+        s.dfm_lambda_final = args.dfm_lambda_final
+    return s
+
+
+def run_face(args: argparse.Namespace) -> int:
+    from lambdamuscle.models.face_setup import badin_setup
+
+    setup = badin_setup(args.mesh_dir, args.ring)
+    run_protrusion(setup, _settings(args, args.model), Path(args.out))
+    print(f"face: wrote {args.out}/protrusion.csv, displacement.xdmf, final.png")
+    return 0
+
+
+def run_fig3_cmd(args: argparse.Namespace) -> int:
+    from lambdamuscle.experiments.fig3 import run_fig3
+    from lambdamuscle.models.face_setup import badin_setup
+
+    setup = badin_setup(args.mesh_dir, args.ring)
+    summary = run_fig3(setup, _settings(args), Path(args.out), args.dfm_lambda_final)
+    print(json.dumps(summary, indent=2))
+    return 0
+
+
+def run_demo(args: argparse.Namespace) -> int:
+    from lambdamuscle.experiments.fig3 import run_fig3
+    from lambdamuscle.io.progress import print_summary
+    from lambdamuscle.models.face_setup import lips_setup
+
+    setup = lips_setup(args.resolution)
+    base = _settings(args)
+    if args.dfm_lambda_final is None:
+        base.dfm_lambda_final = LIPS_DFM_LAMBDA_FINAL
+    summary = run_fig3(setup, base, Path(args.out))
+    print_summary("demo: orbicularis oris on the built-in lips model", {
+        "cells": setup.mesh.num_cells,
+        "DFM final protrusion (mm)": f"{1e3 * summary['dfm_final_protrusion_m']:.3f}",
+        "Hill final protrusion (mm)": f"{1e3 * summary['hill_final_protrusion_m']:.3f}",
+        "DFM t90 (s)": f"{summary['dfm_t90_s']:.3f}",
+        "Hill t90 (s)": f"{summary['hill_t90_s']:.3f}",
+        "max distance between final shapes (mm)": f"{1e3 * summary['max_shape_distance_m']:.3f}",
+        "wall time DFM / Hill (s)": f"{summary['wall_s']['dfm']:.1f} / "
+                                    f"{summary['wall_s']['hill']:.1f}",
+        "outputs": f"{args.out}/fig3.png, fig3_shapes.png, fig3.json, dfm/, hill/",
+    })
+    return 0
+
+
+#: DFM threshold at the end of the ramp for the built-in lips model (see the issue note)
+LIPS_DFM_LAMBDA_FINAL = 0.70

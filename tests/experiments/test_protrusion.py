@@ -1,0 +1,84 @@
+"""Lip protrusion: the built-in lips model with both laws (short runs), the outputs, the face
+command's errors, and a short run on the Badin face when its data is present."""
+
+from __future__ import annotations
+
+import csv
+import json
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+from lambdamuscle.cli.main import main
+from lambdamuscle.experiments.fig3 import run_fig3, t90
+from lambdamuscle.experiments.protrusion import ProtrusionSettings, run_protrusion
+from lambdamuscle.models.face_setup import badin_setup, lips_setup
+from shared_data import require_badin
+
+
+@pytest.fixture(scope="module")
+def lips():
+    return lips_setup(1)
+
+
+def _rows(path):
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.mark.parametrize("model", ["hill", "dfm"])
+def test_lips_protrude_forward(lips, model, tmp_path):
+    s = ProtrusionSettings(model=model, t_end=0.15, dt=0.005, show_progress=False,
+                           dfm_lambda_final=0.7)
+    info = run_protrusion(lips, s, tmp_path)
+    rows = _rows(tmp_path / "protrusion.csv")
+    assert list(rows[0]) == ["time", "upper_lip_dx", "lower_lip_dx"]
+    assert len(rows) == info["steps"] + 1
+    dx = np.array([float(r["upper_lip_dx"]) for r in rows])
+    assert dx[-1] < -1e-5  # protrusion is towards -x
+    assert np.all(np.diff(dx[5:]) < 1e-9)  # monotone forward motion during the ramp
+    # the symmetric model moves both lips alike
+    lo = np.array([float(r["lower_lip_dx"]) for r in rows])
+    np.testing.assert_allclose(lo, dx, rtol=1e-6, atol=1e-12)
+    # XDMF series with the fields, a picture and a summary
+    tree = ET.parse(tmp_path / "displacement.xdmf")
+    names = {a.get("Name") for a in tree.iter("Attribute")}
+    assert {"displacement", "J", "fibre_stretch", "fibre_stress", "von_mises"} <= names
+    assert (tmp_path / "final.png").stat().st_size > 5_000
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["newton_iterations"] >= summary["steps"]
+
+
+def test_t90():
+    t = np.linspace(0, 1, 11)
+    p = np.minimum(t / 0.5, 1.0)
+    assert t90(t, p) == pytest.approx(0.45)
+
+
+def test_fig3_on_lips(lips, tmp_path):
+    base = ProtrusionSettings(t_end=0.1, dt=0.01, show_progress=False)
+    summary = run_fig3(lips, base, tmp_path, dfm_lambda_final=0.7)
+    for key in ("dfm_final_protrusion_m", "hill_final_protrusion_m", "max_shape_distance_m",
+                "dfm_t90_s", "hill_t90_s"):
+        assert np.isfinite(summary[key]), key
+    assert summary["dfm_final_protrusion_m"] > 0 and summary["hill_final_protrusion_m"] > 0
+    data = json.loads((tmp_path / "fig3.json").read_text())
+    assert data["max_shape_distance_m"] == pytest.approx(summary["max_shape_distance_m"])
+    assert (tmp_path / "fig3.png").exists()
+
+
+def test_face_command_missing_folder(tmp_path, capsys):
+    code = main(["face", "--mesh-dir", str(tmp_path / "nope"), "--model", "hill",
+                 "--out", str(tmp_path / "o")])
+    assert code == 1
+    assert "does not exist" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_badin_face_short_run(tmp_path):
+    setup = badin_setup(require_badin())
+    s = ProtrusionSettings(model="hill", t_end=0.02, dt=0.005, show_progress=False)
+    info = run_protrusion(setup, s, tmp_path)
+    assert info["steps"] == 4 and info["failed_attempts"] == 0
+    assert info["cells"] == 6342
