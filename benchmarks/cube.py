@@ -47,7 +47,7 @@ def run(n: int) -> dict:
     t0 = time.perf_counter()
     pr.build()
     build = time.perf_counter() - t0
-    timings = {"residual": 0.0, "tangent": 0.0, "solve": 0.0}
+    timings = {"residual": 0.0, "tangent": 0.0, "factor": 0.0, "solve": 0.0}
 
     def on_step(rec):
         for k in timings:
@@ -77,7 +77,8 @@ def main() -> None:
         line = (f"N = {n:3d}: {r['equations']:7d} unknowns, {r['steps']} steps "
                 f"({r['cuts']} cut), {r['newton_iterations']} Newton it., wall {r['wall_s']:.2f} s"
                 f" (+ set-up {r['setup_s']:.2f} s); per iteration: residual {per['residual']:.4f}"
-                f" s, tangent {per['tangent']:.4f} s, factor+solve {per['solve']:.4f} s; "
+                f" s, tangent {per['tangent']:.4f} s, factorisation {per['factor']:.4f} s,"
+                f" solve {per['solve']:.4f} s; "
                 f"P11 = {r['P11']:.6g} Pa (closed form {r['P11_closed_form']:.6g})")
         if n in FEBIO:
             fw, fi = FEBIO[n]

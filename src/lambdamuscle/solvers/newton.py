@@ -85,7 +85,7 @@ class NewtonSolver:
             opts[prefix + key] = value
         self.ksp.setFromOptions()
         self.ksp.setOperators(self.A)
-        self.timings = {"residual": 0.0, "tangent": 0.0, "solve": 0.0}
+        self.timings = {"residual": 0.0, "tangent": 0.0, "factor": 0.0, "solve": 0.0}
         self._update_bc_mask()
 
     def _update_bc_mask(self) -> None:
@@ -159,6 +159,10 @@ class NewtonSolver:
                 return NewtonResult(True, it - 1, norms, alphas, "converged", dict(self.timings))
             self.assemble_tangent()
             t0 = time.perf_counter()
+            self.ksp.setUp()  # the factorisation of a direct solver
+            t1 = time.perf_counter()
+            self.timings["factor"] += t1 - t0
+            t0 = t1
             self.ksp.solve(self.b, self.dw)
             self.dw.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
             self.timings["solve"] += time.perf_counter() - t0
