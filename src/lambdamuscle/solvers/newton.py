@@ -159,7 +159,8 @@ class NewtonSolver:
                 return NewtonResult(True, it - 1, norms, alphas, "converged", dict(self.timings))
             self.assemble_tangent()
             t0 = time.perf_counter()
-            self.ksp.setUp()  # the factorisation of a direct solver
+            self.ksp.setUp()
+            self.ksp.getPC().setUp()  # the factorisation of a direct solver
             t1 = time.perf_counter()
             self.timings["factor"] += t1 - t0
             t0 = t1
