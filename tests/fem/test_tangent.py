@@ -64,34 +64,35 @@ def _residual(pr):
     return out
 
 
-@pytest.mark.parametrize("formulation", ["mixed", "displacement"])
-@pytest.mark.parametrize("law", list(LAWS))
-def test_tangent_matches_finite_differences(law, formulation):
-    pr = _problem(law, formulation)
+def _fd_error(pr, d, eps):
+    """|| (R(w + eps d) - R(w - eps d)) / 2 eps - K d || / || K d ||."""
     A = dolfinx.fem.petsc.assemble_matrix(pr.jacobian_form)
     A.assemble()
-    rng = np.random.default_rng(3)
-    w0 = pr.w.x.array.copy()
-    d = rng.standard_normal(w0.size)
-    # scale the direction per field: displacements ~ 1e-6 m, p ~ 1 Pa, J ~ 1e-6
-    scale = np.full(w0.size, 1e-6)
-    if pr.mixed:
-        Vp, pmap = pr.W.sub(1).collapse()
-        scale[pmap[0] if isinstance(pmap, list) else pmap] = 1.0
-    d *= scale
     x = A.createVecRight()
     x.array[:] = d
     y = A.createVecLeft()
     A.mult(x, y)
-    Kd = y.array.copy()
-    eps = 1e-3
+    w0 = pr.w.x.array.copy()
     pr.w.x.array[:] = w0 + eps * d
     rp = _residual(pr)
     pr.w.x.array[:] = w0 - eps * d
     rm = _residual(pr)
     pr.w.x.array[:] = w0
     fd = (rp - rm) / (2 * eps)
-    err = np.linalg.norm(fd - Kd) / np.linalg.norm(Kd)
+    return np.linalg.norm(fd - y.array) / np.linalg.norm(y.array)
+
+
+@pytest.mark.parametrize("formulation", ["mixed", "displacement"])
+@pytest.mark.parametrize("law", list(LAWS))
+def test_tangent_matches_finite_differences(law, formulation):
+    pr = _problem(law, formulation)
+    d = np.random.default_rng(3).standard_normal(pr.w.x.array.size)
+    # scale the direction per field: displacements ~ 1e-6 m, p ~ 1 Pa, J ~ 1e-6
+    scale = np.full(d.size, 1e-6)
+    if pr.mixed:
+        Vp, pmap = pr.W.sub(1).collapse()
+        scale[pmap[0] if isinstance(pmap, list) else pmap] = 1.0
+    err = _fd_error(pr, d * scale, 1e-3)
     assert err < 1e-6, f"{law}/{formulation}: tangent vs FD relative error {err:.2e}"
 
 
@@ -99,42 +100,13 @@ def test_tangent_matches_finite_differences(law, formulation):
 def test_blemker_tangent_in_each_fibre_branch(stretch):
     """Below lofl (no passive fibre), exponential branch, beyond lam_max (linear)."""
     pr = _problem("blemker", "mixed", stretch=stretch)
-    A = dolfinx.fem.petsc.assemble_matrix(pr.jacobian_form)
-    A.assemble()
-    rng = np.random.default_rng(5)
-    w0 = pr.w.x.array.copy()
-    d = 1e-7 * rng.standard_normal(w0.size)
-    x = A.createVecRight()
-    x.array[:] = d
-    y = A.createVecLeft()
-    A.mult(x, y)
-    eps = 1e-2
-    pr.w.x.array[:] = w0 + eps * d
-    rp = _residual(pr)
-    pr.w.x.array[:] = w0 - eps * d
-    rm = _residual(pr)
-    pr.w.x.array[:] = w0
-    fd = (rp - rm) / (2 * eps)
-    err = np.linalg.norm(fd - y.array) / np.linalg.norm(y.array)
+    d = 1e-7 * np.random.default_rng(5).standard_normal(pr.w.x.array.size)
+    err = _fd_error(pr, d, 1e-2)
     assert err < 1e-6, f"stretch {stretch}: tangent vs FD relative error {err:.2e}"
 
 
 @pytest.mark.parametrize("cell_type", ["tetra", "tetra10"])
 def test_tangent_on_tetrahedra(cell_type):
     pr = _problem("neo-hookean", "mixed", cell_type=cell_type)
-    A = dolfinx.fem.petsc.assemble_matrix(pr.jacobian_form)
-    A.assemble()
-    w0 = pr.w.x.array.copy()
-    d = 1e-7 * np.random.default_rng(1).standard_normal(w0.size)
-    x = A.createVecRight()
-    x.array[:] = d
-    y = A.createVecLeft()
-    A.mult(x, y)
-    eps = 1e-2
-    pr.w.x.array[:] = w0 + eps * d
-    rp = _residual(pr)
-    pr.w.x.array[:] = w0 - eps * d
-    rm = _residual(pr)
-    fd = (rp - rm) / (2 * eps)
-    err = np.linalg.norm(fd - y.array) / np.linalg.norm(y.array)
-    assert err < 1e-6
+    d = 1e-7 * np.random.default_rng(1).standard_normal(pr.w.x.array.size)
+    assert _fd_error(pr, d, 1e-2) < 1e-6

@@ -46,20 +46,12 @@ def acosh_squared(w):
 
 
 def blemker_active_force_length(x):
-    """Blemker's piecewise quadratic active force-length f_a(x), x = lam/lofl (UFL)."""
-    return ufl.conditional(
-        ufl.le(x, 0.4),
-        0.0,
-        ufl.conditional(
-            ufl.le(x, 0.6),
-            9.0 * (x - 0.4) ** 2,
-            ufl.conditional(
-                ufl.lt(x, 1.4),
-                1.0 - 4.0 * (1.0 - x) ** 2,
-                ufl.conditional(ufl.lt(x, 1.6), 9.0 * (x - 1.6) ** 2, 0.0),
-            ),
-        ),
-    )
+    """Blemker's piecewise quadratic active force-length f_a(x), x = lam/lofl (UFL); the
+    same law as the Hill muscle's (``muscle.laws.force_length_blemker``)."""
+    from lambdamuscle.muscle.laws import force_length_blemker
+    from lambdamuscle.muscle.ops import UFL
+
+    return force_length_blemker(x, ops=UFL)
 
 
 def blemker_passive_fibre(lam_bar, p1, p2, lofl, lam_max):
