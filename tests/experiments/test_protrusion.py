@@ -82,3 +82,16 @@ def test_badin_face_short_run(tmp_path):
     info = run_protrusion(setup, s, tmp_path)
     assert info["steps"] == 4 and info["failed_attempts"] == 0
     assert info["cells"] == 6342
+
+
+def test_badin_lip_points_straddle_the_mouth_slit():
+    setup = badin_setup(require_badin())
+    p = setup.mesh.points
+    up, lo = p[setup.upper_lip_node], p[setup.lower_lip_node]
+    assert abs(up[1]) < 5e-4 and abs(lo[1]) < 5e-4  # midsagittal
+    assert up[2] > lo[2]
+    # the lips' front points as read off the mesh: the slit lies between z = 94.8 and 98.4 mm
+    assert up[2] == pytest.approx(0.0984, abs=2e-4) and lo[2] == pytest.approx(0.0948, abs=2e-4)
+    # the free lip nodes are not fixed (the nose list holds some of them)
+    fixed = np.concatenate([setup.mesh.node_sets[s] for s in setup.fixed_sets])
+    assert not np.intersect1d(fixed, setup.mesh.node_sets["lips"]).size

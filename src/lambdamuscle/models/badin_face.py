@@ -11,8 +11,8 @@ Models), loaded from a folder laid out like ``../shared/data/badin-face/``.
   the muscle ring (default 7M) gets fibres along the closed loop through its element
   centroids (wedges skipped), the other cells the tissue law only;
 - lips: ``lip_free_nodes.nodenum`` (free); the upper / lower lip measuring points are the most
-  anterior (smallest x) midsagittal (|y| < 0.5 mm) lip nodes above and below the mouth slit
-  (midway between the ring's lower-lip 'l' and upper-lip 'u' halves).
+  anterior (smallest x) midsagittal (|y| < 0.5 mm) lip nodes above and below the mouth slit,
+  found where two height-neighbouring midsagittal lip nodes share no cell.
 """
 
 from __future__ import annotations
@@ -52,6 +52,25 @@ def _need(folder: Path, name: str) -> Path:
     return p
 
 
+def _lip_points(md: MeshData, mid: np.ndarray) -> tuple[int, int]:
+    """(upper, lower) lip points from the z-sorted midsagittal lip nodes ``mid``."""
+    if len(mid) < 2:
+        raise FaceDataError("fewer than two midsagittal lip nodes: cannot find the mouth slit")
+    member = np.zeros((len(mid), md.num_cells), dtype=bool)
+    for k, n in enumerate(mid):
+        member[k] = np.any(md.cells == n, axis=1)
+    apart = ~np.any(member[:-1] & member[1:], axis=1)
+    gaps = np.flatnonzero(apart)
+    if len(gaps) == 0:
+        raise FaceDataError("the midsagittal lip nodes form one connected surface: no mouth "
+                            "slit found between the lips")
+    # the slit: the gap with the largest height difference
+    g = gaps[np.argmax(md.points[mid[gaps + 1], 2] - md.points[mid[gaps], 2])]
+    lower, upper = mid[: g + 1], mid[g + 1:]
+    return (int(upper[np.argmin(md.points[upper, 0])]),
+            int(lower[np.argmin(md.points[lower, 0])]))
+
+
 def load_badin_face(folder: str | Path, ring: str = "7M") -> FaceModelData:
     folder = Path(folder)
     if not folder.is_dir():
@@ -81,23 +100,12 @@ def load_badin_face(folder: str | Path, ring: str = "7M") -> FaceModelData:
     fibres = np.tile([0.0, 1.0, 0.0], (md.num_cells, 1))
     fibres[md.cell_sets[muscle]] = ring_fibres(md, muscle)
     md.cell_fibres = fibres
-    # lip measuring points: the mouth slit lies between the ring's lower-lip ('l') and
-    # upper-lip ('u') halves; each lip's point is its most anterior midsagittal lip node
-    cen = md.cell_centroids()
-    zu = cen[md.cell_sets[muscle + "u"], 2].min() if muscle + "u" in md.cell_sets else None
-    zl = cen[md.cell_sets[muscle + "l"], 2].max() if muscle + "l" in md.cell_sets else None
-    z_slit = 0.5 * (zu + zl) if zu is not None and zl is not None else float(
-        cen[md.cell_sets[muscle], 2].mean())
+    # lip measuring points: the midsagittal lip nodes sorted by height, split where two
+    # neighbours share no cell (the mouth slit); each lip's point is its most anterior node
     lips = md.node_sets["lips"]
     mid = lips[np.abs(md.points[lips, 1]) < 0.5e-3]
-
-    def front_node(side: np.ndarray) -> int:
-        if len(side) == 0:
-            raise FaceDataError("no midsagittal lip node found on one side of the mouth")
-        return int(side[np.argmin(md.points[side, 0])])
-
-    up = front_node(mid[md.points[mid, 2] > z_slit])
-    lo = front_node(mid[md.points[mid, 2] < z_slit])
+    mid = mid[np.argsort(md.points[mid, 2])]
+    up, lo = _lip_points(md, mid)
     md.node_sets["upper_lip_point"] = np.array([up])
     md.node_sets["lower_lip_point"] = np.array([lo])
     return FaceModelData(md, muscle, up, lo)
