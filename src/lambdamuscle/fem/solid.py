@@ -126,6 +126,26 @@ class SolidProblem:
         self._commit_hooks: list[Callable[[float], None]] = []
         self._state_holders: list = []
 
+    # ------------------------------------------------------------------ public views
+    @property
+    def dx(self):
+        """The volume measure tagged by region (``problem.dx(tag)``)."""
+        return self._dx
+
+    @property
+    def constants(self) -> list[dict]:
+        """Per region, the UFL constants of the material parameters."""
+        return self._constants
+
+    @property
+    def solver(self) -> NewtonSolver | None:
+        """The Newton solver once built (None before the first solve)."""
+        return self._solver
+
+    @property
+    def is_built(self) -> bool:
+        return self._solver is not None
+
     # ------------------------------------------------------------------ set-up
     def _build_cell_tags(self) -> None:
         fm = self.fm
