@@ -1,0 +1,126 @@
+"""``lambdamuscle run MODEL.toml``: a whole simulation from a model file.
+
+    lambdamuscle run MODEL.toml [--out DIR] [--set KEY=VALUE ...] [--check] [--no-progress]
+    lambdamuscle run MODEL.toml --resume DIR     # continue from DIR's last checkpoint
+    lambdamuscle run --print-defaults            # every key with its default, commented
+
+Exit codes: 0 finished; 1 bad input (one line on stderr naming the file, the field, the value
+and what is allowed; the traceback only with --debug); 3 a step failed at the minimum step
+size (a report on stderr and in OUT/failure.txt; the results up to the last converged step
+stay in OUT).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import traceback
+
+EXIT_INPUT = 1
+EXIT_FAILED = 3
+
+
+def configure(p: argparse.ArgumentParser) -> None:
+    p.add_argument("model", nargs="?", metavar="MODEL.toml", help="the model file")
+    p.add_argument("--out", metavar="DIR", default=None,
+                   help="output folder (default: output.folder, else out/<model name>)")
+    p.add_argument("--resume", metavar="DIR", default=None,
+                   help="continue the run in DIR from its last checkpoint")
+    p.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], dest="overrides",
+                   help="override a value, e.g. --set analysis.t_end=0.05 (VALUE is TOML)")
+    p.add_argument("--check", action="store_true",
+                   help="check the model (mesh and sets included) and stop")
+    p.add_argument("--print-defaults", action="store_true",
+                   help="print a complete model file with every default, commented")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                   help="show tracebacks on errors")
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("run", help="run a simulation described by a TOML model file",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    configure(p)
+    p.set_defaults(func=run_command)
+
+
+def _rank() -> int:
+    from lambdamuscle._dolfinx import MPI
+    return MPI.COMM_WORLD.rank
+
+
+def _print(text: str) -> None:
+    if _rank() == 0:
+        print(text, file=sys.stderr, flush=True)
+
+
+def run_command(args: argparse.Namespace) -> int:
+    from lambdamuscle.io.checkpoint import CheckpointError
+    from lambdamuscle.modelfile import DEFAULTS_TOML, ModelFileError
+
+    debug = bool(getattr(args, "debug", False))
+    if args.print_defaults:
+        sys.stdout.write(DEFAULTS_TOML)
+        return 0
+    if args.model is None:
+        _print("lambdamuscle run: error: give a model file (MODEL.toml), or --print-defaults")
+        return EXIT_INPUT
+    if args.resume is not None and args.out is not None:
+        _print("lambdamuscle run: error: --resume DIR continues in DIR; do not give --out too")
+        return EXIT_INPUT
+    try:
+        return _run(args)
+    except (ModelFileError, CheckpointError) as exc:
+        if debug:
+            traceback.print_exc()
+        _print(f"lambdamuscle run: error: {exc}")
+        return EXIT_INPUT
+
+
+def _run(args: argparse.Namespace) -> int:
+    from lambdamuscle.modelfile import build_mesh, load_model, run_model
+
+    model = load_model(args.model, args.overrides)
+    for w in model.warnings:
+        _print(f"lambdamuscle run: warning: {w}")
+    if args.check:
+        n_warn = len(model.warnings)
+        md = build_mesh(model)
+        for w in model.warnings[n_warn:]:
+            _print(f"lambdamuscle run: warning: {w}")
+        for n in model.notes:
+            _print(f"lambdamuscle run: note: {n}")
+        _print(f"lambdamuscle run: {args.model}: valid ({md.num_cells} {md.cell_type} cells, "
+               f"{md.num_nodes} nodes, {len(model.materials)} material(s), "
+               f"{len(model.muscles)} muscle(s))")
+        return 0
+    n_warn = len(model.warnings)
+    result = run_model(model, out=args.out, resume=args.resume,
+                       progress=False if args.no_progress else None)
+    for w in model.warnings[n_warn:]:
+        _print(f"lambdamuscle run: warning: {w}")
+    for n in model.notes:
+        _print(f"lambdamuscle run: note: {n}")
+    if result.status == "failed":
+        _print(f"lambdamuscle run: {result.report_text}")
+        return EXIT_FAILED
+    _print(f"lambdamuscle run: finished t = {result.time:g} s in {result.steps} steps; "
+           f"results in {result.out}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Stand-alone entry (``python -m lambdamuscle.cli.run_cmd``), also used by the tests."""
+    p = argparse.ArgumentParser(prog="lambdamuscle run", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    configure(p)
+    args = p.parse_args(argv)
+    try:
+        return run_command(args)
+    except KeyboardInterrupt:
+        _print("lambdamuscle run: interrupted")
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

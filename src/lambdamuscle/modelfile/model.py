@@ -1,0 +1,217 @@
+"""A model file read and checked as far as possible without the mesh: structure (pydantic),
+law parameters, commands, prescribed values and fibre specifications, and the checks that
+relate sections (muscles on material cell sets, densities per set, delays and time steps)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from lambdamuscle.materials.base import UncoupledMaterial
+from lambdamuscle.modelfile.errors import ModelFileError, ModelWarnings, suggest
+from lambdamuscle.modelfile.loader import apply_override, parse_override, read_toml, validate_spec
+from lambdamuscle.modelfile.params import check_material, muscle_parameters
+from lambdamuscle.modelfile.paths import is_dir, resolve
+from lambdamuscle.modelfile.schema import ModelSpec
+from lambdamuscle.modelfile.signals import (
+    FibreSpec,
+    is_rc,
+    parse_components,
+    parse_fibres,
+    parse_rc,
+    parse_signal,
+)
+
+__all__ = ["BoundaryItem", "MaterialItem", "Model", "MuscleItem", "load_model",
+           "model_from_dict"]
+
+
+#: analysis keys a resumed run may change
+SOLVER_CONTROLS = ("t_end", "dt", "dt_min", "dt_max", "grow", "cut", "easy_iterations",
+                   "newton")
+
+
+@dataclass
+class MaterialItem:
+    index: int
+    cell_set: str
+    law: str
+    material: UncoupledMaterial
+    fibres: FibreSpec | None
+
+
+@dataclass
+class MuscleItem:
+    index: int
+    name: str
+    cell_set: str
+    law: str
+    params: dict
+    signal: Any
+    command_is: str  # lambda_star, excitation or activation
+    fibres: FibreSpec
+
+
+@dataclass
+class BoundaryItem:
+    index: int
+    type: str
+    node_set: str
+    components: list[int] = field(default_factory=list)
+    value: Any = None   # signal of a prescribed displacement
+    vector: tuple[float, float, float] | None = None
+    pressure: float | None = None
+    scale: Any = None   # signal scaling a load
+
+
+@dataclass
+class Model:
+    file: Path
+    raw: dict
+    spec: ModelSpec
+    data_folder: Path
+    materials: list[MaterialItem]
+    muscles: list[MuscleItem]
+    boundary: list[BoundaryItem]
+    warnings: ModelWarnings
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def name(self) -> str:
+        return self.file.stem
+
+    def identity(self) -> str:
+        """Hash of what defines the model (not the outputs, the end time or the step and
+        Newton controls): a checkpoint resumes only the model that wrote it."""
+        raw = json.loads(json.dumps(self.raw, default=str))
+        for key in ("output", "title", "data_folder"):
+            raw.pop(key, None)
+        analysis = raw.get("analysis", {})
+        if isinstance(analysis, dict):
+            for key in SOLVER_CONTROLS:
+                analysis.pop(key, None)
+        return hashlib.sha256(json.dumps(raw, sort_keys=True).encode()).hexdigest()[:16]
+
+    def error(self, problem: str, path=(), value=ModelFileError._UNSET) -> ModelFileError:
+        return ModelFileError(problem, file=self.file, path=path, value=value)
+
+
+def load_model(path: str | Path, overrides: list[str] = ()) -> Model:
+    """Read, override (``KEY=VALUE`` strings) and check a model file."""
+    path = Path(path)
+    raw = read_toml(path)
+    for text in overrides:
+        try:
+            key, value = parse_override(text)
+            apply_override(raw, key, value)
+        except ModelFileError as exc:
+            raise exc.with_context(path) from None
+    return model_from_dict(raw, path)
+
+
+def model_from_dict(raw: dict, file: str | Path = "model.toml") -> Model:
+    file = Path(file)
+    spec = validate_spec(raw, file)
+    try:
+        return _resolve(raw, spec, file)
+    except ModelFileError as exc:
+        raise exc.with_context(file) from None
+
+
+def _resolve(raw: dict, spec: ModelSpec, file: Path) -> Model:
+    warn = ModelWarnings(file)
+    folder = resolve(file.parent, spec.data_folder, "data_folder", "a folder name")
+    if not is_dir(folder):
+        raise ModelFileError("no such folder (relative to the model file's folder)",
+                             path="data_folder", value=spec.data_folder)
+    materials = []
+    seen: dict[str, int] = {}
+    for i, m in enumerate(spec.materials):
+        path = ("materials", i)
+        if m.cell_set in seen:
+            raise ModelFileError(f"materials[{seen[m.cell_set]}] is on the same cell set; each "
+                                 "cell takes exactly one material", path=(*path, "cell_set"),
+                                 value=m.cell_set)
+        seen[m.cell_set] = i
+        mat = check_material(m.law, m.parameters, path, warn)
+        fib = parse_fibres(m.fibres, (*path, "fibres"), folder)
+        materials.append(MaterialItem(i, m.cell_set, m.law, mat, fib))
+    a = spec.analysis
+    dynamic = a.type == "dynamic"
+    muscles = []
+    for i, mu in enumerate(spec.muscles):
+        path = ("muscles", i)
+        if mu.cell_set not in seen:
+            raise ModelFileError(
+                f"carries no material{suggest(mu.cell_set, seen)}; a muscle acts on the cell "
+                f"set of a [[materials]] entry (material cell sets: {', '.join(seen)})",
+                path=(*path, "cell_set"), value=mu.cell_set)
+        params = muscle_parameters(mu.law, mu.parameters, path)
+        cpath = (*path, "command")
+        if is_rc(mu.command):
+            if mu.law != "dfm":
+                raise ModelFileError("R/C commands set the thresholds lambda* of dfm muscles; "
+                                     "a hill muscle takes an excitation or activation signal",
+                                     path=cpath)
+            signal, _ = parse_rc(mu.command, cpath, folder)
+        else:
+            signal = parse_signal(mu.command, cpath, folder, name=f"{mu.name} command")
+        kind = "lambda_star" if mu.law == "dfm" else (mu.command_is or "excitation")
+        fib = parse_fibres(mu.fibres, (*path, "fibres"), folder)
+        if fib is None:
+            raise ModelFileError("a muscle needs fibres", path=(*path, "fibres"))
+        muscles.append(MuscleItem(i, mu.name, mu.cell_set, mu.law, params, signal, kind, fib))
+        delay = params.get("delay", 0.0)
+        if mu.law == "dfm" and dynamic and delay > 0 and a.dt > delay:
+            warn.add(f"the time step dt = {a.dt:g} s is larger than the reflex delay "
+                     f"{delay:g} s; the delayed stretch is then interpolated over less than "
+                     "one step (use dt <= delay)", path=(*path, "parameters", "delay"),
+                     value=mu.parameters["delay"])
+        if mu.law == "dfm" and not dynamic and any(params.get(k, 0.0) > 0 for k in
+                                                   ("delay", "mu", "tau")):
+            warn.add("quasi-static runs use the current stretch: delay, mu and tau are "
+                     "ignored", path=(*path, "parameters"))
+    if isinstance(a.density, dict):
+        unknown = [k for k in a.density if k not in seen]
+        if unknown:
+            raise ModelFileError(f"not a material cell set{suggest(unknown[0], seen)}; "
+                                 f"material cell sets: {', '.join(seen)}",
+                                 path=("analysis", "density", unknown[0]),
+                                 value=a.density[unknown[0]])
+        missing = [k for k in seen if k not in a.density]
+        if missing:
+            raise ModelFileError(f"no density for cell set {missing[0]!r}; give one for each "
+                                 f"material cell set ({', '.join(seen)})",
+                                 path=("analysis", "density"))
+    if not dynamic:
+        for key in ("scheme", "rho_inf", "density", "rayleigh_alpha", "rayleigh_beta",
+                    "initial_acceleration"):
+            if key in a.model_fields_set:
+                warn.add("applies to dynamic analyses only; ignored (analysis.type = "
+                         "\"quasi-static\")", path=("analysis", key))
+    boundary = [_boundary(i, b, folder) for i, b in enumerate(spec.boundary)]
+    return Model(file, raw, spec, folder, materials, muscles, boundary, warn)
+
+
+def _boundary(i: int, b, folder: Path) -> BoundaryItem:
+    path = ("boundary", i)
+    if b.type == "fixed":
+        return BoundaryItem(i, "fixed", b.node_set,
+                            parse_components(b.components, (*path, "components")))
+    if b.type == "displacement":
+        comp = parse_components(b.component, (*path, "component"))
+        if len(comp) != 1:
+            raise ModelFileError("one component per prescribed displacement (x, y or z)",
+                                 path=(*path, "component"), value=b.component)
+        value = parse_signal(b.value, (*path, "value"), folder, "length",
+                             name=f"boundary[{i}].value")
+        return BoundaryItem(i, "displacement", b.node_set, comp, value=value)
+    scale = parse_signal(b.scale, (*path, "scale"), folder, name=f"boundary[{i}].scale")
+    if b.type == "nodal-force":
+        return BoundaryItem(i, b.type, b.node_set, vector=tuple(b.force), scale=scale)
+    if b.type == "traction":
+        return BoundaryItem(i, b.type, b.node_set, vector=tuple(b.traction), scale=scale)
+    return BoundaryItem(i, b.type, b.node_set, pressure=b.pressure, scale=scale)
