@@ -7,7 +7,14 @@ import sys
 import traceback
 
 from lambdamuscle import __version__
-from lambdamuscle.cli import antagonist_cmd, face_cmd, figures_cmd, material_test_cmd, run_cmd
+from lambdamuscle.cli import (
+    antagonist_cmd,
+    bench_cmd,
+    face_cmd,
+    figures_cmd,
+    material_test_cmd,
+    run_cmd,
+)
 from lambdamuscle.cli.errors import UsageError
 
 
@@ -25,6 +32,7 @@ def build_parser() -> argparse.ArgumentParser:
     figures_cmd.add_parsers(sub)
     antagonist_cmd.add_parser(sub)
     run_cmd.add_parser(sub)
+    bench_cmd.add_parser(sub)
     return parser
 
 

@@ -1,0 +1,187 @@
+"""The benchmark cases: how each is built, run (through a :class:`RunTimer`) and answered.
+
+- ``cube-N`` (N = 3, 10, 20, 30): the muscle cube (:mod:`lambdamuscle.bench.cube`), 10 equal
+  quasi-static steps to stretch 1.5; answers: reaction on x = 1, average P11.
+- ``face-dfm``, ``face-hill``: the Badin face, dynamic lip protrusion (experiments/protrusion
+  building blocks, backward Euler, the face command's dt = 0.005 s) to t_end = 0.5 s; the
+  lip probe is read every step (timed as output), nothing is written; answers: the final
+  x-displacement of the upper and lower lip points.
+- ``antagonist``: the 3D agonist-antagonist pair to equilibrium (experiments/antagonist,
+  default settings); answers: junction displacement / L0 and the wall force.
+
+A warm-up variant of each case (``warmup=True``) compiles the same forms on a small model
+(cube N = 2; antagonist with 2 cells per muscle and 2 steps; face: 2 steps).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+BADIN_NODE_FILE = "badinface_oop_csa_midsagittal.node"
+FACE_T_END = 0.5
+FACE_DT = 0.005  # the face command's default time step
+
+
+@dataclass(frozen=True)
+class Case:
+    name: str
+    kind: str          # "cube" | "face" | "antagonist"
+    description: str
+    n: int = 0         # cube resolution
+    model: str = ""    # face muscle law
+
+    @property
+    def needs_badin(self) -> bool:
+        return self.kind == "face"
+
+
+CASES: dict[str, Case] = {
+    "cube-3": Case("cube-3", "cube", "muscle cube, 3^3 hex, 10 quasi-static steps (tiny, tests)",
+                   n=3),
+    "cube-10": Case("cube-10", "cube", "muscle cube, 10^3 hex, 10 quasi-static steps", n=10),
+    "cube-20": Case("cube-20", "cube", "muscle cube, 20^3 hex, 10 quasi-static steps", n=20),
+    "cube-30": Case("cube-30", "cube", "muscle cube, 30^3 hex, 10 quasi-static steps", n=30),
+    "face-dfm": Case("face-dfm", "face", "Badin face, DFM orbicularis oris, dynamic "
+                     "protrusion", model="dfm"),
+    "face-hill": Case("face-hill", "face", "Badin face, Hill orbicularis oris, dynamic "
+                      "protrusion", model="hill"),
+    "antagonist": Case("antagonist", "antagonist", "3D agonist-antagonist pair to "
+                       "equilibrium (10 quasi-static steps)"),
+}
+CASE_NAMES = tuple(CASES)
+DEFAULT_CASES = ("cube-10", "cube-20", "antagonist", "face-hill", "face-dfm")
+
+
+class UnknownCaseError(ValueError):
+    pass
+
+
+def get_case(name: str) -> Case:
+    try:
+        return CASES[name]
+    except KeyError:
+        raise UnknownCaseError(f"unknown benchmark case {name!r}; known cases: "
+                               f"{', '.join(CASE_NAMES)}") from None
+
+
+def check_case_names(names) -> list[Case]:
+    unknown = [n for n in names if n not in CASES]
+    if unknown:
+        raise UnknownCaseError(
+            f"unknown benchmark case{'s' if len(unknown) > 1 else ''} "
+            f"{', '.join(repr(u) for u in unknown)}; known cases: {', '.join(CASE_NAMES)}")
+    return [CASES[n] for n in names]
+
+
+def badin_dir() -> Path:
+    """LAMBDAMUSCLE_BADIN_DIR, else ../shared/data/badin-face beside the repository (the
+    checkout holding this package), else beside the working directory."""
+    env = os.environ.get("LAMBDAMUSCLE_BADIN_DIR")
+    if env:
+        return Path(env)
+    repo = Path(__file__).resolve().parents[3]
+    for root in (repo, Path.cwd()):
+        cand = (root / ".." / "shared" / "data" / "badin-face").resolve()
+        if (cand / BADIN_NODE_FILE).exists():
+            return cand
+    return (repo / ".." / "shared" / "data" / "badin-face").resolve()
+
+
+def badin_missing_message() -> str | None:
+    d = badin_dir()
+    if (d / BADIN_NODE_FILE).exists():
+        return None
+    return (f"the Badin face data is not at {d} (no {BADIN_NODE_FILE}); it lives in "
+            "../shared/data/badin-face beside the repository, or set LAMBDAMUSCLE_BADIN_DIR")
+
+
+@dataclass
+class CaseOutcome:
+    problem: object
+    answers: dict
+    info: dict          # case-specific figures (simulated time, settings)
+    construct_s: float  # meshes, spaces, problem objects before the build
+
+
+def execute(case: Case, timer, comm=None, warmup: bool = False,
+            t_end: float | None = None) -> CaseOutcome:
+    """Build and run ``case`` through ``timer`` (a :class:`~lambdamuscle.bench.instrument.
+    RunTimer`); returns the problem and its answers."""
+    if comm is None:
+        from lambdamuscle._dolfinx import MPI
+        comm = MPI.COMM_WORLD
+    runners: dict[str, Callable] = {"cube": _cube, "face": _face, "antagonist": _antagonist}
+    return runners[case.kind](case, timer, comm, warmup, t_end)
+
+
+def _cube(case, timer, comm, warmup, t_end):
+    from lambdamuscle.bench.cube import cube_answers, cube_control, cube_problem
+
+    t0 = time.perf_counter()
+    pr = cube_problem(2 if warmup else case.n, comm)
+    construct = time.perf_counter() - t0
+    timer.run(pr, cube_control())
+    return CaseOutcome(pr, cube_answers(pr), {"simulated": "pseudo-time 0..1, stretch 1.5"},
+                       construct)
+
+
+def _face(case, timer, comm, warmup, t_end):
+    from lambdamuscle.experiments.protrusion import LipProbe, ProtrusionSettings, build_problem
+    from lambdamuscle.models.face_setup import badin_setup
+    from lambdamuscle.solvers.stepping import StepControl
+
+    missing = badin_missing_message()
+    if missing:
+        raise FileNotFoundError(missing)
+    t_end = FACE_T_END if t_end is None else float(t_end)
+    if warmup:
+        t_end = 2 * FACE_DT
+    t0 = time.perf_counter()
+    setup = badin_setup(badin_dir())
+    s = ProtrusionSettings(model=case.model, t_end=t_end, dt=FACE_DT, show_progress=False)
+    pr, _muscle, _dyn = build_problem(setup, s, comm)
+    construct = time.perf_counter() - t0
+    probe = LipProbe(pr, setup.mesh.points[[setup.upper_lip_node, setup.lower_lip_node]])
+    rows: list[tuple[float, float, float]] = []
+
+    def on_step(rec) -> None:
+        up, lo = probe.values()
+        rows.append((rec.time, up, lo))
+
+    # the same control as run_protrusion
+    control = StepControl(t_end=s.t_end, dt=s.dt, dt_max=s.dt, dt_min=s.dt / 64)
+    timer.run(pr, control, on_step=on_step)
+    up, lo = rows[-1][1:] if rows else (0.0, 0.0)
+    return CaseOutcome(pr, {"upper_lip_dx_m": float(up), "lower_lip_dx_m": float(lo)},
+                       {"simulated_s": t_end, "dt_s": s.dt, "scheme": s.scheme,
+                        "model": case.model, "badin_dir": str(badin_dir())}, construct)
+
+
+def _antagonist(case, timer, comm, warmup, t_end):
+    from lambdamuscle.experiments import antagonist as ant
+
+    s = ant.AntagonistSettings()
+    if warmup:
+        s.cells_per_muscle, s.steps = 2, 2
+    captured = {}
+    t0 = time.perf_counter()
+
+    def stand_in(pr, control, on_step=None, **kwargs):
+        captured["construct"] = time.perf_counter() - t0
+        captured["problem"] = pr
+        return timer.run(pr, control, on_step=on_step, **kwargs)
+
+    original = ant.run_steps
+    ant.run_steps = stand_in  # run_antagonist_3d looks run_steps up at call time
+    try:
+        res = ant.run_antagonist_3d(s, comm)
+    finally:
+        ant.run_steps = original
+    return CaseOutcome(captured["problem"], {"x_3d": float(res["x_3d"]),
+                                             "force_N": float(res["force_N"])},
+                       {"settings": {"r": s.r, "c": s.c, "cells_per_muscle": s.cells_per_muscle,
+                                     "steps": s.steps}}, captured["construct"])

@@ -1,0 +1,63 @@
+"""The muscle cube of the benchmarks issue (the problem of ``benchmarks/cube.py`` and of
+FEBio's figures in ``../shared/reference/febio-cube.md``).
+
+Unit cube (1 mm) of N^3 hexahedra (mixed Q1/P0/P0), Blemker muscle material (g1 = g2 = 500 Pa,
+p1 = 0.05, p2 = 6.6, lofl = 1, lam_max = 1.4, smax = 3e5 Pa, activation 0, kappa = 1e7 Pa),
+fibres along x; x = 0 held in x, node (0,0,0) held in y and z, node (0,1,0) held in z, x = 1
+pulled to u_x = 0.5 L t, t in [0, 1] (stretch 1.5), in 10 equal quasi-static steps.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+L = 1e-3
+PARAMS = dict(g1=500.0, g2=500.0, p1=0.05, p2=6.6, lofl=1.0, lam_max=1.4, smax=3e5,
+              activation=0.0, kappa=1e7)
+STRETCH = 1.5
+STEPS = 10
+
+#: FEBio 4.11 with Pardiso (MKL), one thread (febio-cube.md): N -> figures
+FEBIO = {
+    10: {"equations": 3869, "wall_s": 5.7, "cpu_s": 5.7, "newton_iterations": 67},
+    20: {"equations": 27339, "wall_s": 183.0, "cpu_s": 90.0, "newton_iterations": 65},
+}
+
+
+def cube_problem(n: int, comm=None):
+    """The cube of n^3 hexahedra (a SolidProblem, not yet built)."""
+    from lambdamuscle._dolfinx import MPI
+    from lambdamuscle.fem.boundary import Dirichlet
+    from lambdamuscle.fem.fe_mesh import create_fe_mesh
+    from lambdamuscle.fem.solid import MaterialRegion, SolidProblem
+    from lambdamuscle.materials.blemker import Blemker
+    from lambdamuscle.mesh.generators import box_mesh
+
+    comm = MPI.COMM_WORLD if comm is None else comm
+    md = box_mesh(L, L, L, n, n, n)
+    fm = create_fe_mesh(md, comm)
+    tol = 1e-9 * L
+
+    def at(y):
+        return lambda x: (np.abs(x[0]) < tol) & (np.abs(x[1] - y) < tol) & (np.abs(x[2]) < tol)
+
+    bcs = [Dirichlet("xmin", 0), Dirichlet(at(0.0), 1), Dirichlet(at(0.0), 2),
+           Dirichlet(at(L), 2), Dirichlet("xmax", 0, lambda t: (STRETCH - 1.0) * L * t)]
+    return SolidProblem(fm, [MaterialRegion("all", Blemker(**PARAMS))],
+                        fibres=(1.0, 0.0, 0.0), dirichlet=bcs)
+
+
+def cube_control():
+    """10 equal steps to t = 1 (no growth beyond the step size)."""
+    from lambdamuscle.solvers.stepping import StepControl
+
+    return StepControl(t_end=1.0, dt=1.0 / STEPS, dt_max=1.0 / STEPS)
+
+
+def cube_answers(pr) -> dict:
+    """Reaction on x = 1 (N) and the volume-average P11 (Pa) with its closed form."""
+    from lambdamuscle import analytic
+
+    return {"reaction_x_N": float(pr.reaction_force("xmax")[0]),
+            "P11_Pa": float(pr.average_first_piola()[0, 0]),
+            "P11_closed_form_Pa": float(analytic.uniaxial("blemker", PARAMS, STRETCH).P11)}

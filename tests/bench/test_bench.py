@@ -1,0 +1,112 @@
+"""The benchmark harness: the JSON of a tiny case has every key and consistent figures; the
+command refuses unknown case names, listing the known ones."""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import json
+
+import pytest
+
+from lambdamuscle.bench import CASE_NAMES, SCHEMA, run_bench
+from lambdamuscle.bench.instrument import SPLIT_KEYS
+from lambdamuscle.cli import bench_cmd
+from lambdamuscle.cli.errors import UsageError
+from shared_data import REPO
+
+RUN_KEYS = {
+    "case", "warmup", "ranks", "status", "elements", "dofs", "answers", "info", "steps",
+    "failed_attempts", "newton_iterations", "newton_iterations_all", "residual_assemblies",
+    "tangent_assemblies", "wall_s", "setup_s", "split_total_s", "per_iteration_s",
+    "state_detail_s", "iteration_s", "reference", "overhead_ratio",
+    "overhead_ratio_numeric_factor", "cpu_s", "cpu_s_per_wall_s_per_rank", "case_process_s",
+    "run_and_answers_s", "peak_rss_mib", "peak_rss_mib_all_ranks", "load_average_start",
+    "load_average_end", "petsc_version", "mpi_library", "thread_environment",
+    "process_wall_s", "command", "iterations_per_step", "newton_options",
+}
+MACHINE_KEYS = {"cpu_model", "logical_cpus", "usable_cpus", "memory_gib", "versions",
+                "load_average_start", "load_average_end", "petsc_version", "mpi_library"}
+
+
+def parser():
+    p = argparse.ArgumentParser(prog="lambdamuscle")
+    sub = p.add_subparsers(dest="command")
+    bench_cmd.add_parser(sub)
+    return p
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench") / "bench.json"
+    args = parser().parse_args(["bench", "--case", "cube-3", "--json", str(out),
+                                "--repeats", "1"])
+    assert args.func(args) == 0
+    return json.loads(out.read_text())
+
+
+def test_json_has_every_key(tiny):
+    assert tiny["schema"] == SCHEMA
+    assert tiny["machine"].keys() >= MACHINE_KEYS
+    assert {"python", "numpy"} <= tiny["machine"]["versions"].keys()
+    case = tiny["cases"]["cube-3"]
+    assert case["status"] == "ok" and case["warmup_s"] > 0
+    run = case["runs"]["1"]
+    assert run.keys() >= RUN_KEYS, sorted(RUN_KEYS - run.keys())
+    assert set(run["per_iteration_s"]) == set(SPLIT_KEYS)
+    assert set(run["split_total_s"]) == set(SPLIT_KEYS)
+    assert {"factor_s", "solve_s", "factor_numeric_only_s", "tangent_assembly_s"} <= set(
+        run["reference"])
+    assert run["elements"] == 27 and run["dofs"] == 3 * 4**3 + 2 * 27
+    assert run["steps"] == 10 and run["newton_iterations"] > 0
+    assert sum(run["iterations_per_step"]) == run["newton_iterations"]
+    assert {"reaction_x_N", "P11_Pa"} <= run["answers"].keys()
+    assert run["answers"]["P11_Pa"] == pytest.approx(run["answers"]["P11_closed_form_Pa"],
+                                                     rel=1e-6)
+    assert isinstance(tiny["targets"], list) and tiny["targets"]
+
+
+def test_split_within_wall_and_ratio_positive(tiny):
+    run = tiny["cases"]["cube-3"]["runs"]["1"]
+    known = sum(v for k, v in run["split_total_s"].items() if k != "other")
+    assert known <= run["wall_s"] * (1 + 1e-9)
+    assert sum(run["split_total_s"].values()) <= run["wall_s"] * (1 + 1e-6)
+    its = run["newton_iterations_all"]
+    assert sum(run["per_iteration_s"].values()) * its <= run["wall_s"] * (1 + 1e-6)
+    assert all(v >= 0 for v in run["split_total_s"].values())
+    assert run["overhead_ratio"] > 0 and run["overhead_ratio_numeric_factor"] > 0
+    assert run["peak_rss_mib"] > 0
+
+
+def test_unknown_case_is_refused_with_the_known_names(tmp_path):
+    args = parser().parse_args(["bench", "--case", "cube-3", "no-such-case",
+                                "--json", str(tmp_path / "x.json")])
+    with pytest.raises(UsageError) as err:
+        args.func(args)
+    msg = str(err.value)
+    assert "no-such-case" in msg
+    for name in CASE_NAMES:
+        assert name in msg
+    assert not (tmp_path / "x.json").exists()
+    with pytest.raises(ValueError, match="known cases: .*cube-10"):
+        run_bench(["cube-7"], json_out=None)
+
+
+def test_face_case_skipped_without_data(tmp_path, monkeypatch):
+    monkeypatch.setenv("LAMBDAMUSCLE_BADIN_DIR", str(tmp_path / "nowhere"))
+    res = run_bench(["face-hill"], json_out=tmp_path / "f.json", log=lambda s: None)
+    case = res["cases"]["face-hill"]
+    assert case["status"] == "skipped" and "LAMBDAMUSCLE_BADIN_DIR" in case["message"]
+
+
+def test_same_cube_as_benchmarks_script():
+    """benchmarks/cube.py and the package define the same problem and FEBio figures."""
+    from lambdamuscle.bench import cube
+
+    spec = importlib.util.spec_from_file_location("bench_cube_script", REPO / "benchmarks"
+                                                  / "cube.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    assert script.PARAMS == cube.PARAMS and script.L == cube.L
+    for n, (wall, its) in script.FEBIO.items():
+        assert cube.FEBIO[n]["wall_s"] == wall and cube.FEBIO[n]["newton_iterations"] == its
