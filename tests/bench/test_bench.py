@@ -110,3 +110,14 @@ def test_same_cube_as_benchmarks_script():
     assert script.PARAMS == cube.PARAMS and script.L == cube.L
     for n, (wall, its) in script.FEBIO.items():
         assert cube.FEBIO[n]["wall_s"] == wall and cube.FEBIO[n]["newton_iterations"] == its
+
+
+def test_module_entry_point_refuses_unknown_case(tmp_path):
+    import subprocess
+    import sys
+
+    proc = subprocess.run([sys.executable, "-m", "lambdamuscle.bench", "--case", "cube-99",
+                           "--json", str(tmp_path / "x.json")], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 1
+    assert "cube-99" in proc.stderr and "known cases: cube-3, cube-10" in proc.stderr
