@@ -23,14 +23,13 @@ from __future__ import annotations
 import json
 import os
 import re
-import tempfile
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from lambdamuscle.io.atomic import atomic_write_text
+from lambdamuscle.io.atomic import atomic_write, atomic_write_text
 
 __all__ = ["Checkpoint", "CheckpointError", "flatten_state", "latest_checkpoint",
            "read_checkpoint", "unflatten_state", "write_checkpoint"]
@@ -141,17 +140,7 @@ def _file_name(step: int, rank: int, size: int) -> str:
 
 
 def _atomic_savez(path: Path, arrays: dict[str, np.ndarray]) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            np.savez(f, **arrays)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write(path, lambda f: np.savez(f, **arrays), binary=True)
 
 
 def _fsync_dir(folder: Path) -> None:
