@@ -9,7 +9,7 @@ import pytest
 from lambdamuscle._dolfinx import dolfinx
 from lambdamuscle.fem.boundary import Dirichlet
 from lambdamuscle.fem.fe_mesh import create_fe_mesh
-from lambdamuscle.fem.solid import MaterialRegion, SolidProblem
+from lambdamuscle.fem.solid import MaterialRegion, SolidProblem, collapse
 from lambdamuscle.materials import make_material
 from lambdamuscle.mesh.generators import box_mesh
 from lambdamuscle.mesh.sets import boundary_nodes
@@ -51,8 +51,7 @@ def test_patch_homogeneous_deformation(cell_type, rng):
     assert res.converged, res.reason
     # interior displacement equals the homogeneous field
     if pr.mixed:
-        V, mapping = pr.W.sub(0).collapse()
-        mapping = mapping[0] if isinstance(mapping, list) else mapping
+        V, mapping = collapse(pr.W.sub(0))
         u = dolfinx.fem.Function(V)
         u.x.array[:] = pr.w.x.array[mapping]
     else:

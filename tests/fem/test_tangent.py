@@ -9,7 +9,7 @@ import pytest
 from lambdamuscle._dolfinx import dolfinx
 from lambdamuscle.fem.boundary import Dirichlet
 from lambdamuscle.fem.fe_mesh import create_fe_mesh
-from lambdamuscle.fem.solid import MaterialRegion, SolidProblem
+from lambdamuscle.fem.solid import MaterialRegion, SolidProblem, collapse
 from lambdamuscle.materials import make_material
 from lambdamuscle.mesh.generators import box_mesh
 
@@ -40,15 +40,13 @@ def _problem(law, formulation, cell_type="hexahedron", stretch=1.2):
                                  -0.08 * Y + 0.05 * X * Y, 0.06 * X * Z - 0.05 * Z])
 
     if pr.mixed:
-        sub = pr.W.sub(0)
-        V, mapping = sub.collapse()
+        V, mapping = collapse(pr.W.sub(0))
         ut = dolfinx.fem.Function(V)
         ut.interpolate(disp)
-        pr.w.x.array[mapping[0] if isinstance(mapping, list) else mapping] = ut.x.array
+        pr.w.x.array[mapping] = ut.x.array
         # p and J fields away from their trivial values
         pr.w.x.array[pr._j_map] = 1.0 + 0.01 * rng.standard_normal(len(pr._j_map))
-        Vp, pmap = pr.W.sub(1).collapse()
-        pmap = pmap[0] if isinstance(pmap, list) else pmap
+        _, pmap = collapse(pr.W.sub(1))
         pr.w.x.array[pmap] = 50.0 * rng.standard_normal(len(pmap))
     else:
         pr.w.interpolate(disp)
@@ -90,8 +88,7 @@ def test_tangent_matches_finite_differences(law, formulation):
     # scale the direction per field: displacements ~ 1e-6 m, p ~ 1 Pa, J ~ 1e-6
     scale = np.full(d.size, 1e-6)
     if pr.mixed:
-        Vp, pmap = pr.W.sub(1).collapse()
-        scale[pmap[0] if isinstance(pmap, list) else pmap] = 1.0
+        scale[collapse(pr.W.sub(1))[1]] = 1.0
     err = _fd_error(pr, d * scale, 1e-3)
     assert err < 1e-6, f"{law}/{formulation}: tangent vs FD relative error {err:.2e}"
 
