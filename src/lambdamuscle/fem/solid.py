@@ -12,7 +12,12 @@ FEBio's default for uncoupled laws), the unknowns are (u, p, Jt) and the residua
 hexahedra this is the mean-dilatation Q1/P0 element. The displacement-only formulation uses
 R_u with p = U'(J(u)). The fibre stress s(lam_bar) of the laws (and of the active muscle
 laws, through :meth:`SolidProblem.add_fibre_stress`) enters as s dlam_bar/dF.
-Tangents are UFL's exact Gateaux derivatives.
+Tangents are exact. With ``variations="invariant"`` (the default) the material stresses (the
+energy, the fibre stresses and the pressure) are varied in closed form through the invariants
+(``fem.variations``); everything else (the p and J rows, loads, supports, inertia, and any
+stress that depends on the state other than through the invariants) is differentiated by UFL.
+``variations="automatic"`` lets UFL differentiate the whole residual (the reference the tests
+compare with: the two tangents agree to round-off).
 """
 
 from __future__ import annotations
@@ -36,6 +41,11 @@ from lambdamuscle.fem.boundary import (
 from lambdamuscle.fem.fe_mesh import FEMesh
 from lambdamuscle.fem.jit import compile_expression, compile_form
 from lambdamuscle.fem.spaces import create_spaces
+from lambdamuscle.fem.variations import (
+    StressTerm,
+    depends_outside_invariants,
+    variation_integrands,
+)
 from lambdamuscle.materials.base import UncoupledMaterial, volumetric_pressure
 from lambdamuscle.materials.kinematics import Kinematics
 from lambdamuscle.solvers.newton import NewtonOptions, NewtonResult, NewtonSolver
@@ -47,6 +57,10 @@ class MaterialRegion:
 
     cell_set: str
     material: UncoupledMaterial
+
+
+#: how the material stresses are differentiated (see the module docstring)
+VARIATIONS = ("invariant", "automatic")
 
 
 class ModelError(ValueError):
@@ -95,7 +109,11 @@ class SolidProblem:
         loads: Sequence[NodalForce | Traction | Pressure] = (),
         quadrature_degree: int | None = None,
         newton: NewtonOptions | None = None,
+        variations: str = "invariant",
     ):
+        if variations not in VARIATIONS:
+            raise ValueError(f"variations = {variations!r}: allowed are {', '.join(VARIATIONS)}")
+        self.variations = variations
         self.fm = fm
         self.mesh = fm.mesh
         self.regions = list(regions)
@@ -339,30 +357,59 @@ class SolidProblem:
         return Kinematics(F, self.a0)
 
     def first_piola(self, region: int, kin: Kinematics, p=None):
-        """Total first Piola stress of a region (deviatoric + fibre + volumetric)."""
+        """Total first Piola stress of a region (deviatoric + fibre + volumetric),
+        P = sum of s dphi/dF over :meth:`material_terms`."""
+        P = 0
+        for t in self.material_terms(region, kin, p):
+            P = P + t.s * ufl.diff(t.phi, kin.F)
+        return P
+
+    def material_terms(self, region: int, kin: Kinematics, p=None, dp=None) -> list[StressTerm]:
+        """The stresses of a region as terms s dphi/dF: the deviatoric energy (s = 1), the
+        fibre stress (phi = lam_bar) and the pressure (phi = J; s = p, or U'(J) when p is
+        None). ``dp``: the pressure's trial function (its own derivative)."""
         mat = self.regions[region].material
         c = self._constants[region]
-        P = ufl.diff(mat.deviatoric_energy(kin, c), kin.F)
+        terms = [StressTerm(1.0, mat.deviatoric_energy(kin, c))]
         s = mat.fibre_stress(kin.lam_bar, c) if mat.has_fibres else None
         for term in self._fibre_terms.get(region, []):
             extra = term(kin)
             s = extra if s is None else s + extra
         if s is not None:
-            P = P + s * ufl.diff(kin.lam_bar, kin.F)
+            terms.append(StressTerm(s, kin.lam_bar))
         if p is None:
-            p = volumetric_pressure(kin.J, c["kappa"], mat.volumetric)
-        return P + p * ufl.diff(kin.J, kin.F)
+            terms.append(StressTerm(volumetric_pressure(kin.J, c["kappa"], mat.volumetric), kin.J))
+        else:
+            terms.append(StressTerm(p, kin.J, s_direction=dp))
+        return terms
 
-    def _residual_form(self):
+    def _forms(self):
+        """(R, K): the residual form and its exact tangent."""
         u, p, Jt = self.fields()
         tests = ufl.TestFunctions(self.W) if self.mixed else (ufl.TestFunction(self.W),)
         v = tests[0]
+        dw = ufl.TrialFunction(self.W)
+        du, dp = (ufl.split(dw)[0], ufl.split(dw)[1]) if self.mixed else (dw, None)
         kin = self.kinematics(u)
-        R = 0
+        closed_R, closed_K, R = 0, 0, 0
         for tag, region in enumerate(self.regions):
             dx = self._dx(tag)
-            P = self.first_piola(tag, kin, p if self.mixed else None)
-            R = R + ufl.inner(P, ufl.grad(v)) * dx
+            if self.variations == "automatic":
+                P = self.first_piola(tag, kin, p if self.mixed else None)
+                R = R + ufl.inner(P, ufl.grad(v)) * dx
+            else:
+                closed = []
+                for t in self.material_terms(tag, kin, p if self.mixed else None, dp):
+                    if t.s_direction is None and (
+                            depends_outside_invariants(t.s, kin, self.w)
+                            or depends_outside_invariants(t.phi, kin, self.w)):
+                        P = t.s * ufl.diff(t.phi, kin.F)
+                        R = R + ufl.inner(P, ufl.grad(v)) * dx
+                    else:
+                        closed.append(t)
+                rc, kc = variation_integrands(closed, kin, ufl.grad(v), ufl.grad(du))
+                closed_R = closed_R + rc * dx
+                closed_K = closed_K + kc * dx
             if self.mixed:
                 mat = region.material
                 q, r = tests[1], tests[2]
@@ -372,7 +419,9 @@ class SolidProblem:
         R = R + self._surface_load_forms(kin, v)
         for builder in self._residual_terms:
             R = R + builder(self, u, v)
-        return R
+        if isinstance(R, ufl.Form):
+            closed_K = closed_K + ufl.derivative(R, self.w, dw)
+        return closed_R + R, closed_K
 
     def _surface_load_forms(self, kin, v):
         surface = [ld for ld in self.loads if isinstance(ld, Traction | Pressure)]
@@ -596,9 +645,7 @@ class SolidProblem:
         if self._solver is not None:
             return
         self._build_bcs()
-        R = self._residual_form()
-        dw = ufl.TrialFunction(self.W)
-        K = ufl.derivative(R, self.w, dw)
+        R, K = self._forms()
         self.residual_form = compile_form(R)
         self.jacobian_form = compile_form(K)
         self._solver = NewtonSolver(self.residual_form, self.jacobian_form, self.w, self.bcs,

@@ -92,7 +92,11 @@ class FEMuscle:
         self.history = HistoryBuffer(n_local)
         self.history.push(0.0, self.lam_n.x.array.copy())
         self._s_expr = None
-        self._lam_expr = None
+        # compiled now, not at the first commit: no form compilation inside the time loop
+        self._lam_expr = compile_expression(problem.kinematics().lam_bar, self._qpoints)
+        if self._needs_stress_history:
+            self._s_expr = compile_expression(self.fibre_stress(problem.kinematics()),
+                                              self._qpoints)
         problem.add_fibre_stress(self.region, self.fibre_stress)
         problem.add_time_hook(self.on_time)
         problem.add_commit_hook(self.on_commit)
@@ -149,9 +153,6 @@ class FEMuscle:
 
     def current_stretch(self) -> np.ndarray:
         """lam_bar at the quadrature points of the muscle's cells, (n_cells, n_points)."""
-        if self._lam_expr is None:
-            self._lam_expr = compile_expression(self.problem.kinematics().lam_bar,
-                                                    self._qpoints)
         return np.asarray(self._lam_expr.eval(self.problem.mesh, self.cells)).reshape(
             len(self.cells), -1)
 
@@ -193,9 +194,14 @@ class FEMuscle:
                                                          law.tau_deact)
                                          if dt > 0.0 else self.a_n)
 
+    @property
+    def _needs_stress_history(self) -> bool:
+        """The force-development state s_n is kept (dynamic DFM with tau > 0)."""
+        return self.dynamic and isinstance(self.law, DFMParams) and self.law.tau > 0.0
+
     def on_commit(self, t: float) -> None:
         law = self.law
-        if self.dynamic and isinstance(law, DFMParams) and law.tau > 0.0:
+        if self._needs_stress_history:
             self.s_n.x.array[self._qdofs.ravel()] = self.current_stress().reshape(-1)
         lam = self.current_stretch().reshape(-1)
         self.lam_n.x.array[self._qdofs.ravel()] = lam
