@@ -38,7 +38,6 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 from lambdamuscle._dolfinx import ufl
-from ufl.variable import Variable
 from lambdamuscle.materials.kinematics import Kinematics
 
 
@@ -61,7 +60,7 @@ def _expanded(e):
 
 
 def _is_zero(e) -> bool:
-    return isinstance(e, ufl.constantvalue.Zero)
+    return isinstance(e, ufl.classes.Zero)
 
 
 def depends_outside_invariants(expr, kin: Kinematics, state) -> bool:
@@ -76,7 +75,7 @@ def depends_outside_invariants(expr, kin: Kinematics, state) -> bool:
         if id(o) in seen:
             continue
         seen.add(id(o))
-        if isinstance(o, Variable) and o.label() in labels:
+        if isinstance(o, ufl.classes.Variable) and o.label() in labels:
             continue
         if o is state:
             return True
@@ -140,7 +139,7 @@ def second_variation(name: str, kin: Kinematics, A, B):
 
 def _scalar_derivative(e, x):
     if isinstance(e, int | float):
-        return ufl.constantvalue.Zero()
+        return ufl.classes.Zero()
     return _expanded(ufl.diff(e, x))
 
 
