@@ -180,7 +180,8 @@ class NewtonSolver:
         # plain sums, not BLAS dot: a multi-threaded BLAS on a busy machine turns a 40k-entry
         # dot into milliseconds
         sums = np.array([np.square(rf).sum(), np.square(rb).sum(), np.square(xb).sum()])
-        sums = self.comm.allreduce(sums, op=MPI.SUM)
+        if self.comm.size > 1:  # the buffer Allreduce; the pickling allreduce costs ~20 us
+            self.comm.Allreduce(MPI.IN_PLACE, sums, op=MPI.SUM)
         self._x_bc_norm = math.sqrt(sums[2])
         return math.sqrt(sums[0]), math.sqrt(sums[1])
 
@@ -200,7 +201,8 @@ class NewtonSolver:
         g = np.abs(gap.array_r[self._bc_dofs])
         xd = np.abs(self.w.x.array[self._bc_dofs])
         local = np.array([g.max() if len(g) else 0.0, -(xd.max() if len(xd) else 0.0)])
-        self.comm.Allreduce(MPI.IN_PLACE, local, op=MPI.MAX)
+        if self.comm.size > 1:
+            self.comm.Allreduce(MPI.IN_PLACE, local, op=MPI.MAX)
         return bool(local[0] <= 16.0 * np.finfo(float).eps * (-local[1]))
 
     def assemble_residual(self) -> tuple[float, float]:
