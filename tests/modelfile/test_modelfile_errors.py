@@ -41,6 +41,11 @@ CASES = {
                    "{ mu = \"soft\", kappa = 1.0e6 }\n\n[[muscles]]",
                    ["materials[1].parameters.mu = \"soft\"", "must be a number (a stress or "
                     "modulus in Pa)"]),
+    "misspelt tangent differentiation": ("[analysis]\ntype", "[analysis]\nvariations = "
+                                         "\"invariants\"\ntype",
+                                         ["analysis.variations = \"invariants\"",
+                                          "did you mean 'invariant'?",
+                                          "allowed: invariant, automatic"]),
     "wrong type of a count": ("nx = 4", "nx = 4.5",
                               ["mesh.parameters.nx = 4.5", "whole number from 1"]),
     "wrong unit": ("{ mu = 1000.0, kappa = 1.0e6 }\n\n[[muscles]]",

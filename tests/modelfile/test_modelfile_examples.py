@@ -85,7 +85,7 @@ def test_defaults_are_complete_and_valid(tmp_path):
     spec = ModelSpec.model_validate(raw)
     # the values shown are the defaults (where the file sets a key the schema defaults)
     assert spec.analysis.newton == ModelSpec.model_fields["analysis"].default.newton
-    for key in ("grow", "cut", "easy_iterations", "formulation", "t_end", "dt"):
+    for key in ("grow", "cut", "easy_iterations", "formulation", "variations", "t_end", "dt"):
         assert getattr(spec.analysis, key) == getattr(type(spec.analysis)(), key), key
     for key in ("csv_every", "xdmf_every", "checkpoint_every", "keep_checkpoints"):
         assert getattr(spec.output, key) == getattr(type(spec.output)(), key), key
@@ -99,6 +99,12 @@ def test_defaults_run(runner):
     assert rc == 0, err
     rows = _rows(runner.tmp / "out" / "defaults" / "results.csv")
     assert rows[-1]["time"] == pytest.approx(0.3) and rows[-1]["tip_ux"] < -1e-5
+    # the same run with UFL's automatic tangent: the same answers (to the Newton tolerance)
+    rc, _, err = runner.run(p, "--no-progress", "--set", "analysis.t_end=0.3", "--set",
+                            "analysis.variations=automatic", "--out", "auto")
+    assert rc == 0, err
+    auto = _rows(runner.tmp / "auto" / "results.csv")
+    assert auto[-1]["tip_ux"] == pytest.approx(rows[-1]["tip_ux"], rel=1e-8)
 
 
 # ------------------------------------------------------------------------------ runs

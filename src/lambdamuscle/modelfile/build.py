@@ -80,7 +80,8 @@ def build_simulation(model: Model, md: MeshData, comm=MPI.COMM_WORLD) -> Simulat
         else:
             loads.append(Pressure(b.node_set, b.pressure, b.scale))
     pr = SolidProblem(fm, regions, formulation=a.formulation, dirichlet=dirichlet, loads=loads,
-                      quadrature_degree=a.quadrature_degree, newton=newton_options(model))
+                      quadrature_degree=a.quadrature_degree, newton=newton_options(model),
+                      variations=a.variations)
     for sp in supports:
         pr.add_support(sp)
     dynamic = a.type == "dynamic"

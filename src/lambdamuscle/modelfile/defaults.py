@@ -108,6 +108,8 @@ grow = 1.5                  # step growth after easy steps
 cut = 0.5                   # step cut after a failed solve
 easy_iterations = 4         # an easy step takes at most this many Newton iterations
 formulation = "mixed"       # "mixed" (u/p/J) | "displacement"
+variations = "invariant"    # material tangents in closed form through the invariants, or
+                            # "automatic" (UFL differentiates everything; same tangent, slower)
 # quadrature_degree = 2     # default: the element's
 # dynamic analyses only (a warning if given for a quasi-static one):
 # scheme = "newmark"        # "newmark" | "generalized-alpha" | "backward-euler"

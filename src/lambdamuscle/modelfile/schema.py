@@ -13,6 +13,7 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_valida
 from pydantic_core import PydanticCustomError
 
 from lambdamuscle.fem.dynamics import SCHEMES
+from lambdamuscle.fem.solid import VARIATIONS
 from lambdamuscle.materials.registry import MATERIALS
 from lambdamuscle.modelfile.errors import suggest
 from lambdamuscle.modelfile.units import UnitError, parse_quantity
@@ -254,6 +255,7 @@ class AnalysisSpec(Strict):
     cut: Q("dimensionless", gt=0, lt=1) = 0.5
     easy_iterations: Annotated[int, Field(ge=0)] = 4
     formulation: Literal["mixed", "displacement"] = "mixed"
+    variations: Annotated[str, _choice(VARIATIONS, "tangent differentiation")] = "invariant"
     quadrature_degree: Annotated[int, Field(ge=1, le=12)] | None = None
     scheme: Annotated[str, _choice(SCHEMES, "time integration scheme")] = "newmark"
     rho_inf: Q("dimensionless", ge=0, le=1) = 0.8
