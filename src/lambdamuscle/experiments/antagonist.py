@@ -12,6 +12,12 @@ ramped from r = c = 0 (no force) over pseudo-time [0, 1], quasi-static. The agon
 sigma_max is S times the antagonist's. Passive tissue: the face tissue law (Mooney-Rivlin
 c10 = 2500 Pa, c20 = 1175 Pa) in parallel in both muscles, or a negligible matrix (off).
 Result: x = junction displacement / L0, positive when the agonist lengthens.
+
+Newton keeps its factorised tangent while |R| at least halves per iteration (``tangent =
+"lagged"``, :mod:`lambdamuscle.solvers.newton`): at 236 unknowns a residual costs ~0.1 ms and
+a tangent + factorisation ~0.6 ms, so 102 cheap iterations with 3 factorisations beat 31 full
+ones (0.020 s against 0.025 s for the default pair; x equal to 1e-11 relative).
+``newton={"tangent": "full"}`` restores full Newton.
 """
 
 from __future__ import annotations
@@ -29,7 +35,12 @@ from lambdamuscle.mesh.generators import box_mesh
 from lambdamuscle.mesh.sets import cell_set_where
 from lambdamuscle.muscle.fe_muscle import FEMuscle, Muscle
 from lambdamuscle.muscle.params import C_LITERATURE, DFMParams
+from lambdamuscle.solvers.newton import NewtonOptions
 from lambdamuscle.solvers.stepping import StepControl, run_steps
+
+
+#: Newton settings of the 3D pair (``AntagonistSettings.newton`` overrides them)
+ANTAGONIST_NEWTON = {"tangent": "lagged"}
 
 
 @dataclass
@@ -46,6 +57,8 @@ class AntagonistSettings:
     kappa: float = 1.0e9
     tissue: dict = field(default_factory=lambda: {"c10": 2500.0, "c20": 1175.0})
     steps: int = 10
+    #: NewtonOptions fields over ANTAGONIST_NEWTON
+    newton: dict = field(default_factory=dict)
 
     @property
     def k_value(self) -> float:
@@ -83,6 +96,7 @@ def run_antagonist_3d(s: AntagonistSettings, comm=MPI.COMM_WORLD) -> dict:
         fibres=(1.0, 0.0, 0.0),
         dirichlet=[Dirichlet("xmin", 0), Dirichlet("xmax", 0), Dirichlet("ymin", 1),
                    Dirichlet("zmin", 2)],
+        newton=NewtonOptions(**(ANTAGONIST_NEWTON | s.newton)),
     )
     ag, an = s.laws()
     FEMuscle(pr, Muscle("agonist", "agonist", ag))
