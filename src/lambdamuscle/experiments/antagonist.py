@@ -38,7 +38,6 @@ from lambdamuscle.muscle.params import C_LITERATURE, DFMParams
 from lambdamuscle.solvers.newton import NewtonOptions
 from lambdamuscle.solvers.stepping import StepControl, run_steps
 
-
 #: Newton settings of the 3D pair (``AntagonistSettings.newton`` overrides them)
 ANTAGONIST_NEWTON = {"tangent": "lagged"}
 
