@@ -18,7 +18,7 @@ from lambdamuscle.fem.variations import (
     first_variation,
     second_variation,
 )
-from lambdamuscle.materials.base import UncoupledMaterial
+from lambdamuscle.materials.isotropic import NeoHookean
 from lambdamuscle.muscle.fe_muscle import FEMuscle, Muscle
 from lambdamuscle.muscle.params import DFMParams, HillParams
 
@@ -96,17 +96,10 @@ def test_muscle_fibre_stress_variations_equal_automatic(muscle):
 
 
 @dataclass
-class _CbarNeoHookean(UncoupledMaterial):
+class _CbarNeoHookean(NeoHookean):
     """neo-Hookean written with Cbar itself (not through the invariants)."""
 
     name: ClassVar[str] = "cbar-neo-hookean"
-    positive: ClassVar[tuple[str, ...]] = ("mu", "kappa")
-    mu: float
-    kappa: float
-    volumetric: str = "log"
-
-    def shear_modulus(self) -> float:
-        return self.mu
 
     def deviatoric_energy(self, kin, c):
         return 0.5 * c["mu"] * (ufl.tr(kin.Cbar) - 3.0)
