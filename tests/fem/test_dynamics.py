@@ -259,6 +259,40 @@ def test_cutback_restores_state_exactly():
     np.testing.assert_allclose(x_cut, x_ref, rtol=1e-12, atol=1e-14 * np.abs(x_ref).max())
 
 
+def _oscillating_bar(predictor, phi, scheme="newmark", tangent="broyden"):
+    pr = _bar("mixed")
+    pr.newton_options = NewtonOptions(rtol=1e-10, atol=1e-12, tangent=tangent)
+    dyn = Dynamics(pr, RHO, scheme, v0=2.0 * phi, predictor=predictor)
+    summary = run_steps(pr, StepControl(t_end=8e-3, dt=1e-3, grow=1.0))
+    return summary, np.concatenate([dyn.u_n.x.array, dyn.v_n.x.array]), dyn
+
+
+@pytest.mark.parametrize("scheme", ["newmark", "backward-euler"])
+def test_velocity_predictor_saves_iterations_and_keeps_the_answer(scheme):
+    """u_n + dt v_n as Newton's start: fewer iterations with the face's kept tangent and
+    Broyden updates (linear convergence), the same states to the tolerance, which stays
+    relative to |R| at u_n. (Measured here: 65 against 77 iterations with Newmark, 74 against
+    78 with backward Euler; full Newton takes 3 a step either way.)"""
+    _, phi = _first_mode()
+    s_pred, x_pred, _ = _oscillating_bar("velocity", phi, scheme)
+    s_none, x_none, _ = _oscillating_bar("none", phi, scheme)
+    assert s_pred.newton_iterations < s_none.newton_iterations, (
+        s_pred.newton_iterations, s_none.newton_iterations)
+    np.testing.assert_allclose(x_pred, x_none, rtol=0, atol=1e-7 * np.abs(x_none).max())
+
+
+def test_predictor_whose_guess_is_not_finite_is_dropped():
+    _, phi = _first_mode()
+    _, x_ref, _ = _oscillating_bar("none", phi, tangent="full")
+    pr = _bar("mixed")  # full Newton
+    dyn = Dynamics(pr, RHO, v0=2.0 * phi)
+    pr.set_predictor(lambda: (dyn.dofs, np.full(len(dyn.dofs), np.nan)))
+    summary = run_steps(pr, StepControl(t_end=8e-3, dt=1e-3, grow=1.0))
+    assert summary.failed_attempts == 0
+    x = np.concatenate([dyn.u_n.x.array, dyn.v_n.x.array])
+    np.testing.assert_allclose(x, x_ref, rtol=0, atol=1e-12 * np.abs(x_ref).max())
+
+
 def test_free_body_momentum_with_consistent_initial_acceleration():
     """An unconstrained bar pulled by a dead traction: the momentum int rho v dX grows as
     F t exactly (Newmark conserves momentum; the consistent a_0 carries the load at t_0)."""
@@ -324,6 +358,8 @@ def test_attach_checks():
         Dynamics(pr, {"nowhere": 1000.0})
     with pytest.raises(ValueError):
         Dynamics(pr, RHO, rayleigh_alpha=-1.0)
+    with pytest.raises(ValueError, match="predictor = 'linear': allowed velocity, none"):
+        Dynamics(pr, RHO, predictor="linear")
     pr.set_time(0.0)
     pr.solve()
     with pytest.raises(RuntimeError):

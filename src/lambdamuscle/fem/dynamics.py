@@ -65,6 +65,13 @@ discrete internal force is the derivative; ``volumetric="J"`` gives U(J(u)) inst
 Fibre terms given through their stress (``fibre_stress``, ``add_fibre_stress``) have no
 energy here: the strain energy is complete for the isotropic laws only.
 
+Predictor (``predictor="velocity"``, the default): each step's Newton iteration starts from
+u_{n+1}^0 = u_n + dt v_n instead of u_n. Newton's tolerance stays relative to |R| at u_n, so
+the converged state meets the same test as without a predictor and the better guess saves
+iterations (Badin face, Hill, 0.5 s: 734 instead of 959). A guess whose residual is not
+finite (it would invert elements) is dropped for that step. ``predictor="none"`` starts
+from u_n.
+
 Quasi-static runs are unchanged when no Dynamics is attached; ``active = False`` switches
 the inertia and damping off (quasi-static steps that commit the body at rest, e.g. to
 pre-load it before a release).
@@ -84,6 +91,7 @@ from lambdamuscle.fem.solid import SolidProblem, collapse
 from lambdamuscle.materials.base import volumetric_energy
 
 SCHEMES = ("newmark", "generalized-alpha", "backward-euler")
+PREDICTORS = ("velocity", "none")
 
 
 @dataclass(frozen=True)
@@ -197,9 +205,12 @@ class Dynamics:
                  rho_inf: float = 0.8, beta: float | None = None, gamma: float | None = None,
                  v0: Callable[[np.ndarray], np.ndarray] | np.ndarray | dolfinx.fem.Function
                  | None = None,
-                 initial_acceleration: str = "consistent"):
+                 initial_acceleration: str = "consistent", predictor: str = "velocity"):
         if getattr(problem, "_solver", None) is not None:
             raise RuntimeError("Dynamics must be attached before the problem's first solve")
+        if predictor not in PREDICTORS:
+            raise ValueError(f"Dynamics predictor = {predictor!r}: allowed "
+                             f"{', '.join(PREDICTORS)}")
         if rayleigh_alpha < 0.0 or rayleigh_beta < 0.0:
             raise ValueError("Rayleigh coefficients must be >= 0")
         self.problem = problem
@@ -232,6 +243,8 @@ class Dynamics:
         problem.add_time_hook(self._on_time)
         problem.add_commit_hook(self._on_commit)
         problem.add_state_holder(self)
+        if predictor == "velocity":
+            problem.set_predictor(self._predict)
         self.initialize(v0, initial_acceleration)
 
     # ------------------------------------------------------------------ forms
@@ -402,6 +415,14 @@ class Dynamics:
                     self.problem.set_time(t)
             finally:
                 self._in_hook = False
+
+    def _predict(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """u_{n+1}^0 = u_n + dt v_n on the displacement dofs of w (None at dt = 0 or while
+        inactive)."""
+        dt = self.problem.time - self.t_n
+        if not self.active or dt <= 1e-14 * max(1.0, abs(self.t_n)):
+            return None
+        return self.dofs, self.u_n.x.array + dt * self.v_n.x.array
 
     def _on_commit(self, t: float) -> None:
         u1 = self.displacement_array()

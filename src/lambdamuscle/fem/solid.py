@@ -143,6 +143,7 @@ class SolidProblem:
         self._schedules: list[tuple[int, str, Callable[[float], float]]] = []
         self._residual_terms: list[Callable] = []
         self._time_hooks: list[Callable[[float], None]] = []
+        self._predictor: Callable[[], tuple | None] | None = None
         self._commit_hooks: list[Callable[[float], None]] = []
         self._state_holders: list = []
         self._supports: list[UnilateralSupport] = []
@@ -318,6 +319,13 @@ class SolidProblem:
         """``hook(t)`` runs in set_time(t), after the boundary values (e.g. to update
         time-step constants or command signals)."""
         self._time_hooks.append(hook)
+
+    def set_predictor(self, predictor: Callable[[], tuple | None] | None) -> None:
+        """``predictor()`` -> (local dofs of w, values) or None: the starting guess of each
+        Newton solve (the dynamics' u_n + dt v_n); see :class:`NewtonSolver`."""
+        self._predictor = predictor
+        if self._solver is not None:
+            self._solver.predictor = predictor
 
     def add_commit_hook(self, hook: Callable[[float], None]) -> None:
         """``hook(t)`` runs when a step to time t has converged (history, velocities)."""
@@ -650,7 +658,8 @@ class SolidProblem:
         self.jacobian_form = compile_form(K)
         self._solver = NewtonSolver(self.residual_form, self.jacobian_form, self.w, self.bcs,
                                     self.newton_options,
-                                    add_to_residual=self._add_nodal_forces if self._nodal else None)
+                                    add_to_residual=self._add_nodal_forces if self._nodal else None,
+                                    predictor=self._predictor)
         self.set_time(self.time)
 
     # ------------------------------------------------------------------ solving

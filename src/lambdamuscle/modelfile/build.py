@@ -91,5 +91,5 @@ def build_simulation(model: Model, md: MeshData, comm=MPI.COMM_WORLD) -> Simulat
     if dynamic:
         dyn = Dynamics(pr, a.density, scheme=a.scheme, rayleigh_alpha=a.rayleigh_alpha,
                        rayleigh_beta=a.rayleigh_beta, rho_inf=a.rho_inf,
-                       initial_acceleration=a.initial_acceleration)
+                       initial_acceleration=a.initial_acceleration, predictor=a.predictor)
     return Simulation(model, md, fm, pr, muscles, dyn)

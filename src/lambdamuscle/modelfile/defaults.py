@@ -118,6 +118,7 @@ variations = "invariant"    # material tangents in closed form through the invar
 # rayleigh_alpha = 0.0      # 1/s (mass-proportional damping)
 # rayleigh_beta = 0.0       # s (stiffness-proportional damping)
 # initial_acceleration = "consistent"   # "consistent" | "zero"
+# predictor = "velocity"    # Newton starts each step at u_n + dt v_n | "none": at u_n
 
 [analysis.newton]
 rtol = 1e-9

@@ -12,7 +12,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
 from pydantic_core import PydanticCustomError
 
-from lambdamuscle.fem.dynamics import SCHEMES
+from lambdamuscle.fem.dynamics import PREDICTORS, SCHEMES
 from lambdamuscle.fem.solid import VARIATIONS
 from lambdamuscle.materials.registry import MATERIALS
 from lambdamuscle.modelfile.errors import suggest
@@ -263,6 +263,7 @@ class AnalysisSpec(Strict):
     rayleigh_alpha: Q("rate", ge=0) = 0.0
     rayleigh_beta: Q("time", ge=0) = 0.0
     initial_acceleration: Literal["consistent", "zero"] = "consistent"
+    predictor: Annotated[str, _choice(PREDICTORS, "Newton starting guess")] = "velocity"
     newton: NewtonSpec = NewtonSpec()
 
     @model_validator(mode="after")

@@ -124,8 +124,12 @@ class NewtonSolver:
 
     def __init__(self, residual, jacobian, w: dolfinx.fem.Function,
                  bcs: Sequence[dolfinx.fem.DirichletBC], options: NewtonOptions | None = None,
-                 add_to_residual: Callable[[np.ndarray], None] | None = None):
+                 add_to_residual: Callable[[np.ndarray], None] | None = None,
+                 predictor: Callable[[], tuple[np.ndarray, np.ndarray] | None] | None = None):
         self.options = options or NewtonOptions()
+        #: ``predictor()`` -> (local dofs of w, their predicted values) or None: the starting
+        #: guess of a step. The step's tolerance stays relative to |R| at the unpredicted start
+        self.predictor = predictor
         self.w = w
         self.bcs = list(bcs)
         self.residual = residual
@@ -334,6 +338,28 @@ class NewtonSolver:
         self.timings["solve"] += time.perf_counter() - t0
         return self.ksp.getConvergedReason()
 
+    def _predict(self):
+        """Apply the predictor; returns (dofs, old values, |R| before) to undo it, or None.
+        |R| before the prediction is the step's reference: the same tolerance as without a
+        predictor, so a better guess saves iterations instead of tightening the tolerance."""
+        guess = self.predictor() if self.predictor is not None else None
+        if guess is None:
+            return None
+        dofs, values = guess
+        before, _ = self.assemble_residual()
+        if not math.isfinite(before):
+            return None
+        x = self.w.x
+        old = x.array[dofs].copy()
+        x.array[dofs] = values
+        x.scatter_forward()
+        return dofs, old, before
+
+    def _undo_prediction(self, unpredicted) -> None:
+        dofs, old, _ = unpredicted
+        self.w.x.array[dofs] = old
+        self.w.x.scatter_forward()
+
     def _log(self, msg: str) -> None:
         if self.options.report is not None and self.comm.rank == 0:
             self.options.report(msg)
@@ -356,12 +382,17 @@ class NewtonSolver:
             return NewtonResult(converged, it, norms, alphas, reason, dict(self.timings),
                                 self.factorisations - factorisations0)
 
+        unpredicted = self._predict()
         free, fixed = self.assemble_residual()
+        if unpredicted is not None and not (math.isfinite(free) and math.isfinite(fixed)):
+            self._undo_prediction(unpredicted)  # the guess inverts elements: start from w_n
+            unpredicted = None
+            free, fixed = self.assemble_residual()
         if not (math.isfinite(free) and math.isfinite(fixed)):
             norms.append(free)
             return result(False, 0, "residual is NaN at the start of the step "
                           "(inverted elements in the initial state?)")
-        ref = free
+        ref = free if unpredicted is None else max(free, unpredicted[2])
         norms.append(free)
         self._factor_fresh = False  # w (or the time) changed since the last factorisation
         self._log(f"  newton 0: |R| = {free:.3e}  |R_dirichlet| = {fixed:.3e}")
