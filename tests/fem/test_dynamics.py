@@ -264,7 +264,7 @@ def _oscillating_bar(predictor, phi, scheme="newmark", tangent="broyden"):
     pr.newton_options = NewtonOptions(rtol=1e-10, atol=1e-12, tangent=tangent)
     dyn = Dynamics(pr, RHO, scheme, v0=2.0 * phi, predictor=predictor)
     summary = run_steps(pr, StepControl(t_end=8e-3, dt=1e-3, grow=1.0))
-    return summary, np.concatenate([dyn.u_n.x.array, dyn.v_n.x.array]), dyn
+    return summary, np.concatenate([dyn.u_n.x.array, dyn.v_n.x.array])
 
 
 @pytest.mark.parametrize("scheme", ["newmark", "backward-euler"])
@@ -274,8 +274,8 @@ def test_velocity_predictor_saves_iterations_and_keeps_the_answer(scheme):
     relative to |R| at u_n. (Measured here: 65 against 77 iterations with Newmark, 74 against
     78 with backward Euler; full Newton takes 3 a step either way.)"""
     _, phi = _first_mode()
-    s_pred, x_pred, _ = _oscillating_bar("velocity", phi, scheme)
-    s_none, x_none, _ = _oscillating_bar("none", phi, scheme)
+    s_pred, x_pred = _oscillating_bar("velocity", phi, scheme)
+    s_none, x_none = _oscillating_bar("none", phi, scheme)
     assert s_pred.newton_iterations < s_none.newton_iterations, (
         s_pred.newton_iterations, s_none.newton_iterations)
     np.testing.assert_allclose(x_pred, x_none, rtol=0, atol=1e-7 * np.abs(x_none).max())
@@ -283,7 +283,7 @@ def test_velocity_predictor_saves_iterations_and_keeps_the_answer(scheme):
 
 def test_predictor_whose_guess_is_not_finite_is_dropped():
     _, phi = _first_mode()
-    _, x_ref, _ = _oscillating_bar("none", phi, tangent="full")
+    _, x_ref = _oscillating_bar("none", phi, tangent="full")
     pr = _bar("mixed")  # full Newton
     dyn = Dynamics(pr, RHO, v0=2.0 * phi)
     pr.set_predictor(lambda: (dyn.dofs, np.full(len(dyn.dofs), np.nan)))

@@ -397,8 +397,8 @@ class Dynamics:
     def _on_time(self, t: float) -> None:
         if self._in_hook:
             return
-        dt = t - self.t_n
-        if dt > 1e-14 * max(1.0, abs(self.t_n)):
+        dt = self._step_from_committed(t)
+        if dt > 0.0:
             old = float(self.dt.value)
             self.dt.value = dt
             # the inertia and damping terms scale with 1/dt: a kept tangent no longer fits
@@ -416,11 +416,16 @@ class Dynamics:
             finally:
                 self._in_hook = False
 
+    def _step_from_committed(self, t: float) -> float:
+        """t - t_n, or 0 when t is t_n up to round-off."""
+        dt = t - self.t_n
+        return dt if dt > 1e-14 * max(1.0, abs(self.t_n)) else 0.0
+
     def _predict(self) -> tuple[np.ndarray, np.ndarray] | None:
         """u_{n+1}^0 = u_n + dt v_n on the displacement dofs of w (None at dt = 0 or while
         inactive)."""
-        dt = self.problem.time - self.t_n
-        if not self.active or dt <= 1e-14 * max(1.0, abs(self.t_n)):
+        dt = self._step_from_committed(self.problem.time)
+        if not self.active or dt == 0.0:
             return None
         return self.dofs, self.u_n.x.array + dt * self.v_n.x.array
 

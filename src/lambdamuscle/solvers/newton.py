@@ -53,6 +53,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -103,6 +104,14 @@ class NewtonOptions:
         if int(self.max_iterations) < 1:
             raise ValueError(f"NewtonOptions.max_iterations = {self.max_iterations} must be "
                              ">= 1")
+
+
+class _Prediction(NamedTuple):
+    """A starting guess applied to w: the values it replaced, and |R| before it."""
+
+    dofs: np.ndarray
+    old_values: np.ndarray
+    reference: float
 
 
 @dataclass
@@ -338,10 +347,10 @@ class NewtonSolver:
         self.timings["solve"] += time.perf_counter() - t0
         return self.ksp.getConvergedReason()
 
-    def _predict(self):
-        """Apply the predictor; returns (dofs, old values, |R| before) to undo it, or None.
-        |R| before the prediction is the step's reference: the same tolerance as without a
-        predictor, so a better guess saves iterations instead of tightening the tolerance."""
+    def _predict(self) -> _Prediction | None:
+        """Apply the predictor; returns what undoes it, or None. |R| before the prediction
+        is the step's reference: the same tolerance as without a predictor, so a better guess
+        saves iterations instead of tightening the tolerance."""
         guess = self.predictor() if self.predictor is not None else None
         if guess is None:
             return None
@@ -353,11 +362,10 @@ class NewtonSolver:
         old = x.array[dofs].copy()
         x.array[dofs] = values
         x.scatter_forward()
-        return dofs, old, before
+        return _Prediction(dofs, old, before)
 
-    def _undo_prediction(self, unpredicted) -> None:
-        dofs, old, _ = unpredicted
-        self.w.x.array[dofs] = old
+    def _undo_prediction(self, prediction: _Prediction) -> None:
+        self.w.x.array[prediction.dofs] = prediction.old_values
         self.w.x.scatter_forward()
 
     def _log(self, msg: str) -> None:
@@ -382,17 +390,17 @@ class NewtonSolver:
             return NewtonResult(converged, it, norms, alphas, reason, dict(self.timings),
                                 self.factorisations - factorisations0)
 
-        unpredicted = self._predict()
+        prediction = self._predict()
         free, fixed = self.assemble_residual()
-        if unpredicted is not None and not (math.isfinite(free) and math.isfinite(fixed)):
-            self._undo_prediction(unpredicted)  # the guess inverts elements: start from w_n
-            unpredicted = None
+        if prediction is not None and not (math.isfinite(free) and math.isfinite(fixed)):
+            self._undo_prediction(prediction)  # the guess inverts elements: start from w_n
+            prediction = None
             free, fixed = self.assemble_residual()
         if not (math.isfinite(free) and math.isfinite(fixed)):
             norms.append(free)
             return result(False, 0, "residual is NaN at the start of the step "
                           "(inverted elements in the initial state?)")
-        ref = free if unpredicted is None else max(free, unpredicted[2])
+        ref = free if prediction is None else max(free, prediction.reference)
         norms.append(free)
         self._factor_fresh = False  # w (or the time) changed since the last factorisation
         self._log(f"  newton 0: |R| = {free:.3e}  |R_dirichlet| = {fixed:.3e}")
