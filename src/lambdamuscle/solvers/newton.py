@@ -58,6 +58,7 @@ from typing import NamedTuple
 import numpy as np
 
 from lambdamuscle._dolfinx import MPI, PETSc, dolfinx
+from lambdamuscle.fem.matrix_assembly import CSRMatrixAssembler
 
 TANGENT_POLICIES = ("full", "lagged", "broyden")
 
@@ -145,7 +146,8 @@ class NewtonSolver:
         self.jacobian = jacobian
         self.add_to_residual = add_to_residual
         self.comm = w.function_space.mesh.comm
-        self.A = dolfinx.fem.petsc.create_matrix(jacobian)
+        self._tangent = CSRMatrixAssembler(jacobian)
+        self.A = self._tangent.A
         self.b = dolfinx.fem.petsc.create_vector(w.function_space)
         self.dw = dolfinx.fem.petsc.create_vector(w.function_space)
         self.ksp = PETSc.KSP().create(self.comm)
@@ -240,9 +242,7 @@ class NewtonSolver:
 
     def assemble_tangent(self) -> None:
         t0 = time.perf_counter()
-        self.A.zeroEntries()
-        dolfinx.fem.petsc.assemble_matrix(self.A, self.jacobian, bcs=self.bcs, diag=1.0)
-        self.A.assemble()
+        self._tangent.assemble(self.bcs, diag=1.0)
         self.timings["tangent"] += time.perf_counter() - t0
 
     def _refresh_tangent(self) -> bool:
@@ -480,7 +480,7 @@ class NewtonSolver:
 
     def destroy(self) -> None:
         self.ksp.destroy()
-        self.A.destroy()
+        self._tangent.destroy()
         self.b.destroy()
         self.dw.destroy()
         self._gap.destroy()

@@ -1,0 +1,58 @@
+"""Assemble a bilinear form into a PETSc matrix through DOLFINx's own CSR matrix.
+
+``dolfinx.fem.petsc.assemble_matrix`` adds each cell's element matrix with
+``MatSetValuesLocal``. On more than one rank every entry then goes through the MPIAIJ
+insertion (the split into diagonal and off-diagonal blocks, a column lookup for the latter,
+a stash for rows owned by another rank). For the muscle cube's tangent on 2 ranks that costs
+~15 % of the assembly (cube-20: 81 -> 71 ms a tangent, cube-10: 10.1 -> 8.6 ms; on 1 rank the
+two are level).
+
+Here the cells are assembled into a ``dolfinx.la.MatrixCSR`` of the form's sparsity,
+expanded to scalar entries, ghost rows included and not scattered. Its value array goes to
+PETSc in one call through the COO interface: ``MatSetPreallocationCOOLocal`` once, with the
+CSR's (row, column) pairs in local numbering; ``MatSetValuesCOO`` at each assembly, which
+sums the ghost-row contributions into the rows of their owners and leaves the matrix
+assembled. The result is the matrix of ``dolfinx.fem.petsc.assemble_matrix``, up to the
+order in which the contributions to an entry shared by two ranks are summed. Dirichlet rows
+and columns are zero, with ``diag`` on the diagonal of the owned constrained dofs, as there.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from lambdamuscle._dolfinx import PETSc, dolfinx
+
+
+class CSRMatrixAssembler:
+    """A square bilinear form's PETSc matrix, filled from a DOLFINx CSR matrix.
+
+    ``assemble(bcs)`` returns ``self.A`` with the form's current values; ``self.A`` stays the
+    same object (a KSP set up on it sees the new values, with the same nonzero pattern).
+    """
+
+    def __init__(self, form: dolfinx.fem.Form):
+        spaces = form.function_spaces
+        if len(spaces) != 2 or spaces[0] is not spaces[1]:
+            raise ValueError("CSRMatrixAssembler: the form must be bilinear on one space "
+                             "(test and trial space the same)")
+        self.form = form
+        self.csr = dolfinx.fem.create_matrix(form, dolfinx.la.BlockMode.expanded)
+        self.A = dolfinx.fem.petsc.create_matrix(form)
+        indptr = np.asarray(self.csr.indptr)
+        rows = np.repeat(np.arange(len(indptr) - 1), np.diff(indptr)).astype(PETSc.IntType)
+        cols = np.asarray(self.csr.indices).astype(PETSc.IntType)
+        self.A.setPreallocationCOOLocal(rows, cols)
+
+    def assemble(self, bcs: Sequence[dolfinx.fem.DirichletBC] = (), diag: float = 1.0
+                 ) -> PETSc.Mat:
+        values = self.csr.data
+        values[:] = 0.0
+        dolfinx.fem.assemble_matrix(self.csr, self.form, bcs=list(bcs), diag=diag)
+        self.A.setValuesCOO(values, addv=PETSc.InsertMode.INSERT_VALUES)
+        return self.A
+
+    def destroy(self) -> None:
+        self.A.destroy()
