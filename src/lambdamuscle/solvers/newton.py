@@ -59,6 +59,7 @@ import numpy as np
 
 from lambdamuscle._dolfinx import MPI, PETSc, dolfinx
 from lambdamuscle.fem.matrix_assembly import CSRMatrixAssembler
+from lambdamuscle.solvers.linear import LINEAR_SYSTEMS, FullSolve, ReducedSolve, cellwise_pairs
 
 TANGENT_POLICIES = ("full", "lagged", "broyden")
 
@@ -88,6 +89,10 @@ class NewtonOptions:
     lag_ratio: float = 0.5
     #: with "broyden": secant steps kept before the memory restarts
     max_secant_updates: int = 20
+    #: "reduced": the linear solves drop the Dirichlet dofs and condense out the cell-wise
+    #: p, J of a Q1/P0/P0 space (solvers/linear.py; the same updates to round-off);
+    #: "full": they factorise the whole tangent
+    linear_system: str = "reduced"
 
     def __post_init__(self) -> None:
         if self.tangent not in TANGENT_POLICIES:
@@ -99,6 +104,9 @@ class NewtonOptions:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"NewtonOptions.{name} = {v} must be finite and >= 0")
+        if self.linear_system not in LINEAR_SYSTEMS:
+            raise ValueError(f"NewtonOptions.linear_system = {self.linear_system!r}: allowed "
+                             f"{', '.join(LINEAR_SYSTEMS)}")
         if int(self.max_secant_updates) < 1:
             raise ValueError(f"NewtonOptions.max_secant_updates = {self.max_secant_updates} "
                              "must be >= 1")
@@ -150,15 +158,11 @@ class NewtonSolver:
         self.A = self._tangent.A
         self.b = dolfinx.fem.petsc.create_vector(w.function_space)
         self.dw = dolfinx.fem.petsc.create_vector(w.function_space)
-        self.ksp = PETSc.KSP().create(self.comm)
         NewtonSolver._counter += 1
         prefix = f"lm_newton_{NewtonSolver._counter}_"
-        self.ksp.setOptionsPrefix(prefix)
         opts = PETSc.Options()
         for key, value in self.options.petsc_options.items():
             opts[prefix + key] = value
-        self.ksp.setFromOptions()
-        self.ksp.setOperators(self.A)
         self.timings = {"residual": 0.0, "tangent": 0.0, "factor": 0.0, "solve": 0.0}
         self._gap = dolfinx.fem.petsc.create_vector(w.function_space)
         self._have_factor = False   # self.A holds a factorised tangent
@@ -173,6 +177,27 @@ class NewtonSolver:
         self._fields = self._field_dofs()
         self.factorisations = 0
         self._update_bc_mask()
+        pairs = self._condensable_pairs() if self.options.linear_system == "reduced" else None
+        n_fixed = len(self._bc_dofs)
+        if self.comm.size > 1:
+            n_fixed = self.comm.allreduce(n_fixed, op=MPI.SUM)
+        if self.options.linear_system == "full" or (pairs is None and n_fixed == 0):
+            self.linear = FullSolve(self.A, prefix)
+        else:
+            self.linear = ReducedSolve(self.A, self._n_owned, pairs, self._bc_dofs, prefix)
+
+    @property
+    def ksp(self) -> PETSc.KSP:
+        """The KSP of the linear solves (on K, or on the reduced S once it is formed)."""
+        return self.linear.ksp
+
+    def _condensable_pairs(self) -> np.ndarray | None:
+        """The cell-wise (p, J) dof pairs to condense, or None (the same on all ranks)."""
+        pairs = cellwise_pairs(self.w.function_space)
+        ok = pairs is not None and not self.bc_mask[pairs.ravel()].any()
+        if self.comm.size > 1:
+            ok = bool(self.comm.allreduce(int(ok), op=MPI.MIN))
+        return pairs if ok else None
 
     def invalidate_tangent(self) -> None:
         """The kept tangent no longer fits (new step size, restored state): refresh it."""
@@ -250,8 +275,7 @@ class NewtonSolver:
         self.assemble_tangent()
         t0 = time.perf_counter()
         try:
-            self.ksp.setUp()
-            self.ksp.getPC().setUp()  # the factorisation of a direct solver
+            self.linear.factorise()  # a direct solver's factorisation
         except PETSc.Error:
             self._have_factor = False
             return False
@@ -342,10 +366,10 @@ class NewtonSolver:
 
     def _linear_solve(self) -> int:
         t0 = time.perf_counter()
-        self.ksp.solve(self.b, self.dw)
+        reason = self.linear.solve(self.b, self.dw)
         self.dw.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
         self.timings["solve"] += time.perf_counter() - t0
-        return self.ksp.getConvergedReason()
+        return reason
 
     def _predict(self) -> _Prediction | None:
         """Apply the predictor; returns what undoes it, or None. |R| before the prediction
@@ -479,7 +503,7 @@ class NewtonSolver:
                       f"(|R| = {free:.3e}, target {max(o.rtol * ref, o.atol):.3e})")
 
     def destroy(self) -> None:
-        self.ksp.destroy()
+        self.linear.destroy()
         self._tangent.destroy()
         self.b.destroy()
         self.dw.destroy()

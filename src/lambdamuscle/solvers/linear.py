@@ -1,0 +1,249 @@
+"""The linear solves of Newton's method, K dw = R, with a PETSc KSP (the user's options;
+by default a MUMPS LU).
+
+:class:`FullSolve`: the KSP on K itself.
+
+:class:`ReducedSolve` (``NewtonOptions.linear_system = "reduced"``, the default): the KSP on a
+smaller matrix S, with the same dw to round-off.
+
+- **Dirichlet dofs** are dropped. Their rows of K are identity rows and their columns are
+  zero (DOLFINx's assembly with boundary conditions), so dw_D = R_D, and the free rows do not
+  involve dw_D. Kept in K, their structurally nonzero couplings still cost fill: MUMPS orders
+  and factorises the pattern, zeros included.
+- **Cell-wise fields are condensed out** (static condensation) where the space has them: the
+  pressure and dilatation of the Q1/P0/P0 hexahedron, both DG0, one (p_e, J_e) pair a cell.
+  With r the remaining free dofs and c the pairs,
+
+      [K_rr K_rc] [dw_r]   [R_r]       S dw_r = R_r - K_rc D^-1 R_c,  S = K_rr - K_rc D^-1 K_cr,
+      [K_cr K_cc] [dw_c] = [R_c]  <=>  dw_c = D^-1 (R_c - K_cr dw_r),  D = K_cc.
+
+  D is block diagonal, one 2 x 2 block a cell (the p and J of a cell couple only with each
+  other), so D^-1 is exact and cheap. This is block Gaussian elimination in an order a direct
+  solver could have chosen too.
+
+Badin face (Hill, 1 rank, the same tangent): 38 844 -> 23 550 unknowns, factor 15.5 M -> 12.2 M
+entries, factorisation (S formed included) 0.64 -> 0.33 s, a solve 16.3 -> 13.0 ms.
+
+Per factorisation, the blocks are copied out of K into matrices kept from the last time
+(``MatCreateSubMatrix`` with reuse), D^-1 is computed from K_cc's blocks, and S = K_rr -
+K_rc D^-1 K_cr is formed in K_rr's storage with a kept triple product (its pattern lies inside
+K_rr's: both couple the dofs of a cell). Per solve there are two products with the thin blocks
+(~0.6 ms each on the face) and the scatters, besides the back-substitution with S.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lambdamuscle._dolfinx import PETSc, dolfinx
+
+LINEAR_SYSTEMS = ("reduced", "full")
+
+
+def _new_ksp(comm, prefix: str, operator: PETSc.Mat | None = None) -> PETSc.KSP:
+    """A KSP with the options under ``prefix`` (read now, so none is left unused)."""
+    ksp = PETSc.KSP().create(comm)
+    ksp.setOptionsPrefix(prefix)
+    ksp.setFromOptions()
+    if operator is not None:
+        ksp.setOperators(operator)
+    return ksp
+
+
+class FullSolve:
+    """K dw = R with one KSP on K (``prefix`` carries the PETSc options)."""
+
+    condensed = False
+
+    def __init__(self, A: PETSc.Mat, prefix: str):
+        self.A = A
+        self.ksp = _new_ksp(A.getComm(), prefix, A)
+
+    def factorise(self) -> None:
+        """Set the KSP up on the current K (a direct solver factorises it); PETSc.Error
+        when that fails."""
+        self.ksp.setUp()
+        self.ksp.getPC().setUp()
+
+    def solve(self, b: PETSc.Vec, x: PETSc.Vec) -> int:
+        self.ksp.solve(b, x)
+        return self.ksp.getConvergedReason()
+
+    def destroy(self) -> None:
+        self.ksp.destroy()
+
+
+def cellwise_pairs(W: dolfinx.fem.FunctionSpace) -> np.ndarray | None:
+    """Owned local dofs (n_cells, 2) of the p, J fields of a mixed (u, p, J) space whose p and
+    J are one dof a cell (DG0), cell by cell; None for any other space."""
+    if W.num_sub_spaces != 3 or W.dofmap.index_map_bs != 1:
+        return None
+    mesh = W.mesh
+    n_cells = mesh.topology.index_map(mesh.topology.dim).size_local
+    n_owned = W.dofmap.index_map.size_local
+    cols = []
+    for i in (1, 2):
+        sub = W.sub(i)
+        el = sub.element.basix_element
+        if sub.num_sub_spaces or not el.discontinuous or el.degree != 0 or el.dim != 1:
+            return None
+        dofs = np.asarray(sub.dofmap.list)[:n_cells, 0]
+        cols.append(dofs)
+    pairs = np.column_stack(cols).astype(np.int64)
+    u_dofs = np.asarray(W.sub(0).collapse()[1]).ravel()
+    n_u_owned = int(np.count_nonzero(u_dofs < n_owned))
+    # the pairs are all of the owned cell-wise dofs, each once: they make up the whole of K_cc
+    if np.any(pairs >= n_owned) or len(np.unique(pairs)) != pairs.size \
+            or pairs.size != n_owned - n_u_owned:
+        return None
+    return pairs
+
+
+class ReducedSolve:
+    """K dw = R on the free dofs, with the cell-wise fields condensed out (module
+    docstring). ``pairs``: the owned cell-wise (p, J) dof pairs, or None to keep every field
+    in S; ``dirichlet``: the owned Dirichlet dofs (local indices)."""
+
+    def __init__(self, A: PETSc.Mat, n_owned: int, pairs: np.ndarray | None,
+                 dirichlet: np.ndarray, prefix: str):
+        comm = A.getComm()
+        self.A = A
+        start = A.getOwnershipRange()[0]
+        kind = np.zeros(n_owned, dtype=np.int8)  # 0: kept in S, 1: cell-wise, 2: Dirichlet
+        if pairs is not None:
+            kind[pairs.ravel()] = 1
+        kind[dirichlet] = 2
+
+        def index_set(local):
+            return PETSc.IS().createGeneral((np.asarray(local) + start).astype(PETSc.IntType),
+                                            comm=comm)
+
+        self.condensed = pairs is not None
+        self.is_r = index_set(np.flatnonzero(kind == 0))
+        self.is_d = index_set(np.asarray(dirichlet))
+        self.is_c = index_set(pairs.ravel()) if self.condensed else None
+        self._n_pairs = 0 if pairs is None else len(pairs)
+        self.S = self.Krc = self.Kcr = self.Kcc = None
+        self.Dinv = self.T = None
+        self.ksp = _new_ksp(comm, prefix)  # its operator S is set at the first factorisation
+        self._operator_set = False
+        self._vecs = None
+
+    def _take_blocks(self) -> None:
+        A = self.A
+
+        def take(rows, cols, old):
+            return A.createSubMatrix(rows, cols, submat=old)
+
+        self.S = take(self.is_r, self.is_r, self.S)  # K_rr, made S below
+        if self.condensed:
+            self.Krc = take(self.is_r, self.is_c, self.Krc)
+            self.Kcr = take(self.is_c, self.is_r, self.Kcr)
+            self.Kcc = take(self.is_c, self.is_c, self.Kcc)
+
+    def _invert_cell_blocks(self) -> None:
+        """D^-1 from K_cc's 2 x 2 diagonal blocks (rows 2k, 2k + 1: the p, J of cell k)."""
+        Kcc = self.Kcc
+        r0 = Kcc.getOwnershipRange()[0]
+        indptr, cols, vals = Kcc.getValuesCSR()
+        rows = np.repeat(np.arange(len(indptr) - 1), np.diff(indptr))
+        cols = np.asarray(cols) - r0
+        if np.any(cols // 2 != rows // 2):
+            raise PETSc.Error(62)  # coupling between cells: not cell-wise
+        blocks = np.zeros((self._n_pairs, 2, 2))
+        blocks[rows // 2, rows % 2, cols % 2] = vals
+        diag = blocks[:, 0, 0] * blocks[:, 1, 1]
+        off = blocks[:, 0, 1] * blocks[:, 1, 0]
+        det = diag - off
+        # relative to its two terms: p (Pa) and J (1) make the entries differ by ~kappa
+        if not np.all(np.abs(det) > 1e-13 * (np.abs(diag) + np.abs(off))):
+            raise PETSc.Error(71)  # a singular cell block
+        inv = np.empty_like(blocks)
+        inv[:, 0, 0] = blocks[:, 1, 1] / det
+        inv[:, 1, 1] = blocks[:, 0, 0] / det
+        inv[:, 0, 1] = -blocks[:, 0, 1] / det
+        inv[:, 1, 0] = -blocks[:, 1, 0] / det
+        if self.Dinv is None:
+            base = r0 + 2 * np.arange(self._n_pairs)
+            coo_rows = np.column_stack([base, base, base + 1, base + 1]).ravel()
+            coo_cols = np.column_stack([base, base + 1, base, base + 1]).ravel()
+            D = PETSc.Mat().create(Kcc.getComm())
+            D.setSizes(Kcc.getSizes())
+            D.setType(PETSc.Mat.Type.AIJ)
+            D.setPreallocationCOO(coo_rows.astype(PETSc.IntType),
+                                  coo_cols.astype(PETSc.IntType))
+            self.Dinv = D
+        self.Dinv.setValuesCOO(inv.ravel(), addv=PETSc.InsertMode.INSERT_VALUES)
+
+    def factorise(self) -> None:
+        self._take_blocks()
+        if self.condensed:
+            self._invert_cell_blocks()
+            self.T = self.Krc.matMatMult(self.Dinv, self.Kcr, result=self.T)
+            # S = K_rr - K_rc D^-1 K_cr in K_rr's storage (its pattern holds the product's)
+            self.S.axpy(-1.0, self.T, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+        if not self._operator_set:
+            self.ksp.setOperators(self.S)
+            self._operator_set = True
+        self.ksp.setUp()
+        self.ksp.getPC().setUp()
+
+    def _scatters(self, b: PETSc.Vec) -> None:
+        """The sub-vectors and the scatters between them and a full vector, made once."""
+        comm = b.getComm()
+
+        def vec(iset):
+            return PETSc.Vec().createMPI((iset.getLocalSize(), PETSc.DECIDE), comm=comm)
+
+        def part(iset):
+            v = vec(iset)
+            return v, PETSc.Scatter().create(b, iset, v, None)
+
+        self._r = part(self.is_r)
+        self._d = part(self.is_d) if self.is_d.getSize() else None
+        self._c = part(self.is_c) if self.condensed else None
+        self._work = [vec(self.is_r)] + ([vec(self.is_c), vec(self.is_c)]
+                                         if self.condensed else [])
+
+    def solve(self, b: PETSc.Vec, x: PETSc.Vec) -> int:
+        if self._vecs is None:
+            self._scatters(b)
+            self._vecs = True
+        fwd, rev = PETSc.ScatterMode.FORWARD, PETSc.ScatterMode.REVERSE
+        ins = PETSc.InsertMode.INSERT_VALUES
+        vr, sr = self._r
+        sr.scatter(b, vr, ins, fwd)                 # R_r
+        xr = self._work[0]
+        if self.condensed:
+            vc, sc = self._c
+            yc, zc = self._work[1:]
+            sc.scatter(b, vc, ins, fwd)             # R_c
+            self.Dinv.mult(vc, yc)                  # D^-1 R_c
+            self.Krc.mult(yc, xr)
+            vr.axpy(-1.0, xr)                       # R_r - K_rc D^-1 R_c
+        self.ksp.solve(vr, xr)
+        reason = self.ksp.getConvergedReason()
+        sr.scatter(xr, x, ins, rev)
+        if self.condensed:
+            self.Kcr.mult(xr, zc)                   # K_cr dw_r
+            self.Dinv.mult(zc, vc)
+            yc.axpy(-1.0, vc)                       # dw_c = D^-1 (R_c - K_cr dw_r)
+            sc.scatter(yc, x, ins, rev)
+        if self._d is not None:                     # Dirichlet rows are identity rows:
+            vd, sd = self._d                        # dw_D = R_D
+            sd.scatter(b, vd, ins, fwd)
+            sd.scatter(vd, x, ins, rev)
+        return reason
+
+    def _vectors(self) -> list:
+        if self._vecs is None:
+            return []
+        parts = [p for p in (self._r, self._c, self._d) if p is not None]
+        return [obj for p in parts for obj in p] + self._work
+
+    def destroy(self) -> None:
+        for obj in (self.ksp, self.S, self.Krc, self.Kcr, self.Kcc, self.Dinv,
+                    self.T, self.is_r, self.is_c, self.is_d,
+                    *self._vectors()):
+            if obj is not None:
+                obj.destroy()
