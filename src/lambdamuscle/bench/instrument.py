@@ -119,29 +119,20 @@ def _max(comm, x: float) -> float:
     return float(comm.allreduce(float(x), op=MPI.MAX))
 
 
-def factor_solve_reference(pr, repeats: int = 3) -> dict:
-    """Assemble the tangent at the final state once more and time, on a copy of that
-    matrix, a fresh KSP with the Newton solver's PETSc options: setUp (symbolic + numeric
-    factorisation for a direct solver) + one solve; ``repeats`` fresh KSPs, best kept. Also
-    the numeric-only refactorisation (the matrix changed, same pattern: what the Newton loop
-    pays after its first iteration). Times are the maximum over ranks."""
-    solver = pr._solver
-    comm = pr.mesh.comm
-    solver.assemble_residual()
-    comm.Barrier()
-    t0 = time.perf_counter()
-    solver.assemble_tangent()
-    tangent_s = _max(comm, time.perf_counter() - t0)
+def _fresh_ksp_times(M: PETSc.Mat, rhs: PETSc.Vec, petsc_options: dict, repeats: int,
+                     comm, tag: str) -> dict:
+    """On copies of M: a fresh KSP's setUp (symbolic + numeric factorisation for a direct
+    solver) + one solve, best of ``repeats``; and the numeric-only refactorisation."""
     opts = PETSc.Options()
     factor, solve, numeric = [], [], []
     for i in range(max(int(repeats), 1)):
-        A = solver.A.duplicate(copy=True)
-        b = solver.b.copy()
+        A = M.duplicate(copy=True)
+        b = rhs.copy()
         x = b.duplicate()
         ksp = PETSc.KSP().create(comm)
-        prefix = f"lm_bench_ref_{i}_"
+        prefix = f"lm_bench_{tag}_{i}_"
         ksp.setOptionsPrefix(prefix)
-        for key, value in solver.options.petsc_options.items():
+        for key, value in petsc_options.items():
             opts[prefix + key] = value
         ksp.setFromOptions()
         ksp.setOperators(A)
@@ -165,13 +156,47 @@ def factor_solve_reference(pr, repeats: int = 3) -> dict:
         if ksp.getConvergedReason() < 0:
             raise RuntimeError(f"reference solve failed (PETSc reason "
                                f"{ksp.getConvergedReason()})")
-        for key in solver.options.petsc_options:
+        for key in petsc_options:
             opts.delValue(prefix + key)
-        ksp.destroy()
-        A.destroy()
-        b.destroy()
-        x.destroy()
+        for obj in (ksp, A, b, x):
+            obj.destroy()
     best = min(range(len(factor)), key=lambda j: factor[j] + solve[j])
-    return {"repeats": len(factor), "factor_s": factor[best], "solve_s": solve[best],
-            "factor_numeric_only_s": min(numeric), "tangent_assembly_s": tangent_s,
+    return {"repeats": len(factor), "unknowns": M.getSize()[0], "factor_s": factor[best],
+            "solve_s": solve[best], "factor_numeric_only_s": min(numeric),
             "all_factor_s": factor, "all_solve_s": solve}
+
+
+def factor_solve_reference(pr, repeats: int = 3) -> dict:
+    """Assemble the tangent at the final state once more and time a fresh KSP with the
+    Newton solver's PETSc options on a copy of the matrix that Newton factorises (the
+    reduced S of ``linear_system = "reduced"``, else K): setUp + one solve, best of
+    ``repeats``, and the numeric-only refactorisation (what the Newton loop pays after its
+    first iteration). With a reduced system, ``full_tangent`` holds the same figures for the
+    whole K (1 repeat), and ``reduction_s`` the time to form S from K. Times are the maximum
+    over ranks."""
+    from lambdamuscle.solvers.linear import ReducedSolve
+
+    solver = pr._solver
+    comm = pr.mesh.comm
+    solver.assemble_residual()
+    comm.Barrier()
+    t0 = time.perf_counter()
+    solver.assemble_tangent()
+    tangent_s = _max(comm, time.perf_counter() - t0)
+    options = solver.options.petsc_options
+    lin = solver.linear
+    if not isinstance(lin, ReducedSolve):
+        out = _fresh_ksp_times(solver.A, solver.b, options, repeats, comm, "ref")
+        return out | {"matrix": "full", "tangent_assembly_s": tangent_s}
+    lin.factorise()  # forms S at the final state (and factorises it, as Newton would)
+    reduction_s = _max(comm, lin.last_reduction_s)
+    rhs = lin.S.createVecLeft()
+    scatter = PETSc.Scatter().create(solver.b, lin.is_r, rhs, None)
+    scatter.scatter(solver.b, rhs, PETSc.InsertMode.INSERT_VALUES, PETSc.ScatterMode.FORWARD)
+    out = _fresh_ksp_times(lin.S, rhs, options, repeats, comm, "ref")
+    full = _fresh_ksp_times(solver.A, solver.b, options, 1, comm, "ref_full")
+    for obj in (scatter, rhs):
+        obj.destroy()
+    return out | {"matrix": "reduced", "tangent_assembly_s": tangent_s,
+                  "reduction_s": reduction_s,
+                  "full_tangent": full}

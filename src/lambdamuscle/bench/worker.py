@@ -96,6 +96,7 @@ def run_case(name: str, warmup: bool = False, t_end: float | None = None, repeat
                            "tangent": pr.newton_options.tangent,
                            "lag_ratio": pr.newton_options.lag_ratio,
                            "max_secant_updates": pr.newton_options.max_secant_updates,
+                           "linear_system": pr.newton_options.linear_system,
                            "petsc_options": dict(pr.newton_options.petsc_options)},
     })
     if not warmup:
@@ -104,6 +105,10 @@ def run_case(name: str, warmup: bool = False, t_end: float | None = None, repeat
         res["overhead_ratio"] = res["iteration_s"] / (ref["factor_s"] + ref["solve_s"])
         res["overhead_ratio_numeric_factor"] = res["iteration_s"] / (
             ref["factor_numeric_only_s"] + ref["solve_s"])
+        if "full_tangent" in ref:  # against the whole K, as a plain direct solve would take it
+            full = ref["full_tangent"]
+            res["overhead_ratio_full_tangent"] = res["iteration_s"] / (
+                full["factor_s"] + full["solve_s"])
     end = time.perf_counter()
     rss = comm.gather(_peak_rss_mib(), root=0)
     cpu = total(_cpu_s() - cpu0)

@@ -33,9 +33,11 @@ K_rr's: both couple the dofs of a cell). Per solve there are two products with t
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
-from lambdamuscle._dolfinx import PETSc, dolfinx
+from lambdamuscle._dolfinx import MPI, PETSc, dolfinx
 
 LINEAR_SYSTEMS = ("reduced", "full")
 
@@ -127,6 +129,9 @@ class ReducedSolve:
         self.Dinv = self.T = None
         self.ksp = _new_ksp(comm, prefix)  # its operator S is set at the first factorisation
         self._operator_set = False
+        self._axpy_structure = None
+        #: seconds the last factorise() took to form S (blocks, D^-1, the triple product)
+        self.last_reduction_s = 0.0
         self._vecs = None
 
     def _take_blocks(self) -> None:
@@ -140,6 +145,17 @@ class ReducedSolve:
             self.Krc = take(self.is_r, self.is_c, self.Krc)
             self.Kcr = take(self.is_c, self.is_r, self.Kcr)
             self.Kcc = take(self.is_c, self.is_c, self.Kcc)
+
+    def _pattern_relation(self):
+        """SAME_NONZERO_PATTERN when T's (row, global column) pattern equals K_rr's on every
+        rank (then the diagonal and off-diagonal parts match too, and the axpy is one pass
+        over the values), else SUBSET_NONZERO_PATTERN (T's lies inside K_rr's)."""
+        pi, pj, _ = self.S.getValuesCSR()
+        ti, tj, _ = self.T.getValuesCSR()
+        same = len(pj) == len(tj) and np.array_equal(pi, ti) and np.array_equal(pj, tj)
+        same = bool(self.A.getComm().tompi4py().allreduce(int(same), op=MPI.MIN))
+        S = PETSc.Mat.Structure
+        return S.SAME_NONZERO_PATTERN if same else S.SUBSET_NONZERO_PATTERN
 
     def _invert_cell_blocks(self) -> None:
         """D^-1 from K_cc's 2 x 2 diagonal blocks (rows 2k, 2k + 1: the p, J of cell k)."""
@@ -176,12 +192,17 @@ class ReducedSolve:
         self.Dinv.setValuesCOO(inv.ravel(), addv=PETSc.InsertMode.INSERT_VALUES)
 
     def factorise(self) -> None:
+        """Form S from the current K and factorise it; PETSc.Error when that fails."""
+        t0 = time.perf_counter()
         self._take_blocks()
         if self.condensed:
             self._invert_cell_blocks()
             self.T = self.Krc.matMatMult(self.Dinv, self.Kcr, result=self.T)
+            if self._axpy_structure is None:
+                self._axpy_structure = self._pattern_relation()
             # S = K_rr - K_rc D^-1 K_cr in K_rr's storage (its pattern holds the product's)
-            self.S.axpy(-1.0, self.T, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+            self.S.axpy(-1.0, self.T, structure=self._axpy_structure)
+        self.last_reduction_s = time.perf_counter() - t0
         if not self._operator_set:
             self.ksp.setOperators(self.S)
             self._operator_set = True
