@@ -2,11 +2,11 @@
 
 On the same tangent, in one process, three ways of solving K dw = R with MUMPS:
 - ``full``: K itself (``NewtonOptions.linear_system = "full"``);
-- ``free``: the Dirichlet dofs dropped, nothing condensed (an intermediate, to show where the
-  gain comes from);
-- ``reduced``: the Dirichlet dofs dropped and the cell-wise p, J condensed out (the default).
+- ``free``: the Dirichlet dofs dropped;
+- ``condensed``: the Dirichlet dofs dropped and the cell-wise p, J condensed out (the default).
 Per way: the factor's entries (MUMPS INFOG(29)), a numeric refactorisation after the values
-changed (forming S included, and that part on its own) and a back-substitution (mean of 10).
+changed (forming S included, and that part on its own) and a back-substitution (mean of 10);
+the ways take turns, REPEATS rounds, and the best of each is printed.
 
 Run: .venv/bin/python benchmarks/linear_system.py [CASE ...]   (default: 10 20 face)
 CASE is a cube size N (the cube of benchmarks/cube.py after two steps) or ``face`` (the Badin
@@ -15,6 +15,7 @@ face, Hill, after two 5 ms steps; needs ../shared/data/badin-face).
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 
@@ -22,6 +23,8 @@ from lambdamuscle._dolfinx import MPI, PETSc
 from lambdamuscle.solvers.linear import FullSolve, ReducedSolve
 from lambdamuscle.solvers.newton import DEFAULT_PETSC_OPTIONS
 from lambdamuscle.solvers.stepping import StepControl, run_steps
+
+REPEATS = 5
 
 
 def _problem(case: str):
@@ -50,32 +53,39 @@ def measure(case: str) -> dict:
     sol.assemble_tangent()
     opts = PETSc.Options()
     ways = {}
-    for name in ("full", "free", "reduced"):
+    for name in ("full", "free", "condensed"):
         prefix = f"lm_linear_bench_{case}_{name}_"
         for k, v in DEFAULT_PETSC_OPTIONS.items():
             opts[prefix + k] = v
         if name == "full":
             ways[name] = FullSolve(sol.A, prefix)
         else:
-            pairs = sol._condensable_pairs() if name == "reduced" else None
+            pairs = sol._condensable_pairs() if name == "condensed" else None
             ways[name] = ReducedSolve(sol.A, sol._n_owned, pairs, sol._bc_dofs, prefix)
     x = sol.dw.duplicate()
-    out = {}
-    for name, lin in ways.items():
-        for _ in range(2):  # the first factorisation includes the symbolic one
+    best = {name: {"refactorisation_s": math.inf, "forming_S_s": math.inf, "solve_s": math.inf}
+            for name in ways}
+    for lin in ways.values():  # the first factorisation includes the symbolic one
+        lin.factorise()
+    for _ in range(REPEATS):  # the ways in turn, so that a slow spell of the machine hits all
+        for name, lin in ways.items():
             sol.A.scale(2.0)
             sol.A.scale(0.5)  # new values, same pattern
             t0 = time.perf_counter()
             lin.factorise()
-            factor_s = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        for _ in range(10):
-            lin.solve(sol.b, x)
-        solve_s = (time.perf_counter() - t0) / 10
-        out[name] = {"unknowns": (lin.S if name != "full" else sol.A).getSize()[0],
-                     "factor_entries": lin.ksp.getPC().getFactorMatrix().getMumpsInfog(29),
-                     "refactorisation_s": factor_s, "forming_S_s": getattr(
-                         lin, "last_reduction_s", 0.0), "solve_s": solve_s}
+            t1 = time.perf_counter()
+            for _ in range(10):
+                lin.solve(sol.b, x)
+            t2 = time.perf_counter()
+            b = best[name]
+            b["refactorisation_s"] = min(b["refactorisation_s"], t1 - t0)
+            b["forming_S_s"] = min(b["forming_S_s"], getattr(lin, "last_reduction_s", 0.0))
+            b["solve_s"] = min(b["solve_s"], (t2 - t1) / 10)
+    out = {}
+    for name, lin in ways.items():
+        out[name] = best[name] | {
+            "unknowns": (lin.S if name != "full" else sol.A).getSize()[0],
+            "factor_entries": lin.ksp.getPC().getFactorMatrix().getMumpsInfog(29)}
         lin.destroy()
     return out
 

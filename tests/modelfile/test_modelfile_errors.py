@@ -49,6 +49,10 @@ CASES = {
     "misspelt predictor": ("[analysis]\ntype", "[analysis]\npredictor = \"velocities\"\ntype",
                            ["analysis.predictor = \"velocities\"", "did you mean 'velocity'?",
                             "allowed: velocity, none"]),
+    "misspelt linear system": ("dt = 0.005\n", "dt = 0.005\n[analysis.newton]\n"
+                               "linear_system = \"condenced\"\n",
+                               ["analysis.newton.linear_system = \"condenced\"",
+                                "did you mean 'condensed'?", "allowed: condensed, free, full"]),
     "wrong type of a count": ("nx = 4", "nx = 4.5",
                               ["mesh.parameters.nx = 4.5", "whole number from 1"]),
     "wrong unit": ("{ mu = 1000.0, kappa = 1.0e6 }\n\n[[muscles]]",

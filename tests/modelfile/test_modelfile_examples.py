@@ -105,6 +105,12 @@ def test_defaults_run(runner):
     assert rc == 0, err
     auto = _rows(runner.tmp / "auto" / "results.csv")
     assert auto[-1]["tip_ux"] == pytest.approx(rows[-1]["tip_ux"], rel=1e-8)
+    # the same run factorising the whole tangent instead of the reduced system
+    rc, _, err = runner.run(p, "--no-progress", "--set", "analysis.t_end=0.3", "--set",
+                            "analysis.newton.linear_system=full", "--out", "full")
+    assert rc == 0, err
+    full = _rows(runner.tmp / "full" / "results.csv")
+    assert full[-1]["tip_ux"] == pytest.approx(rows[-1]["tip_ux"], rel=1e-8)
 
 
 # ------------------------------------------------------------------------------ runs

@@ -1,5 +1,6 @@
-"""The reduced linear solve (Dirichlet dofs dropped, cell-wise p, J condensed out) gives the
-full solve's update, on 1 and 2 ranks; Newton takes the same iterations with either.
+"""The reduced linear solves ("free": Dirichlet dofs dropped; "condensed": the cell-wise p, J
+condensed out too) give the full solve's update, on 1 and 2 ranks; Newton takes the same
+iterations with each.
 
 Run as a script (``mpiexec -n 2 python test_linear.py OUT.json``), it writes the comparison
 for the ranks it runs on."""
@@ -24,7 +25,7 @@ from lambdamuscle.mesh.generators import box_mesh
 from lambdamuscle.solvers.linear import FullSolve, ReducedSolve, cellwise_pairs
 from lambdamuscle.solvers.newton import DEFAULT_PETSC_OPTIONS, NewtonOptions
 
-CASES = {  # name: (cell type, formulation, expect condensation)
+CASES = {  # name: (cell type, formulation, condensation possible)
     "hex-mixed": ("hexahedron", "mixed", True),
     "hex-displacement": ("hexahedron", "displacement", False),
     "tet-mixed": ("tetra", "mixed", False),  # p, J continuous P1: nothing cell-wise
@@ -69,10 +70,10 @@ def _full_solve(A) -> FullSolve:
     return FullSolve(A, prefix)
 
 
-def compare(name: str) -> dict:
+def compare(name: str, system: str) -> dict:
     """|dw_reduced - dw_full| / |dw_full| for a random R, at two deformed states."""
     cell_type, formulation, _ = CASES[name]
-    pr = _block(cell_type, formulation)
+    pr = _block(cell_type, formulation, newton=NewtonOptions(linear_system=system))
     pr.build()
     _deform(pr)
     sol = pr._solver
@@ -102,10 +103,11 @@ def compare(name: str) -> dict:
     return out
 
 
+@pytest.mark.parametrize("system", ["free", "condensed"])
 @pytest.mark.parametrize("name", list(CASES))
-def test_reduced_solve_matches_full_solve(name):
-    res = compare(name)
-    assert res["condensed"] is CASES[name][2]
+def test_reduced_solve_matches_full_solve(name, system):
+    res = compare(name, system)
+    assert res["condensed"] is (system == "condensed" and CASES[name][2])
     assert max(res["differences"]) < 1e-10
     assert res["unknowns"][1] < res["unknowns"][0]  # the Dirichlet dofs, at least, are gone
 
@@ -124,21 +126,24 @@ def test_cellwise_pairs_only_for_dg0_pressure_and_dilatation():
 def test_newton_takes_the_same_iterations_either_way(name):
     cell_type, formulation, _ = CASES[name]
     runs = {}
-    for system in ("reduced", "full"):
+    for system in ("free", "condensed", "full"):
         pr = _block(cell_type, formulation,
                     newton=NewtonOptions(rtol=1e-12, atol=1e-20, linear_system=system))
         pr.set_time(0.25)
         res = pr.solve()
         assert res.converged, res.reason
         runs[system] = (res.residual_norms, pr.w.x.array.copy(), pr._solver.linear)
-    (n_red, w_red, lin_red), (n_full, w_full, lin_full) = runs["reduced"], runs["full"]
-    assert isinstance(lin_red, ReducedSolve) and isinstance(lin_full, FullSolve)
-    assert len(n_red) == len(n_full)
-    np.testing.assert_allclose(w_red, w_full, rtol=1e-9, atol=1e-12 * np.abs(w_full).max())
+    n_full, w_full, lin_full = runs.pop("full")
+    assert isinstance(lin_full, FullSolve)
+    for n_red, w_red, lin_red in runs.values():
+        assert isinstance(lin_red, ReducedSolve)
+        assert len(n_red) == len(n_full)
+        np.testing.assert_allclose(w_red, w_full, rtol=1e-9,
+                                   atol=1e-12 * np.abs(w_full).max())
 
 
 def test_a_singular_cell_block_is_a_failed_factorisation():
-    pr = _block("hexahedron", "mixed")
+    pr = _block("hexahedron", "mixed", newton=NewtonOptions(linear_system="condensed"))
     pr.set_time(0.5)
     pr.solve()
     sol = pr._solver
@@ -151,7 +156,7 @@ def test_a_singular_cell_block_is_a_failed_factorisation():
 
 
 def test_unknown_linear_system_is_refused():
-    with pytest.raises(ValueError, match="linear_system = 'schur'.*reduced, full"):
+    with pytest.raises(ValueError, match="linear_system = 'schur'.*condensed, free, full"):
         NewtonOptions(linear_system="schur")
 
 
@@ -165,13 +170,15 @@ def test_reduced_solve_on_two_ranks(tmp_path):
                           capture_output=True, text=True, timeout=240,
                           env=dict(os.environ, OMP_NUM_THREADS="1"))
     assert proc.returncode == 0, proc.stderr[-3000:]
-    for name, r in json.loads(out.read_text()).items():
-        assert r["condensed"] is CASES[name][2], name
-        assert max(r["differences"]) < 1e-10, name
+    for key, r in json.loads(out.read_text()).items():
+        name, system = key.split(" ")
+        assert r["condensed"] is (system == "condensed" and CASES[name][2]), key
+        assert max(r["differences"]) < 1e-10, key
 
 
 if __name__ == "__main__":
-    result = {name: compare(name) for name in ("hex-mixed", "hex-displacement")}
+    result = {f"{name} {system}": compare(name, system)
+              for name in ("hex-mixed", "hex-displacement") for system in ("free", "condensed")}
     if MPI.COMM_WORLD.rank == 0:
         Path(sys.argv[1]).write_text(json.dumps(result))
 

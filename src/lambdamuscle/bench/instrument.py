@@ -169,7 +169,7 @@ def _fresh_ksp_times(M: PETSc.Mat, rhs: PETSc.Vec, petsc_options: dict, repeats:
 def factor_solve_reference(pr, repeats: int = 3) -> dict:
     """Assemble the tangent at the final state once more and time a fresh KSP with the
     Newton solver's PETSc options on a copy of the matrix that Newton factorises (the
-    reduced S of ``linear_system = "reduced"``, else K): setUp + one solve, best of
+    reduced S of ``linear_system = "free" | "condensed"``, else K): setUp + one solve, best of
     ``repeats``, and the numeric-only refactorisation (what the Newton loop pays after its
     first iteration). With a reduced system, ``full_tangent`` holds the same figures for the
     whole K (1 repeat), and ``reduction_s`` the time to form S from K. Times are the maximum
@@ -197,6 +197,6 @@ def factor_solve_reference(pr, repeats: int = 3) -> dict:
     full = _fresh_ksp_times(solver.A, solver.b, options, 1, comm, "ref_full")
     for obj in (scatter, rhs):
         obj.destroy()
-    return out | {"matrix": "reduced", "tangent_assembly_s": tangent_s,
+    return out | {"matrix": solver.options.linear_system, "tangent_assembly_s": tangent_s,
                   "reduction_s": reduction_s,
                   "full_tangent": full}

@@ -131,6 +131,7 @@ divergence_factor = 1e6
 tangent = "full"            # "full" (fresh every iteration) | "lagged" (keep it) | "broyden"
 lag_ratio = 0.5             # "lagged": refresh when |R| falls by less than this per iteration
 max_secant_updates = 20     # "broyden": secant steps kept before the memory restarts
+linear_system = "condensed" # without the Dirichlet dofs, p and J condensed out | "free" | "full"
 petsc_options = { ksp_type = "preonly", pc_type = "lu", pc_factor_mat_solver_type = "mumps" }
 
 [output]

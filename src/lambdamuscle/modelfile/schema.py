@@ -17,6 +17,7 @@ from lambdamuscle.fem.solid import VARIATIONS
 from lambdamuscle.materials.registry import MATERIALS
 from lambdamuscle.modelfile.errors import suggest
 from lambdamuscle.modelfile.units import UnitError, parse_quantity
+from lambdamuscle.solvers.linear import LINEAR_SYSTEMS
 from lambdamuscle.solvers.newton import TANGENT_POLICIES
 
 __all__ = [
@@ -226,6 +227,7 @@ class NewtonSpec(Strict):
     tangent: Annotated[str, _choice(TANGENT_POLICIES, "Newton tangent policy")] = "full"
     lag_ratio: Q("dimensionless", gt=0, lt=1) = 0.5
     max_secant_updates: Annotated[int, Field(ge=1, le=1000)] = 20
+    linear_system: Annotated[str, _choice(LINEAR_SYSTEMS, "Newton linear system")] = "condensed"
     petsc_options: dict[str, PetscValue] = {
         "ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
 

@@ -89,10 +89,10 @@ class NewtonOptions:
     lag_ratio: float = 0.5
     #: with "broyden": secant steps kept before the memory restarts
     max_secant_updates: int = 20
-    #: "reduced": the linear solves drop the Dirichlet dofs and condense out the cell-wise
-    #: p, J of a Q1/P0/P0 space (solvers/linear.py; the same updates to round-off);
-    #: "full": they factorise the whole tangent
-    linear_system: str = "reduced"
+    #: "condensed": the linear solves drop the Dirichlet dofs and condense out the cell-wise
+    #: p, J of a Q1/P0/P0 space (solvers/linear.py; the same updates to round-off); "free":
+    #: only drop the Dirichlet dofs; "full": factorise the whole tangent
+    linear_system: str = "condensed"
 
     def __post_init__(self) -> None:
         if self.tangent not in TANGENT_POLICIES:
@@ -177,7 +177,7 @@ class NewtonSolver:
         self._fields = self._field_dofs()
         self.factorisations = 0
         self._update_bc_mask()
-        pairs = self._condensable_pairs() if self.options.linear_system == "reduced" else None
+        pairs = self._condensable_pairs() if self.options.linear_system == "condensed" else None
         n_fixed = len(self._bc_dofs)
         if self.comm.size > 1:
             n_fixed = self.comm.allreduce(n_fixed, op=MPI.SUM)
