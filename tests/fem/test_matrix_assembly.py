@@ -8,8 +8,6 @@ comparison for the ranks it runs on."""
 from __future__ import annotations
 
 import json
-import os
-import subprocess
 import sys
 from pathlib import Path
 
@@ -106,15 +104,9 @@ def test_refuses_a_form_on_two_spaces():
 
 @pytest.mark.mpi
 def test_matches_petsc_assembly_on_two_ranks(tmp_path):
-    mpiexec = Path(sys.executable).parent / "mpiexec"
-    if not mpiexec.exists():
-        pytest.skip("no mpiexec beside the Python interpreter")
-    out = tmp_path / "two.json"
-    proc = subprocess.run([str(mpiexec), "-n", "2", sys.executable, __file__, str(out)],
-                          capture_output=True, text=True, timeout=240,
-                          env=dict(os.environ, OMP_NUM_THREADS="1"))
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    res = json.loads(out.read_text())
+    from mpi_script import run_on_ranks  # tests/ (not on the path when this runs as a script)
+
+    res = run_on_ranks(__file__, 2, tmp_path / "two.json")
     for formulation, r in res.items():
         assert r["ghost_bc_dofs"] > 0, formulation  # the case of a ghost Dirichlet row
         # shared entries are summed in another order: round-off, not a missing or doubled term

@@ -8,8 +8,6 @@ for the ranks it runs on."""
 from __future__ import annotations
 
 import json
-import os
-import subprocess
 import sys
 from pathlib import Path
 
@@ -162,15 +160,10 @@ def test_unknown_linear_system_is_refused():
 
 @pytest.mark.mpi
 def test_reduced_solve_on_two_ranks(tmp_path):
-    mpiexec = Path(sys.executable).parent / "mpiexec"
-    if not mpiexec.exists():
-        pytest.skip("no mpiexec beside the Python interpreter")
-    out = tmp_path / "two.json"
-    proc = subprocess.run([str(mpiexec), "-n", "2", sys.executable, __file__, str(out)],
-                          capture_output=True, text=True, timeout=240,
-                          env=dict(os.environ, OMP_NUM_THREADS="1"))
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    for key, r in json.loads(out.read_text()).items():
+    from mpi_script import run_on_ranks  # tests/ (not on the path when this runs as a script)
+
+    res = run_on_ranks(__file__, 2, tmp_path / "two.json")
+    for key, r in res.items():
         name, system = key.split(" ")
         assert r["condensed"] is (system == "condensed" and CASES[name][2]), key
         assert max(r["differences"]) < 1e-10, key
