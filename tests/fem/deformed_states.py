@@ -42,18 +42,13 @@ def deformed_problem(law, formulation, cell_type="hexahedron", stretch=1.2,
         return 1e-3 * np.vstack([(stretch - 1.0) * X + 0.1 * Y * Z,
                                  -0.08 * Y + 0.05 * X * Y, 0.06 * X * Z - 0.05 * Z])
 
+    pr.interpolate_displacement(disp)
     if pr.mixed:
-        V, mapping = collapse(pr.W.sub(0))
-        ut = dolfinx.fem.Function(V)
-        ut.interpolate(disp)
-        pr.w.x.array[mapping] = ut.x.array
         # p and J fields away from their trivial values
         pr.w.x.array[pr._j_map] = 1.0 + 0.01 * rng.standard_normal(len(pr._j_map))
         _, pmap = collapse(pr.W.sub(1))
         pr.w.x.array[pmap] = 50.0 * rng.standard_normal(len(pmap))
-    else:
-        pr.w.interpolate(disp)
-    pr.w.x.scatter_forward()
+        pr.w.x.scatter_forward()
     return pr
 
 

@@ -18,7 +18,7 @@ from lambdamuscle._dolfinx import MPI, PETSc, dolfinx
 from lambdamuscle.fem.boundary import Dirichlet
 from lambdamuscle.fem.fe_mesh import create_fe_mesh
 from lambdamuscle.fem.matrix_assembly import CSRMatrixAssembler
-from lambdamuscle.fem.solid import MaterialRegion, SolidProblem, collapse
+from lambdamuscle.fem.solid import MaterialRegion, SolidProblem
 from lambdamuscle.materials.blemker import Blemker
 from lambdamuscle.mesh.generators import box_mesh
 
@@ -37,14 +37,7 @@ def _problem(formulation: str, comm=MPI.COMM_WORLD) -> SolidProblem:
         return 1e-3 * np.vstack([0.2 * X + 0.1 * Y * Z, -0.08 * Y + 0.05 * X * Y,
                                  0.06 * X * Z - 0.05 * Z])
 
-    if pr.mixed:
-        V, mapping = collapse(pr.W.sub(0))
-        ut = dolfinx.fem.Function(V)
-        ut.interpolate(disp)
-        pr.w.x.array[mapping] = ut.x.array
-    else:
-        pr.w.interpolate(disp)
-    pr.w.x.scatter_forward()
+    pr.interpolate_displacement(disp)
     return pr
 
 

@@ -12,7 +12,7 @@ import pytest
 from deformed_states import LAWS, deformed_problem, residual_array
 
 from lambdamuscle._dolfinx import dolfinx, ufl
-from lambdamuscle.fem.solid import MaterialRegion, SolidProblem, collapse
+from lambdamuscle.fem.solid import MaterialRegion, SolidProblem
 from lambdamuscle.fem.variations import (
     depends_outside_invariants,
     first_variation,
@@ -135,11 +135,8 @@ def test_fallback_tangent_equals_automatic():
         pr = SolidProblem(fm, [MaterialRegion("all", _CbarNeoHookean(mu=1e3, kappa=1e5))],
                           dirichlet=[Dirichlet("xmin", 0)], variations=v)
         pr.build()
-        V, mapping = collapse(pr.W.sub(0))
-        u = dolfinx.fem.Function(V)
-        u.interpolate(lambda x: np.vstack([0.2 * x[0] + 0.1 * x[1], 50.0 * x[2] ** 2,
-                                           -0.1 * x[2]]))
-        pr.w.x.array[mapping] = u.x.array
+        pr.interpolate_displacement(lambda x: np.vstack([0.2 * x[0] + 0.1 * x[1],
+                                                         50.0 * x[2] ** 2, -0.1 * x[2]]))
         return pr
 
     dr, dk = _compare(make)

@@ -114,13 +114,9 @@ def test_dfm_tangent_finite_differences(stretch, cap):
     pr, _ = _cube(law, n=2)
     pr.set_time(0.0)
     # homogeneous stretch with a small non-homogeneous perturbation
-    from lambdamuscle.fem.solid import collapse
-    V, mapping = collapse(pr.W.sub(0))
-    u = dolfinx.fem.Function(V)
-    u.interpolate(lambda x: np.vstack([(stretch - 1.0) * x[0] + 0.02 * x[1],
-                                       -0.5 * (stretch - 1.0) * x[1] + 0.01 * x[2],
-                                       -0.5 * (stretch - 1.0) * x[2]]))
-    pr.w.x.array[mapping] = u.x.array
+    pr.interpolate_displacement(lambda x: np.vstack([(stretch - 1.0) * x[0] + 0.02 * x[1],
+                                                     -0.5 * (stretch - 1.0) * x[1] + 0.01 * x[2],
+                                                     -0.5 * (stretch - 1.0) * x[2]]))
     err = _fd_check(pr)
     assert err < 1e-6, err
 

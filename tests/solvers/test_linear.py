@@ -14,10 +14,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from lambdamuscle._dolfinx import MPI, PETSc, dolfinx
+from lambdamuscle._dolfinx import MPI, PETSc
 from lambdamuscle.fem.boundary import Dirichlet
 from lambdamuscle.fem.fe_mesh import create_fe_mesh
-from lambdamuscle.fem.solid import MaterialRegion, SolidProblem, collapse
+from lambdamuscle.fem.solid import MaterialRegion, SolidProblem
 from lambdamuscle.materials import make_material
 from lambdamuscle.mesh.generators import box_mesh
 from lambdamuscle.solvers.linear import FullSolve, ReducedSolve, cellwise_pairs
@@ -47,14 +47,7 @@ def _deform(pr) -> None:
         return 1e-3 * np.vstack([0.1 * X + 0.05 * Y * Z, -0.04 * Y + 0.03 * X * Z,
                                  0.1 * Z - 0.02 * X * Y])
 
-    if pr.mixed:
-        V, mapping = collapse(pr.W.sub(0))
-        u = dolfinx.fem.Function(V)
-        u.interpolate(disp)
-        pr.w.x.array[mapping] = u.x.array
-    else:
-        pr.w.interpolate(disp)
-    pr.w.x.scatter_forward()
+    pr.interpolate_displacement(disp)
 
 
 _prefixes = iter(range(10**6))

@@ -565,6 +565,18 @@ class SolidProblem:
         self._support_vertices[j] = (geo, unit)
         return kc * gp * ufl.dot(v, n) * (ds_v + ds_g)
 
+    def interpolate_displacement(self, u: Callable[[np.ndarray], np.ndarray]) -> None:
+        """Set the displacement of ``w`` to the interpolant of ``u(x)`` (coordinates (3, n) ->
+        values (3, n)); the p and J of the mixed formulation are left as they are."""
+        if self.mixed:
+            V, mapping = collapse(self.W.sub(0))
+            f = dolfinx.fem.Function(V)
+            f.interpolate(u)
+            self.w.x.array[mapping] = f.x.array
+        else:
+            self.w.interpolate(u)
+        self.w.x.scatter_forward()
+
     def _geometry_displacement(self) -> np.ndarray:
         """u at the geometry nodes (local), (n, 3)."""
         if "_geo_to_u" not in self.__dict__:
