@@ -137,11 +137,14 @@ class ReducedSolve:
         self.S = self.Krc = self.Kcr = self.Kcc = None
         self.Dinv = self.T = None
         self.ksp = _new_ksp(comm, prefix)  # its operator S is set at the first factorisation
-        self._operator_set = False
+        self._operator_set = False  # (not S is None: a first factorise may fail after S is made)
         self._axpy_structure = None
         #: seconds the last factorise() took to form S (blocks, D^-1, the triple product)
         self.last_reduction_s = 0.0
-        self._vecs = None
+        # sub-vectors and scatters (_r, _c, _d: (vector, scatter) or None), made at the first
+        # solve; _work: vectors for the intermediate results
+        self._r = self._c = self._d = None
+        self._work: list[PETSc.Vec] = []
 
     def _take_blocks(self) -> None:
         A = self.A
@@ -236,9 +239,8 @@ class ReducedSolve:
                                          if self.condensed else [])
 
     def solve(self, b: PETSc.Vec, x: PETSc.Vec) -> int:
-        if self._vecs is None:
+        if self._r is None:
             self._scatters(b)
-            self._vecs = True
         fwd, rev = PETSc.ScatterMode.FORWARD, PETSc.ScatterMode.REVERSE
         ins = PETSc.InsertMode.INSERT_VALUES
         vr, sr = self._r
@@ -266,8 +268,6 @@ class ReducedSolve:
         return reason
 
     def _vectors(self) -> list:
-        if self._vecs is None:
-            return []
         parts = [p for p in (self._r, self._c, self._d) if p is not None]
         return [obj for p in parts for obj in p] + self._work
 
