@@ -43,17 +43,18 @@ SCHEMES = [("newmark", {}), ("generalized-alpha", {"rho_inf": 0.8}),
            ("generalized-alpha", {"rho_inf": 0.5}), ("backward-euler", {})]
 
 
-def bar(formulation: str, n) -> SolidProblem:
+def bar(formulation: str, n, dynamics=None) -> SolidProblem:
     fm = create_fe_mesh(box_mesh(L, B, B, *n))
     mat = make_material("neo-hookean", mu=MU, kappa=KAPPA)
     bcs = [Dirichlet("xmin", 0), Dirichlet("ymin", 1), Dirichlet("zmin", 2)]
     return SolidProblem(fm, [MaterialRegion("all", mat)], formulation=formulation,
-                        dirichlet=bcs, newton=NewtonOptions(rtol=1e-10, atol=1e-12))
+                        dirichlet=bcs, dynamics=dynamics,
+                        newton=NewtonOptions(rtol=1e-10, atol=1e-12))
 
 
 def run(formulation, n, scheme, opts, v0, dt, t_end, record):
-    pr = bar(formulation, n)
-    dyn = Dynamics(pr, RHO, scheme, v0=v0, **opts)
+    pr = bar(formulation, n, Dynamics(RHO, scheme, v0=v0, **opts))
+    dyn = pr.dynamics
     pr.build()
     out = [record(dyn)]
     s = run_steps(pr, StepControl(t_end=t_end, dt=dt, grow=1.0),
@@ -77,7 +78,8 @@ def main() -> None:
     ap.add_argument("--n", type=int, nargs=3, default=[4, 1, 1], help="hexahedra per side")
     args = ap.parse_args()
 
-    modes = modal_analysis(Dynamics(bar(args.formulation, args.n), RHO), 1, stiffness="tangent")
+    modes = modal_analysis(bar(args.formulation, args.n, Dynamics(RHO)).dynamics, 1,
+                           stiffness="tangent")
     w = modes.omega[0]
     T1 = 2 * math.pi / w
     phi = modes.vectors[:, 0] / np.abs(modes.vectors[:, 0]).max()

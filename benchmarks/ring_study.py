@@ -4,7 +4,7 @@ make the lips protrude (move towards -x) under a quasi-static full activation?
 Each case: the face of ``lambdamuscle.models.badin_face`` (Mooney-Rivlin c10 = 2500 Pa,
 c20 = 1175 Pa, kappa = 1e6 Pa, mixed u/p/J), a Hill law (sigma_max = 0.1 MPa, no f_V) on
 the ring's cells with a prescribed activation a = t ramped 0 -> 1 in pseudo-time
-(``FEMuscle(dynamic=False)``: no inertia, no activation dynamics), fibres along the closed
+(a quasi-static muscle: no inertia, no activation dynamics), fibres along the closed
 loop through each ring's element centroids (wedges skipped, as in ArtiSynth). Reported: the
 final displacement (mm) of
 
@@ -57,7 +57,7 @@ from lambdamuscle.mesh.fibres import loop_through_centroids, ring_fibres
 from lambdamuscle.mesh.quality import valid_wedge_mask
 from lambdamuscle.mesh.sets import boundary_face_normals
 from lambdamuscle.models.badin_face import FIXED_SETS, load_badin_face
-from lambdamuscle.muscle.fe_muscle import FEMuscle, Muscle
+from lambdamuscle.muscle.fe_muscle import Muscle
 from lambdamuscle.muscle.params import HillParams
 from lambdamuscle.solvers.newton import NewtonOptions
 from lambdamuscle.solvers.stepping import StepControl, run_steps
@@ -198,8 +198,6 @@ def run_case(base, ring, bc, probe_nodes, z_slit, a):
     md, bcs = build_mesh(base, ring, bc, z_slit)
     fm = create_fe_mesh(md)
     tissue = MooneyRivlin(c10=2500.0, c20=1175.0, kappa=1.0e6)
-    pr = SolidProblem(fm, [MaterialRegion("tissue", tissue), MaterialRegion("muscle", tissue)],
-                      dirichlet=bcs, newton=NewtonOptions(rtol=1e-8))
     if a.mode == "static":
         t_end, dt, ramp = 1.0, 1.0 / a.steps, [(0.0, 0.0), (1.0, a.a_final), (2.0, a.a_final)]
     else:
@@ -207,10 +205,13 @@ def run_case(base, ring, bc, probe_nodes, z_slit, a):
         ramp = [(0.0, 0.0), (a.ramp, 1.0), (t_end + 1.0, 1.0)]
     law = HillParams(smax=a.sigma_max, activation=ramp, force_velocity=False,
                      name="orbicularis oris")
-    FEMuscle(pr, Muscle("oop", "muscle", law), dynamic=False)
-    if a.mode == "dynamic":
-        Dynamics(pr, 1040.0, scheme="backward-euler", rayleigh_alpha=19.0,
-                 rayleigh_beta=0.055, initial_acceleration="zero")
+    dynamics = (Dynamics(1040.0, scheme="backward-euler", rayleigh_alpha=19.0,
+                         rayleigh_beta=0.055, initial_acceleration="zero")
+                if a.mode == "dynamic" else None)
+    pr = SolidProblem(fm, [MaterialRegion("tissue", tissue), MaterialRegion("muscle", tissue)],
+                      dirichlet=bcs, newton=NewtonOptions(rtol=1e-8), dynamics=dynamics)
+    # the activation is prescribed: the muscle is quasi-static (no f_V) in both modes
+    pr.add_muscle(Muscle("oop", "muscle", law), dynamic=False)
     V, mapping = collapse(pr.W.sub(0))
     d, idx = cKDTree(V.tabulate_dof_coordinates()).query(md.points)
     if d.max() > 1e-9:

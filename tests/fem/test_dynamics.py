@@ -32,18 +32,19 @@ T1 = 0.02777  # first (axial) period of the 4 x 1 x 1 hexahedral bar, s (from K0
 
 
 def _bar(formulation="displacement", n=(4, 1, 1), cell_type="hexahedron", dirichlet=SYMMETRY,
-         loads=()):
+         loads=(), dynamics=None):
     fm = create_fe_mesh(box_mesh(L, B, B, *n, cell_type=cell_type))
     mat = make_material("neo-hookean", mu=MU, kappa=KAPPA)
     bcs = [Dirichlet(where, c) for where, c in dirichlet]
     return SolidProblem(fm, [MaterialRegion("all", mat)], formulation=formulation,
-                        dirichlet=bcs, loads=list(loads),
+                        dirichlet=bcs, loads=list(loads), dynamics=dynamics,
                         newton=NewtonOptions(rtol=1e-10, atol=1e-12))
 
 
 def _first_mode(formulation="displacement", stiffness="reference", **kw):
     """The modes of the bar, and its first mode scaled to a peak velocity of 1 m/s."""
-    modes = modal_analysis(Dynamics(_bar(formulation, **kw), RHO), stiffness=stiffness)
+    modes = modal_analysis(_bar(formulation, dynamics=Dynamics(RHO), **kw).dynamics,
+                           stiffness=stiffness)
     phi = modes.vectors[:, 0]
     return modes, phi / np.abs(phi).max()
 
@@ -83,9 +84,9 @@ def test_scheme_parameters_and_spectral_radius():
 
 @pytest.mark.parametrize("formulation", ["displacement", "mixed"])
 def test_body_at_rest_stays_at_rest(formulation):
-    pr = _bar(formulation)
-    dyn = Dynamics(pr, RHO, "generalized-alpha", rho_inf=0.5, rayleigh_alpha=19.0,
-                   rayleigh_beta=0.055)
+    pr = _bar(formulation, dynamics=Dynamics(RHO, "generalized-alpha", rho_inf=0.5,
+                                             rayleigh_alpha=19.0, rayleigh_beta=0.055))
+    dyn = pr.dynamics
     run_steps(pr, StepControl(t_end=5e-3, dt=1e-3))
     # u = 0 to 1e-14 m, v to 1e-14 m/s, a to round-off of the consistent a_0 solve
     assert np.abs(dyn.displacement_array()).max() <= 1e-14
@@ -102,8 +103,8 @@ def test_newmark_conserves_energy_to_second_order(formulation):
     _, phi = _first_mode(formulation)
     drift = []
     for dt in (T1 / 28, T1 / 56):
-        pr = _bar(formulation)
-        dyn = Dynamics(pr, RHO, v0=0.3 * phi)
+        pr = _bar(formulation, dynamics=Dynamics(RHO, v0=0.3 * phi))
+        dyn = pr.dynamics
         rec = _integrate(pr, dyn, dt, 3 * T1,
                          lambda dyn=dyn: (dyn.total_energy(), np.abs(dyn.u_n.x.array).max()))
         E = np.array([e for e, _ in rec])
@@ -116,8 +117,8 @@ def test_newmark_conserves_energy_to_second_order(formulation):
 
 def test_backward_euler_dissipates_energy_monotonically():
     _, phi = _first_mode()
-    pr = _bar()
-    dyn = Dynamics(pr, RHO, "backward-euler", v0=0.3 * phi)
+    pr = _bar(dynamics=Dynamics(RHO, "backward-euler", v0=0.3 * phi))
+    dyn = pr.dynamics
     E = np.array(_integrate(pr, dyn, T1 / 28, 2 * T1, dyn.total_energy))
     assert np.all(np.diff(E) < 0.0)
     assert E[-1] < 0.5 * E[0]  # first order: strongly damped at 28 steps per period
@@ -139,9 +140,9 @@ def test_generalized_alpha_damps_high_modes_and_keeps_the_low_one():
 
     ratios, q_low = {}, []
     for scheme in ("newmark", "generalized-alpha"):
-        pr = _bar()
         v0 = 1e-3 * (modes.vectors[:, 0] + modes.vectors[:, k_hi])  # small: linear regime
-        dyn = Dynamics(pr, RHO, scheme, rho_inf=0.5, v0=v0)
+        pr = _bar(dynamics=Dynamics(RHO, scheme, rho_inf=0.5, v0=v0))
+        dyn = pr.dynamics
         e0 = [modal(dyn, 0)[1], modal(dyn, k_hi)[1]]
         q_low = _integrate(pr, dyn, dt, 2 * T1, lambda dyn=dyn: modal(dyn, 0)[0])
         ratios[scheme] = [modal(dyn, 0)[1] / e0[0], modal(dyn, k_hi)[1] / e0[1]]
@@ -183,8 +184,8 @@ def test_period_of_a_small_mode_matches_the_eigenvalue(scheme, formulation):
     errors = []
     for steps in (20, 40):
         dt = 2 * math.pi / w / steps
-        pr = _bar(formulation)
-        dyn = Dynamics(pr, RHO, scheme, rho_inf=0.5, v0=1e-4 * phi)
+        pr = _bar(formulation, dynamics=Dynamics(RHO, scheme, rho_inf=0.5, v0=1e-4 * phi))
+        dyn = pr.dynamics
         q = _integrate(pr, dyn, dt, 3 * 2 * math.pi / w,
                        lambda dyn=dyn: modes.coordinates(dyn.u_n.x.array)[0])
         freq, _ = fit_oscillation(q, dt, skip=5)
@@ -202,8 +203,8 @@ def test_rayleigh_damping_decay_rate(alpha, beta):
     modes, phi = _first_mode()
     w = modes.omega[0]
     dt = T1 / 40
-    pr = _bar()
-    dyn = Dynamics(pr, RHO, rayleigh_alpha=alpha, rayleigh_beta=beta, v0=1e-4 * phi)
+    pr = _bar(dynamics=Dynamics(RHO, rayleigh_alpha=alpha, rayleigh_beta=beta, v0=1e-4 * phi))
+    dyn = pr.dynamics
     q = _integrate(pr, dyn, dt, 3 * T1, lambda: modes.coordinates(dyn.u_n.x.array)[0])
     _, decay = fit_oscillation(q, dt)
     rate = 0.5 * (alpha + beta * w**2)
@@ -217,8 +218,8 @@ def test_rayleigh_damping_decay_rate(alpha, beta):
 
 def test_cutback_restores_state_exactly():
     _, phi = _first_mode()
-    pr = _bar("mixed")
-    dyn = Dynamics(pr, RHO, "generalized-alpha", v0=0.3 * phi)
+    pr = _bar("mixed", dynamics=Dynamics(RHO, "generalized-alpha", v0=0.3 * phi))
+    dyn = pr.dynamics
     run_steps(pr, StepControl(t_end=3e-3, dt=1e-3, grow=1.0))
     saved = pr.save_state()
     before = [f.x.array.copy() for f in (dyn.u_n, dyn.v_n, dyn.a_n)] + [dyn.t_n]
@@ -235,8 +236,8 @@ def test_cutback_restores_state_exactly():
 
     # a failed step inside run_steps: the run equals one taken at the cut size throughout
     def run(fail_once):
-        pr = _bar("mixed")
-        dyn = Dynamics(pr, RHO, v0=0.3 * phi)
+        pr = _bar("mixed", dynamics=Dynamics(RHO, v0=0.3 * phi))
+        dyn = pr.dynamics
         if fail_once:
             solve = pr.solve
             state = {"failed": False}
@@ -260,9 +261,9 @@ def test_cutback_restores_state_exactly():
 
 
 def _oscillating_bar(predictor, phi, scheme="newmark", tangent="broyden"):
-    pr = _bar("mixed")
+    pr = _bar("mixed", dynamics=Dynamics(RHO, scheme, v0=2.0 * phi, predictor=predictor))
     pr.newton_options = NewtonOptions(rtol=1e-10, atol=1e-12, tangent=tangent)
-    dyn = Dynamics(pr, RHO, scheme, v0=2.0 * phi, predictor=predictor)
+    dyn = pr.dynamics
     summary = run_steps(pr, StepControl(t_end=8e-3, dt=1e-3, grow=1.0))
     return summary, np.concatenate([dyn.u_n.x.array, dyn.v_n.x.array])
 
@@ -284,8 +285,8 @@ def test_velocity_predictor_saves_iterations_and_keeps_the_answer(scheme):
 def test_predictor_whose_guess_is_not_finite_is_dropped():
     _, phi = _first_mode()
     _, x_ref = _oscillating_bar("none", phi, tangent="full")
-    pr = _bar("mixed")  # full Newton
-    dyn = Dynamics(pr, RHO, v0=2.0 * phi)
+    pr = _bar("mixed", dynamics=Dynamics(RHO, v0=2.0 * phi))  # full Newton
+    dyn = pr.dynamics
     pr.set_predictor(lambda: (dyn.dofs, np.full(len(dyn.dofs), np.nan)))
     summary = run_steps(pr, StepControl(t_end=8e-3, dt=1e-3, grow=1.0))
     assert summary.failed_attempts == 0
@@ -297,8 +298,8 @@ def test_free_body_momentum_with_consistent_initial_acceleration():
     """An unconstrained bar pulled by a dead traction: the momentum int rho v dX grows as
     F t exactly (Newmark conserves momentum; the consistent a_0 carries the load at t_0)."""
     t0 = 100.0  # Pa on the xmax face
-    pr = _bar(dirichlet=(), loads=[Traction("xmax", (t0, 0.0, 0.0))])
-    dyn = Dynamics(pr, RHO)
+    pr = _bar(dirichlet=(), loads=[Traction("xmax", (t0, 0.0, 0.0))], dynamics=Dynamics(RHO))
+    dyn = pr.dynamics
     F = t0 * B * B
     mass = RHO * L * B * B
     pr.build()
@@ -328,8 +329,8 @@ def test_release_from_preload_conserves_energy(formulation):
     """Quasi-static pre-stretch (inertia off), then the load is removed and the body is
     released: the total energy stays the pre-stretch strain energy."""
     load = Traction("xmax", (500.0, 0.0, 0.0))
-    pr = _bar(formulation, loads=[load])
-    dyn = Dynamics(pr, RHO, initial_acceleration="zero")
+    pr = _bar(formulation, loads=[load], dynamics=Dynamics(RHO, initial_acceleration="zero"))
+    dyn = pr.dynamics
     dyn.active = False
     run_steps(pr, StepControl(t_end=1.0, dt=0.5))
     assert np.abs(dyn.v_n.x.array).max() == 0.0
@@ -351,19 +352,25 @@ def test_release_from_preload_conserves_energy(formulation):
 
 
 def test_attach_checks():
-    pr = _bar()
     with pytest.raises(ValueError):
-        Dynamics(pr, -1.0)
+        _bar(dynamics=Dynamics(-1.0))
     with pytest.raises(ValueError):
-        Dynamics(pr, {"nowhere": 1000.0})
+        _bar(dynamics=Dynamics({"nowhere": 1000.0}))
     with pytest.raises(ValueError):
-        Dynamics(pr, RHO, rayleigh_alpha=-1.0)
+        Dynamics(RHO, rayleigh_alpha=-1.0)
     with pytest.raises(ValueError, match="predictor = 'linear': allowed velocity, none"):
-        Dynamics(pr, RHO, predictor="linear")
+        Dynamics(RHO, predictor="linear")
+    with pytest.raises(TypeError, match="pass the dynamics to the problem"):
+        Dynamics(_bar(), RHO)
+    pr = _bar()
     pr.set_time(0.0)
     pr.solve()
     with pytest.raises(RuntimeError):
-        Dynamics(pr, RHO)
+        Dynamics(RHO).bind(pr)
+    dyn = Dynamics(RHO)
+    _bar(dynamics=dyn)
+    with pytest.raises(RuntimeError, match="already belongs"):
+        _bar(dynamics=dyn)
 
 
 @pytest.mark.slow
@@ -375,8 +382,8 @@ def test_energy_conservation_on_every_element(cell_type):
     T = 2 * math.pi / modes.omega[0]
     drift = []
     for steps in (40, 80):
-        pr = _bar("mixed", n=(4, 2, 2), cell_type=cell_type)
-        dyn = Dynamics(pr, RHO, v0=0.3 * phi)
+        pr = _bar("mixed", n=(4, 2, 2), cell_type=cell_type, dynamics=Dynamics(RHO, v0=0.3 * phi))
+        dyn = pr.dynamics
         E = np.array(_integrate(pr, dyn, T / steps, 2 * T, dyn.total_energy))
         drift.append(np.abs(E - E[0]).max() / E[0])
     assert drift[0] < 1e-3, drift
@@ -403,10 +410,13 @@ for form, tangent in [(f, t) for f in ("displacement", "mixed") for t in ("full"
     pr = SolidProblem(fm, [MaterialRegion("all", mat)], formulation=form,
                       dirichlet=[Dirichlet("xmin", 0), Dirichlet("ymin", 1), Dirichlet("zmin", 2)],
                       loads=[Traction("xmax", (200.0, 0.0, 0.0))],
-                      newton=NewtonOptions(rtol=1e-10, tangent=tangent))
-    dyn = Dynamics(pr, 1000.0, "generalized-alpha", rayleigh_alpha=5.0, rayleigh_beta=1e-4,
-                   v0=lambda x: np.vstack([0.3 * np.sin(np.pi * x[0] / (2 * L)), 0 * x[1],
-                                           0.1 * x[2] / B]))
+                      newton=NewtonOptions(rtol=1e-10, tangent=tangent),
+                      dynamics=Dynamics(1000.0, "generalized-alpha", rayleigh_alpha=5.0,
+                                        rayleigh_beta=1e-4,
+                                        v0=lambda x: np.vstack([
+                                            0.3 * np.sin(np.pi * x[0] / (2 * L)), 0 * x[1],
+                                            0.1 * x[2] / B])))
+    dyn = pr.dynamics
     E = []
     run_steps(pr, StepControl(t_end=0.006, dt=1e-3),
               on_step=lambda r: E.append([dyn.kinetic_energy(), dyn.strain_energy()]))
@@ -447,9 +457,9 @@ def test_kept_tangents_follow_the_full_newton_trajectory():
     T = 2 * math.pi / modes.omega[0]
     runs = {}
     for tangent in ("full", "lagged", "broyden"):
-        pr = _bar("mixed", n=(4, 2, 2))
+        pr = _bar("mixed", n=(4, 2, 2), dynamics=Dynamics(RHO, v0=0.3 * phi))
         pr.newton_options = NewtonOptions(rtol=1e-10, atol=1e-14, tangent=tangent)
-        dyn = Dynamics(pr, RHO, v0=0.3 * phi)
+        dyn = pr.dynamics
         counts = {"it": 0, "fact": 0}
         orig = pr.solve
 

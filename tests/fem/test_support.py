@@ -32,11 +32,11 @@ def _block(dirichlet, loads=(), support=None, formulation="mixed"):
     on their min faces (symmetry planes)."""
     fm = create_fe_mesh(box_mesh(L, L, L, 2, 2, 2))
     bcs = [Dirichlet("ymin", 1), Dirichlet("zmin", 2), *dirichlet]
-    pr = SolidProblem(fm, [MaterialRegion("all", make_material("neo-hookean", **NH))],
-                      dirichlet=bcs, loads=loads, newton=TIGHT, formulation=formulation)
-    if support is not False:
-        pr.add_support(support or UnilateralSupport("xmin", modulus=E, factor=100.0))
-    return pr
+    supports = [] if support is False else [
+        support or UnilateralSupport("xmin", modulus=E, factor=100.0)]
+    return SolidProblem(fm, [MaterialRegion("all", make_material("neo-hookean", **NH))],
+                        dirichlet=bcs, loads=loads, supports=supports, newton=TIGHT,
+                        formulation=formulation)
 
 
 def _ux(pr):
@@ -166,8 +166,9 @@ def test_facing_filter_and_errors():
     fm.node_sets["two_faces"] = np.vstack([fm.node_sets["xmin"], fm.node_sets["ymin"]])
     pr = SolidProblem(fm, [MaterialRegion("all", make_material("neo-hookean", **NH))],
                       dirichlet=[Dirichlet("xmax", 0), Dirichlet("ymax", 1),
-                                 Dirichlet("zmin", 2)])
-    pr.add_support(UnilateralSupport("two_faces", modulus=E, facing=((-1.0, 0, 0), 0.5)))
+                                 Dirichlet("zmin", 2)],
+                      supports=[UnilateralSupport("two_faces", modulus=E,
+                                                  facing=((-1.0, 0, 0), 0.5))])
     pr.build()
     assert pr.support_info[0]["facets"] == 4  # only the xmin face
     with pytest.raises(BoundaryError, match="penalty"):

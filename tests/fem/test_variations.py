@@ -19,7 +19,7 @@ from lambdamuscle.fem.variations import (
     second_variation,
 )
 from lambdamuscle.materials.isotropic import NeoHookean
-from lambdamuscle.muscle.fe_muscle import FEMuscle, Muscle
+from lambdamuscle.muscle.fe_muscle import Muscle
 from lambdamuscle.muscle.params import DFMParams, HillParams
 
 RTOL = 1e-12
@@ -67,20 +67,22 @@ def test_invariant_variations_on_tetrahedra(cell_type):
 
 def _dynamic_muscle(law):
     def attach(pr):
-        m = FEMuscle(pr, Muscle("m", "all", law), dynamic=True)
-        m.dt.value = 1e-3
+        m = pr.add_muscle(Muscle("m", "all", law), dynamic=True)
+        m.points.dt.value = 1e-3
         # a previous stretch different from the current one: the rate terms are active
-        m.lam_n.x.array[:] = 1.05
-        m.s_n.x.array[:] = 200.0
-        m.lam_hist.x.array[:] = 1.02
-        m.lamdot_hist.x.array[:] = 3.0
-        m.theta.value = 0.4
-        m.implicit_rate.value = 0.5
+        m.points.lam_n.x.array[:] = 1.05
+        law_state = m.stress_law
+        if isinstance(law, DFMParams):
+            law_state.s_n.x.array[:] = 200.0
+            law_state.lam_hist.x.array[:] = 1.02
+            law_state.lamdot_hist.x.array[:] = 3.0
+            law_state.theta.value = 0.4
+            law_state.implicit_rate.value = 0.5
     return attach
 
 
 MUSCLES = {
-    "dfm-static": lambda pr: FEMuscle(pr, Muscle("m", "all", DFMParams(
+    "dfm-static": lambda pr: pr.add_muscle(Muscle("m", "all", DFMParams(
         sigma_max=1e4, lambda_star=0.9, k=5.0, cap="hill"))),
     "dfm-dynamic": _dynamic_muscle(DFMParams(sigma_max=1e4, lambda_star=0.9, k=5.0, mu=0.02,
                                              tau=0.01, delay=0.01, cap="hard")),

@@ -19,7 +19,7 @@ from lambdamuscle.fem.solid import MaterialRegion, SolidProblem
 from lambdamuscle.io import checkpoint as ck
 from lambdamuscle.materials import make_material
 from lambdamuscle.mesh.generators import box_mesh
-from lambdamuscle.muscle.fe_muscle import FEMuscle, Muscle
+from lambdamuscle.muscle.fe_muscle import Muscle
 from lambdamuscle.muscle.params import DFMParams
 from lambdamuscle.solvers.stepping import StepControl, run_steps
 
@@ -167,13 +167,13 @@ def _problem():
     md.cell_sets["muscle"] = md.cell_sets.pop("all")
     fm = create_fe_mesh(md)
     law = make_material("neo-hookean", mu=1e3, kappa=1e6)
-    pr = SolidProblem(fm, [MaterialRegion("muscle", law)], fibres=(1.0, 0.0, 0.0),
-                      dirichlet=[*fixed("xmin"), Dirichlet("xmax", 0, lambda t: 2e-4 * t)])
     dfm = DFMParams(sigma_max=1e4, k=3.0, delay=0.004, mu=0.002, tau=0.003,
                     lambda_star=[(0.0, 1.0), (0.02, 0.9)])
-    FEMuscle(pr, Muscle("m", "muscle", dfm), dynamic=True)
-    Dynamics(pr, 1000.0, scheme="generalized-alpha", rayleigh_alpha=5.0)
-    return pr
+    return SolidProblem(fm, [MaterialRegion("muscle", law)], fibres=(1.0, 0.0, 0.0),
+                        dirichlet=[*fixed("xmin"), Dirichlet("xmax", 0, lambda t: 2e-4 * t)],
+                        muscles=[Muscle("m", "muscle", dfm)],
+                        dynamics=Dynamics(1000.0, scheme="generalized-alpha",
+                                          rayleigh_alpha=5.0))
 
 
 def test_problem_state_resumes_exactly(tmp_path):

@@ -16,7 +16,7 @@ from lambdamuscle.fem.solid import MaterialRegion, SolidProblem
 from lambdamuscle.materials import make_material
 from lambdamuscle.mesh.generators import box_mesh
 from lambdamuscle.muscle import laws
-from lambdamuscle.muscle.fe_muscle import FEMuscle, Muscle, MuscleError
+from lambdamuscle.muscle.fe_muscle import Muscle, MuscleError
 from lambdamuscle.muscle.params import DFMParams, HillParams
 from lambdamuscle.solvers.stepping import StepControl, run_steps
 
@@ -75,7 +75,7 @@ def _cube(law, dynamic=False, n=1, stretch=lambda t: 1.0):
            Dirichlet("xmax", 0, lambda t: (stretch(t) - 1.0) * 1e-3)]
     pr = SolidProblem(fm, [MaterialRegion("all", make_material("neo-hookean", **PASSIVE))],
                       fibres=(1.0, 0.0, 0.0), dirichlet=bcs)
-    muscle = FEMuscle(pr, Muscle("m", "all", law), dynamic=dynamic)
+    muscle = pr.add_muscle(Muscle("m", "all", law), dynamic=dynamic)
     return pr, muscle
 
 
@@ -190,4 +190,4 @@ def test_muscle_on_unknown_region():
     pr = SolidProblem(fm, [MaterialRegion("all", make_material("neo-hookean", **PASSIVE))],
                       fibres=(1, 0, 0))
     with pytest.raises(MuscleError, match="carries no material region"):
-        FEMuscle(pr, Muscle("oops", "ring", DFMParams(sigma_max=1e4, k=5.0)))
+        pr.add_muscle(Muscle("oops", "ring", DFMParams(sigma_max=1e4, k=5.0)))

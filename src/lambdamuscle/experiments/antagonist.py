@@ -33,7 +33,7 @@ from lambdamuscle.fem.solid import MaterialRegion, SolidProblem, collapse
 from lambdamuscle.materials.isotropic import MooneyRivlin, NeoHookean
 from lambdamuscle.mesh.generators import box_mesh
 from lambdamuscle.mesh.sets import cell_set_where
-from lambdamuscle.muscle.fe_muscle import FEMuscle, Muscle
+from lambdamuscle.muscle.fe_muscle import Muscle
 from lambdamuscle.muscle.params import C_LITERATURE, DFMParams
 from lambdamuscle.solvers.newton import NewtonOptions
 from lambdamuscle.solvers.stepping import StepControl, run_steps
@@ -90,16 +90,15 @@ def run_antagonist_3d(s: AntagonistSettings, comm=MPI.COMM_WORLD) -> dict:
     md.cell_sets["antagonist"] = np.setdiff1d(np.arange(md.num_cells), ag_cells)
     fm = create_fe_mesh(md, comm)
     law = s.passive_law()
+    ag, an = s.laws()
     pr = SolidProblem(
         fm, [MaterialRegion("agonist", law), MaterialRegion("antagonist", law)],
         fibres=(1.0, 0.0, 0.0),
         dirichlet=[Dirichlet("xmin", 0), Dirichlet("xmax", 0), Dirichlet("ymin", 1),
                    Dirichlet("zmin", 2)],
+        muscles=[Muscle("agonist", "agonist", ag), Muscle("antagonist", "antagonist", an)],
         newton=NewtonOptions(**(ANTAGONIST_NEWTON | s.newton)),
     )
-    ag, an = s.laws()
-    FEMuscle(pr, Muscle("agonist", "agonist", ag))
-    FEMuscle(pr, Muscle("antagonist", "antagonist", an))
     summary = run_steps(pr, StepControl(t_end=1.0, dt=1.0 / s.steps, dt_max=1.0 / s.steps))
     V, mapping = collapse(pr.W.sub(0).sub(0) if pr.mixed else pr.W.sub(0))
     xd = V.tabulate_dof_coordinates()

@@ -90,14 +90,14 @@ def run_material_test(material: UncoupledMaterial, mode: str, levels: Sequence[f
         ]
         if mode == "equibiaxial":
             bcs.append(Dirichlet("ymax", 1, lambda t: (s_of_t(t) - 1.0) * L))
+    from lambdamuscle.muscle.fe_muscle import Muscle
+
     problem = SolidProblem(
         fm, [MaterialRegion("all", material)],
         fibres=(1.0, 0.0, 0.0) if (material.has_fibres or active is not None) else None,
         formulation=formulation, dirichlet=bcs, newton=newton,
+        muscles=[Muscle("active", "all", active)] if active is not None else (),
     )
-    if active is not None:
-        from lambdamuscle.muscle.fe_muscle import FEMuscle, Muscle
-        FEMuscle(problem, Muscle("active", "all", active), dynamic=False)
     if configure is not None:
         configure(problem)
     rows: list[MaterialTestRow] = []

@@ -75,7 +75,7 @@ from lambdamuscle.io.progress import StepProgress, print_summary
 from lambdamuscle.io.xdmf import XdmfSeries
 from lambdamuscle.materials.isotropic import MooneyRivlin
 from lambdamuscle.models.face_setup import TEETH, FaceSetup
-from lambdamuscle.muscle.fe_muscle import FEMuscle, Muscle
+from lambdamuscle.muscle.fe_muscle import Muscle
 from lambdamuscle.muscle.params import C_LITERATURE, DFMParams, HillParams
 from lambdamuscle.solvers.newton import NewtonOptions
 from lambdamuscle.solvers.stepping import StepControl, run_steps
@@ -174,17 +174,20 @@ def build_problem(setup: FaceSetup, s: ProtrusionSettings, comm=MPI.COMM_WORLD):
     if teeth == "hold-x":
         bcs += fixed(setup.teeth_set, (0,))
     newton = NewtonOptions(**(FACE_NEWTON | s.newton))
+    supports = []
+    if teeth == "contact":
+        supports.append(UnilateralSupport(setup.teeth_set, normal="facet", modulus=6.0 * s.c10,
+                                          factor=s.teeth_penalty_factor,
+                                          facing=setup.teeth_facing, name="teeth"))
     pr = SolidProblem(fm, [MaterialRegion(setup.tissue_set, tissue),
                            MaterialRegion(setup.muscle_set, tissue)],
-                      dirichlet=bcs, newton=newton)
-    if teeth == "contact":
-        pr.add_support(UnilateralSupport(setup.teeth_set, normal="facet", modulus=6.0 * s.c10,
-                                         factor=s.teeth_penalty_factor,
-                                         facing=setup.teeth_facing, name="teeth"))
-    muscle = FEMuscle(pr, Muscle("orbicularis_oris", setup.muscle_set, s.law()), dynamic=True)
-    dyn = Dynamics(pr, s.density, scheme=s.scheme, rayleigh_alpha=s.rayleigh_alpha,
-                   rayleigh_beta=s.rayleigh_beta, initial_acceleration="zero")
-    return pr, muscle, dyn
+                      dirichlet=bcs, supports=supports, newton=newton,
+                      muscles=[Muscle("orbicularis_oris", setup.muscle_set, s.law())],
+                      dynamics=Dynamics(s.density, scheme=s.scheme,
+                                        rayleigh_alpha=s.rayleigh_alpha,
+                                        rayleigh_beta=s.rayleigh_beta,
+                                        initial_acceleration="zero"))
+    return pr, pr.muscles[0], pr.dynamics
 
 
 def run_protrusion(setup: FaceSetup, s: ProtrusionSettings, out: str | Path) -> dict:

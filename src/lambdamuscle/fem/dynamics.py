@@ -194,27 +194,45 @@ def _per_region(value, problem: SolidProblem, what: str) -> list[float]:
 
 
 class Dynamics:
-    """Inertia, Rayleigh damping and a time-stepping scheme for a SolidProblem.
+    """Inertia, Rayleigh damping and a time-stepping scheme, given to a problem:
+    ``SolidProblem(..., dynamics=Dynamics(density, scheme, ...))``.
 
-    Create it before the problem's first solve; then drive the problem as usual
-    (``run_steps`` or set_time/solve/commit_step).
+    ``density`` (kg/m^3): one value, one per region, or a dict cell set -> value. The
+    problem binds it (:meth:`bind`) when it is built from its parts; then drive the problem as
+    usual (``run_steps`` or set_time/solve/commit_step) and read ``problem.dynamics``.
     """
 
-    def __init__(self, problem: SolidProblem, density, scheme: str = "newmark", *,
+    def __init__(self, density, scheme: str = "newmark", *,
                  rayleigh_alpha: float = 0.0, rayleigh_beta: float = 0.0,
                  rho_inf: float = 0.8, beta: float | None = None, gamma: float | None = None,
                  v0: Callable[[np.ndarray], np.ndarray] | np.ndarray | dolfinx.fem.Function
                  | None = None,
                  initial_acceleration: str = "consistent", predictor: str = "velocity"):
-        if getattr(problem, "_solver", None) is not None:
-            raise RuntimeError("Dynamics must be attached before the problem's first solve")
+        if isinstance(density, SolidProblem):
+            raise TypeError("Dynamics(problem, ...) is gone: pass the dynamics to the problem, "
+                            "SolidProblem(..., dynamics=Dynamics(density, ...))")
         if predictor not in PREDICTORS:
             raise ValueError(f"Dynamics predictor = {predictor!r}: allowed "
                              f"{', '.join(PREDICTORS)}")
         if rayleigh_alpha < 0.0 or rayleigh_beta < 0.0:
             raise ValueError("Rayleigh coefficients must be >= 0")
-        self.problem = problem
+        if initial_acceleration not in ("consistent", "zero"):
+            raise ValueError(f"initial acceleration = {initial_acceleration!r}: allowed "
+                             "'consistent', 'zero'")
         self.scheme = Scheme.make(scheme, rho_inf=rho_inf, beta=beta, gamma=gamma)
+        self.density = density
+        self.predictor = predictor
+        self._settings = (float(rayleigh_alpha), float(rayleigh_beta), v0, initial_acceleration)
+        self.problem: SolidProblem | None = None
+
+    def bind(self, problem: SolidProblem) -> None:
+        """Attach to ``problem`` (done by the problem; once, before its first solve)."""
+        if self.problem is not None:
+            raise RuntimeError("this Dynamics already belongs to a problem")
+        if problem.solver is not None:
+            raise RuntimeError("Dynamics must be bound before the problem's first solve")
+        rayleigh_alpha, rayleigh_beta, v0, initial_acceleration = self._settings
+        self.problem = problem
         mesh = problem.mesh
         if problem.mixed:
             self.V, self.dofs = collapse(problem.W.sub(0))
@@ -231,7 +249,7 @@ class Dynamics:
 
         self.dt = const(1.0)
         self._on = const(1.0)
-        self.rho = [const(r) for r in _per_region(density, problem, "density")]
+        self.rho = [const(r) for r in _per_region(self.density, problem, "density")]
         self.rayleigh_alpha = const(rayleigh_alpha)
         self.rayleigh_beta = const(rayleigh_beta)
         self._mu0 = [const(r.material.shear_modulus()) for r in problem.regions]
@@ -243,7 +261,7 @@ class Dynamics:
         problem.add_time_hook(self._on_time)
         problem.add_commit_hook(self._on_commit)
         problem.add_state_holder(self)
-        if predictor == "velocity":
+        if self.predictor == "velocity":
             problem.set_predictor(self._predict)
         self.initialize(v0, initial_acceleration)
 

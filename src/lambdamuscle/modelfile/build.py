@@ -79,17 +79,14 @@ def build_simulation(model: Model, md: MeshData, comm=MPI.COMM_WORLD) -> Simulat
             supports.append(UnilateralSupport(b.node_set, **b.support))
         else:
             loads.append(Pressure(b.node_set, b.pressure, b.scale))
+    dynamics = None
+    if a.type == "dynamic":
+        dynamics = Dynamics(a.density, scheme=a.scheme, rayleigh_alpha=a.rayleigh_alpha,
+                            rayleigh_beta=a.rayleigh_beta, rho_inf=a.rho_inf,
+                            initial_acceleration=a.initial_acceleration, predictor=a.predictor)
     pr = SolidProblem(fm, regions, formulation=a.formulation, dirichlet=dirichlet, loads=loads,
-                      quadrature_degree=a.quadrature_degree, newton=newton_options(model),
-                      variations=a.variations)
-    for sp in supports:
-        pr.add_support(sp)
-    dynamic = a.type == "dynamic"
-    muscles = [FEMuscle(pr, Muscle(m.name, m.cell_set, _law(m)), dynamic=dynamic)
-               for m in model.muscles]
-    dyn = None
-    if dynamic:
-        dyn = Dynamics(pr, a.density, scheme=a.scheme, rayleigh_alpha=a.rayleigh_alpha,
-                       rayleigh_beta=a.rayleigh_beta, rho_inf=a.rho_inf,
-                       initial_acceleration=a.initial_acceleration, predictor=a.predictor)
-    return Simulation(model, md, fm, pr, muscles, dyn)
+                      supports=supports,
+                      muscles=[Muscle(m.name, m.cell_set, _law(m)) for m in model.muscles],
+                      dynamics=dynamics, quadrature_degree=a.quadrature_degree,
+                      newton=newton_options(model), variations=a.variations)
+    return Simulation(model, md, fm, pr, pr.muscles, pr.dynamics)

@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass, field, fields
 from typing import Any
 
+from lambdamuscle.muscle.protocol import ActiveLaw
 from lambdamuscle.muscle.signals import as_signal
 
 #: c = 0.112 /mm of the jaw and tongue literature, in 1/m
@@ -30,7 +31,7 @@ def _check_number(law: str, name: str, value, *, positive=False, nonneg=False) -
 
 
 @dataclass
-class DFMParams:
+class DFMParams(ActiveLaw):
     """Distributed Feldman Model. ``k`` = l0/lc (dimensionless); or give ``c`` (1/m) with
     ``l0`` (m) and k = c l0. ``lambda_star``: the central command (a number, a table, a CSV
     file, a function of t). ``delay`` d (s) of the stretch reflex; ``command_delay`` d_c (s)
@@ -92,9 +93,14 @@ class DFMParams:
         """The threshold acting at time t: lambda*(t - command_delay)."""
         return float(self.signal(t - self.command_delay))
 
+    def realise(self, points):
+        from lambdamuscle.muscle.fe_dfm import DFMStress
+
+        return DFMStress(self, points)
+
 
 @dataclass
-class HillParams:
+class HillParams(ActiveLaw):
     """Hill-type active stress (Blemker 2005 / FEBio; Thelen 2003 f_V and activation).
     Give either ``activation`` a(t) (prescribed) or ``excitation`` u(t) (then first-order
     activation dynamics with ``tau_act``, ``tau_deact``)."""
@@ -133,6 +139,14 @@ class HillParams:
             self.activation_signal = as_signal(self.activation)
         else:
             self.excitation_signal = as_signal(self.excitation)
+
+    def realise(self, points):
+        from lambdamuscle.muscle.fe_hill import HillStress
+
+        return HillStress(self, points)
+
+    def max_stress(self) -> float:
+        return self.smax
 
 
 def parameter_names(cls) -> list[str]:
