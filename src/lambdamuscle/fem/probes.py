@@ -16,18 +16,22 @@ from lambdamuscle._dolfinx import MPI, PETSc, dolfinx, ufl
 from lambdamuscle.fem.jit import compile_form
 
 
-def evaluate_at(f: dolfinx.fem.Function, points: np.ndarray) -> np.ndarray:
+def cell_tree(mesh) -> dolfinx.geometry.BoundingBoxTree:
+    """A bounding-box tree of the owned cells (for :func:`evaluate_at`)."""
+    tdim = mesh.topology.dim
+    n = mesh.topology.index_map(tdim).size_local
+    return dolfinx.geometry.bb_tree(mesh, tdim, entities=np.arange(n, dtype=np.int32))
+
+
+def evaluate_at(f: dolfinx.fem.Function, points, tree=None) -> np.ndarray:
     """``f`` at reference points (n, 3): (n, value size); NaN where no rank's cells hold
-    the point. Collective: every rank passes the same points and gets all values."""
+    the point. Collective: every rank passes the same points and gets all values.
+    ``tree``: a :func:`cell_tree` of f's mesh to reuse (built when None)."""
     mesh = f.function_space.mesh
     pts = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
     size = int(np.prod(f.function_space.value_shape)) if f.function_space.value_shape else 1
-    tdim = mesh.topology.dim
-    if not hasattr(mesh, "_lm_bb_tree"):
-        n = mesh.topology.index_map(tdim).size_local
-        mesh._lm_bb_tree = dolfinx.geometry.bb_tree(mesh, tdim,
-                                                    np.arange(n, dtype=np.int32))
-    candidates = dolfinx.geometry.compute_collisions_points(mesh._lm_bb_tree, pts)
+    tree = cell_tree(mesh) if tree is None else tree
+    candidates = dolfinx.geometry.compute_collisions_points(tree, pts)
     colliding = dolfinx.geometry.compute_colliding_cells(mesh, candidates, pts)
     cells = np.full(len(pts), -1, dtype=np.int32)
     for i in range(len(pts)):

@@ -139,6 +139,7 @@ class SolidProblem:
         self._state_holders: list = []
         self._averages = probes.TensorAverages(self)
         self._geo_to_u = None
+        self._cell_tree = None
         self.dynamics = None
         self.muscles = []
         for m in muscles:
@@ -387,7 +388,9 @@ class SolidProblem:
 
     def displacement_at(self, points) -> np.ndarray:
         """u (m) at reference points (n, 3) -> (n, 3); NaN outside the mesh (collective)."""
-        return probes.evaluate_at(self.u, points)
+        if self._cell_tree is None:
+            self._cell_tree = probes.cell_tree(self.mesh)
+        return probes.evaluate_at(self.u, points, self._cell_tree)
 
     def locate_component_dofs(self, where, component: int):
         """(dofs in W, dofs in the collapsed component space, that space, subspace)."""
