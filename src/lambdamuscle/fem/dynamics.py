@@ -68,7 +68,7 @@ energy here: the strain energy is complete for the isotropic laws only.
 Predictor (``predictor="velocity"``, the default): each step's Newton iteration starts from
 u_{n+1}^0 = u_n + dt v_n instead of u_n. Newton's tolerance stays relative to |R| at u_n, so
 the converged state meets the same test as without a predictor and the better guess saves
-iterations (Badin face, Hill, 0.5 s: 734 instead of 959). A guess whose residual is not
+iterations. A guess whose residual is not
 finite (it would invert elements) is dropped for that step. ``predictor="none"`` starts
 from u_n.
 

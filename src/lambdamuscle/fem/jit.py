@@ -10,10 +10,8 @@ reassociation. The default here, ``"native"``, adds
 
 but not ``-ffinite-math-only`` (part of ``-ffast-math``): NaN and inf keep their meaning, so an
 inverted element (ln J of J <= 0) still gives a NaN residual that Newton's line search sees,
-and max(NaN, 0) is not folded to 0. Measured on this project's 2-core machine (GCC 12):
-Badin face Hill tangent 0.249 -> 0.197 s, residual 0.027 -> 0.023 s; muscle cube N = 20
-tangent 0.467 -> 0.375 s (``-ffast-math`` would give 0.315 s). Results change only by
-round-off (the face residual norm agreed to 13 digits).
+and max(NaN, 0) is not folded to 0. Results change only by round-off (timings:
+benchmarks/README.md, "Measured in docstrings before").
 
 ``-march=native`` code only runs on CPUs with the same instruction set extensions, and the
 form cache (``~/.cache/fenics``) may be shared between machines (a cluster's home folder). The

@@ -3,9 +3,8 @@
 ``dolfinx.fem.petsc.assemble_matrix`` adds each cell's element matrix with
 ``MatSetValuesLocal``. On more than one rank every entry then goes through the MPIAIJ
 insertion (the split into diagonal and off-diagonal blocks, a column lookup for the latter,
-a stash for rows owned by another rank). For the muscle cube's tangent on 2 ranks that costs
-~15 % of the assembly (cube-20: 81 -> 71 ms a tangent, cube-10: 10.1 -> 8.6 ms; on 1 rank the
-two are level).
+a stash for rows owned by another rank), a measurable share of the assembly on several
+ranks (benchmarks/README.md).
 
 Here the cells are assembled into a ``dolfinx.la.MatrixCSR`` of the form's sparsity,
 expanded to scalar entries, ghost rows included and not scattered. Its value array goes to

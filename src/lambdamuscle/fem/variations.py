@@ -29,7 +29,7 @@ phi_k, phi_kl, s_l are UFL's (``ufl.diff`` with respect to the invariant variabl
 
 This is the same tangent UFL builds by differentiating the stress tensor twice with respect to
 F (the tests compare the assembled matrices to round-off), but its generated kernel is much
-shorter: the Blemker muscle cube's tangent assembly went from 0.041 s to 0.013 s (N = 10).
+shorter.
 """
 
 from __future__ import annotations

@@ -23,21 +23,15 @@ drops the Dirichlet dofs.
   other), so D^-1 is exact and cheap. This is block Gaussian elimination in an order a direct
   solver could have chosen too.
 
-Measured with ``benchmarks/linear_system.py`` (1 rank, the same tangent, MUMPS, best of 5 in
-turns, two runs; full -> free -> condensed): Badin face 38 844 -> 36 234 -> 23 550 unknowns,
-factor 15.5 -> 13.2 -> 12.2 M entries, numeric refactorisation (forming S included) 0.37-0.38
--> 0.34 -> 0.32 s, a solve 18.4 -> 15.4-15.9 -> 14.3-14.4 ms. Cube N = 20: factor 34.9 -> 33.4
--> 30.7 M, refactorisation 1.08-1.27 -> 1.03-1.09 -> 1.00-1.06 s, a solve 34-41 -> 33-34 ->
-29-30 ms. Cube N = 10 (5 993 unknowns): all three within 7 %, condensed a little slower to
-refactorise (0.045 against 0.043 s: forming S takes 6 ms).
+``benchmarks/linear_system.py`` compares the three on the same tangent (figures in
+benchmarks/README.md).
 
 Per factorisation, the blocks are copied out of K into matrices kept from the last time
 (``MatCreateSubMatrix`` with reuse), D^-1 is computed from K_cc's blocks, and S = K_rr -
 K_rc D^-1 K_cr is formed in K_rr's storage with a kept triple product (its pattern lies inside
 K_rr's: both couple the dofs of a cell; when they are equal, as on the cube, the subtraction is
-one pass over the values). Forming S took 0.05 s on the face and cube-20, most of it in the
-four sub-matrix copies. Per solve there are two products with the thin blocks (~0.6 ms each on
-the face) and the scatters, besides the back-substitution with S.
+one pass over the values). Per solve there are two products with the thin blocks and the
+scatters, besides the back-substitution with S.
 """
 
 from __future__ import annotations
