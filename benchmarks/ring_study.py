@@ -51,7 +51,7 @@ from scipy.spatial import cKDTree
 from lambdamuscle.fem.boundary import fixed
 from lambdamuscle.fem.dynamics import Dynamics
 from lambdamuscle.fem.fe_mesh import create_fe_mesh
-from lambdamuscle.fem.solid import MaterialRegion, SolidProblem, collapse
+from lambdamuscle.fem.solid import MaterialRegion, SolidProblem
 from lambdamuscle.materials.isotropic import MooneyRivlin
 from lambdamuscle.mesh.fibres import loop_through_centroids, ring_fibres
 from lambdamuscle.mesh.quality import valid_wedge_mask
@@ -212,7 +212,7 @@ def run_case(base, ring, bc, probe_nodes, z_slit, a):
                       dirichlet=bcs, newton=NewtonOptions(rtol=1e-8), dynamics=dynamics)
     # the activation is prescribed: the muscle is quasi-static (no f_V) in both modes
     pr.add_muscle(Muscle("oop", "muscle", law), dynamic=False)
-    V, mapping = collapse(pr.W.sub(0))
+    V, mapping = pr.displacement_space()
     d, idx = cKDTree(V.tabulate_dof_coordinates()).query(md.points)
     if d.max() > 1e-9:
         raise RuntimeError("mesh nodes and displacement dofs do not match")

@@ -76,7 +76,7 @@ def _worker_solve(data: Path) -> dict:
     t0 = time.perf_counter()
     res = pr.solve()
     wall = time.perf_counter() - t0
-    u = pr.w.sub(0).collapse().x.array.reshape(-1, 3)
+    u = pr.u.x.array.reshape(-1, 3)
     F = pr.average_deformation_gradient()
     return {"converged": bool(res.converged), "reason": res.reason,
             "iterations": int(res.iterations), "residuals": [float(r) for r in res.residual_norms],

@@ -9,7 +9,7 @@ import pytest
 from lambdamuscle._dolfinx import dolfinx
 from lambdamuscle.fem.boundary import Dirichlet
 from lambdamuscle.fem.fe_mesh import create_fe_mesh
-from lambdamuscle.fem.solid import MaterialRegion, SolidProblem, collapse
+from lambdamuscle.fem.solid import MaterialRegion, SolidProblem
 from lambdamuscle.materials import make_material
 from lambdamuscle.mesh.generators import box_mesh
 from lambdamuscle.mesh.sets import boundary_nodes
@@ -50,12 +50,8 @@ def test_patch_homogeneous_deformation(cell_type, rng):
     res = pr.solve()
     assert res.converged, res.reason
     # interior displacement equals the homogeneous field
-    if pr.mixed:
-        V, mapping = collapse(pr.W.sub(0))
-        u = dolfinx.fem.Function(V)
-        u.x.array[:] = pr.w.x.array[mapping]
-    else:
-        V, u = pr.W, pr.w
+    u = pr.u
+    V = u.function_space
     xdofs = V.tabulate_dof_coordinates()
     exact = ((FH - np.eye(3)) @ xdofs.T).T
     got = u.x.array.reshape(-1, 3)

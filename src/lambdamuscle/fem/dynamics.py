@@ -87,7 +87,7 @@ import numpy as np
 
 from lambdamuscle._dolfinx import MPI, PETSc, dolfinx, ufl
 from lambdamuscle.fem.jit import compile_form
-from lambdamuscle.fem.solid import SolidProblem, collapse
+from lambdamuscle.fem.solid import SolidProblem
 from lambdamuscle.materials.base import volumetric_energy
 
 SCHEMES = ("newmark", "generalized-alpha", "backward-euler")
@@ -234,11 +234,7 @@ class Dynamics:
         rayleigh_alpha, rayleigh_beta, v0, initial_acceleration = self._settings
         self.problem = problem
         mesh = problem.mesh
-        if problem.mixed:
-            self.V, self.dofs = collapse(problem.W.sub(0))
-        else:
-            self.V = problem.W
-            self.dofs = np.arange(problem.w.x.array.size, dtype=np.int32)
+        self.V, self.dofs = problem.displacement_space()
         self.u_n = dolfinx.fem.Function(self.V, name="u_n")
         self.v_n = dolfinx.fem.Function(self.V, name="velocity")
         self.a_n = dolfinx.fem.Function(self.V, name="acceleration")

@@ -28,30 +28,20 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from lambdamuscle._dolfinx import PETSc, dolfinx, ufl
-from lambdamuscle.fem import probes
-from lambdamuscle.fem.boundary import (
-    BoundaryError,
-    Dirichlet,
-    NodalForce,
-    Pressure,
-    Traction,
-    UnilateralSupport,
-    point_marker,
-    value_at,
-)
+from lambdamuscle.fem import forms, probes
+from lambdamuscle.fem.boundary import Dirichlet, NodalForce, Pressure, Traction, UnilateralSupport
+from lambdamuscle.fem.conditions import Conditions, collapse, locate_component_dofs
 from lambdamuscle.fem.fe_mesh import FEMesh
 from lambdamuscle.fem.fibre_field import build_fibre_field
 from lambdamuscle.fem.jit import compile_form
-from lambdamuscle.fem.parameters import Parameters, symbolic_copy
+from lambdamuscle.fem.parameters import Parameters
 from lambdamuscle.fem.regions import MaterialRegion, ModelError, tag_cells
 from lambdamuscle.fem.spaces import create_spaces
 from lambdamuscle.fem.surface_terms import SurfaceTerms
 from lambdamuscle.fem.variations import (
     StressTerm,
-    depends_outside_invariants,
-    variation_integrands,
 )
-from lambdamuscle.materials.base import UncoupledMaterial, volumetric_pressure
+from lambdamuscle.materials.base import UncoupledMaterial
 from lambdamuscle.materials.kinematics import Kinematics
 from lambdamuscle.solvers.newton import NewtonOptions, NewtonResult, NewtonSolver
 
@@ -59,17 +49,6 @@ __all__ = ["VARIATIONS", "MaterialRegion", "ModelError", "SolidProblem", "collap
 
 #: how the material stresses are differentiated (see the module docstring)
 VARIATIONS = ("invariant", "automatic")
-
-
-def collapse(sub):
-    """(collapsed space, parent dofs of its dofs) for a subspace (DOLFINx 0.11 returns the
-    map as a list of blocks)."""
-    V, mapping = sub.collapse()
-    if isinstance(mapping, list | tuple):
-        if len(mapping) != 1:
-            raise RuntimeError("collapse: expected one block")
-        mapping = mapping[0]
-    return V, np.asarray(mapping, dtype=np.int32)
 
 
 class SolidProblem:
@@ -131,15 +110,18 @@ class SolidProblem:
         self.surface = SurfaceTerms(fm, self.quadrature_degree, self.loads, supports)
         self._solver: NewtonSolver | None = None
         self._schedules: list[tuple[int, str, Callable[[float], float]]] = []
-        self._residual_terms: list[Callable] = []
-        self._fibre_terms: dict[int, list[Callable]] = {}
+        self.residual_terms: list[Callable] = []
+        self.fibre_terms: dict[int, list[Callable]] = {}
         self._time_hooks: list[Callable[[float], None]] = []
         self._predictor: Callable[[], tuple | None] | None = None
         self._commit_hooks: list[Callable[[float], None]] = []
         self._state_holders: list = []
         self._averages = probes.TensorAverages(self)
         self._geo_to_u = None
+        self.conditions: Conditions | None = None
+        self.bcs: list = []
         self._cell_tree = None
+        self._u_space = None
         self.dynamics = None
         self.muscles = []
         for m in muscles:
@@ -168,12 +150,23 @@ class SolidProblem:
     def is_built(self) -> bool:
         return self._solver is not None
 
+    def displacement_space(self):
+        """(V, dofs): the displacement's own (collapsed) space and the dofs of w that hold
+        its dofs (``w.x.array[dofs]`` is u on V); cached."""
+        if self._u_space is None:
+            if self.mixed:
+                self._u_space = collapse(self.W.sub(0))
+            else:
+                self._u_space = (self.W, np.arange(self.w.x.array.size, dtype=np.int32))
+        return self._u_space
+
     @property
     def u(self) -> dolfinx.fem.Function:
-        """The current displacement (m) on its own (collapsed) space: a copy of w's
-        displacement part, named "displacement"."""
-        u = self.w.sub(0).collapse() if self.mixed else self.w.copy()
-        u.name = "displacement"
+        """The current displacement (m) on its own space: a copy of w's displacement part,
+        named "displacement"."""
+        V, dofs = self.displacement_space()
+        u = dolfinx.fem.Function(V, name="displacement")
+        u.x.array[:] = self.w.x.array[dofs]
         return u
 
     @property
@@ -244,13 +237,13 @@ class SolidProblem:
         """Add ``builder(problem, u, v)`` (a UFL form, linear in the test function v) to R_u:
         inertia, damping, body forces. Must come before the first solve."""
         self._before_build("add_residual_term")
-        self._residual_terms.append(builder)
+        self.residual_terms.append(builder)
 
     def add_fibre_stress(self, region: int, term: Callable[[Kinematics], object]) -> None:
         """Add a fibre stress s(kin) (Pa, per reference area along the fibre, in terms of
         lam_bar) on a region: it enters as s dlam_bar/dF (the active-muscle slot)."""
         self._before_build("add_fibre_stress")
-        self._fibre_terms.setdefault(region, []).append(term)
+        self.fibre_terms.setdefault(region, []).append(term)
 
     def add_time_hook(self, hook: Callable[[float], None]) -> None:
         """``hook(t)`` runs in set_time(t), after the boundary values (e.g. to update
@@ -299,64 +292,12 @@ class SolidProblem:
         return self.first_piola(tag, kin, p) * kin.F.T / kin.J
 
     def material_terms(self, region: int, kin: Kinematics, p=None, dp=None) -> list[StressTerm]:
-        """The stresses of a region as terms s dphi/dF: the deviatoric energy (s = 1), the
-        fibre stress (phi = lam_bar) and the pressure (phi = J; s = p, or U'(J) when p is
-        None). ``dp``: the pressure's trial function (its own derivative). The law is
-        evaluated on its symbolic copy (its numbers are the region's constants)."""
-        c = self._constants[region]
-        mat = symbolic_copy(self.regions[region].material, c)
-        terms = [StressTerm(1.0, mat.deviatoric_energy(kin, c))]
-        s = mat.fibre_stress(kin.lam_bar, c) if mat.has_fibres else None
-        for term in self._fibre_terms.get(region, []):
-            extra = term(kin)
-            s = extra if s is None else s + extra
-        if s is not None:
-            terms.append(StressTerm(s, kin.lam_bar))
-        if p is None:
-            terms.append(StressTerm(volumetric_pressure(kin.J, c["kappa"], mat.volumetric), kin.J))
-        else:
-            terms.append(StressTerm(p, kin.J, s_direction=dp))
-        return terms
-
-    def _region_residual(self, tag: int, kin, p, dp, v, du):
-        """(closed-form R, closed-form K, UFL-differentiated R) of a region's stresses."""
-        dx = self._dx(tag)
-        if self.variations == "automatic":
-            return 0, 0, ufl.inner(self.first_piola(tag, kin, p), ufl.grad(v)) * dx
-        closed, R = [], 0
-        for t in self.material_terms(tag, kin, p, dp):
-            if t.s_direction is None and (depends_outside_invariants(t.s, kin, self.w)
-                                          or depends_outside_invariants(t.phi, kin, self.w)):
-                R = R + ufl.inner(t.s * ufl.diff(t.phi, kin.F), ufl.grad(v)) * dx
-            else:
-                closed.append(t)
-        rc, kc = variation_integrands(closed, kin, ufl.grad(v), ufl.grad(du))
-        return rc * dx, kc * dx, R
+        """The stresses of a region as terms s dphi/dF (:func:`.forms.material_terms`)."""
+        return forms.material_terms(self, region, kin, p, dp)
 
     def _forms(self):
-        """(R, K): the residual form and its exact tangent."""
-        u, p, Jt = self.fields()
-        tests = ufl.TestFunctions(self.W) if self.mixed else (ufl.TestFunction(self.W),)
-        v = tests[0]
-        dw = ufl.TrialFunction(self.W)
-        du, dp = (ufl.split(dw)[0], ufl.split(dw)[1]) if self.mixed else (dw, None)
-        kin = self.kinematics(u)
-        closed_R, closed_K, R = 0, 0, 0
-        for tag, region in enumerate(self.regions):
-            rc, kc, r = self._region_residual(tag, kin, p if self.mixed else None, dp, v, du)
-            closed_R, closed_K, R = closed_R + rc, closed_K + kc, R + r
-            if self.mixed:
-                dx = self._dx(tag)
-                q, r = tests[1], tests[2]
-                kappa = self._constants[tag]["kappa"]
-                R = R + (kin.J - Jt) * q * dx
-                R = R + (volumetric_pressure(Jt, kappa, region.material.volumetric) - p) * r * dx
-        R = R + self.surface.form(kin, u, v)
-        for builder in self._residual_terms:
-            R = R + builder(self, u, v)
-        if isinstance(R, ufl.Form):
-            closed_K = closed_K + ufl.derivative(R, self.w, dw)
-        return closed_R + R, closed_K
+        """(R, K): the residual form and its exact tangent (:func:`.forms.residual_forms`)."""
+        return forms.residual_forms(self)
 
     # ------------------------------------------------------------------ dofs and values
     def interpolate_displacement(self, u: Callable[[np.ndarray], np.ndarray]) -> None:
@@ -394,59 +335,27 @@ class SolidProblem:
 
     def locate_component_dofs(self, where, component: int):
         """(dofs in W, dofs in the collapsed component space, that space, subspace)."""
-        sub = self.W.sub(0).sub(component) if self.mixed else self.W.sub(component)
-        Vi, mapping = collapse(sub)
-        marker = point_marker(self.fm, where)
-        coords = Vi.tabulate_dof_coordinates()
-        local = np.flatnonzero(marker(coords.T)).astype(np.int32)
-        return mapping[local], local, Vi, sub
-
-    def _build_bcs(self) -> None:
-        self._bc_values = []
-        bcs = []
-        for d in self.dirichlet:
-            wd, vd, Vi, sub = self.locate_component_dofs(d.where, d.component)
-            if self.mesh.comm.allreduce(len(wd)) == 0:
-                raise BoundaryError(f"Dirichlet u{d.component} on {d.where!r}: no node found")
-            if d.field is None:
-                g = dolfinx.fem.Constant(self.mesh, PETSc.ScalarType(0.0))
-                bcs.append(dolfinx.fem.dirichletbc(g, wd, sub))
-            else:
-                g = dolfinx.fem.Function(Vi)
-                bcs.append(dolfinx.fem.dirichletbc(g, [wd, vd], sub))
-            self._bc_values.append((g, d))
-        self.bcs = bcs
-        self._nodal = []
-        n_owned = self.W.dofmap.index_map.size_local * self.W.dofmap.index_map_bs
-        for ld in self.loads:
-            if isinstance(ld, NodalForce):
-                per_comp = []
-                for i in range(3):
-                    wd, _, _, _ = self.locate_component_dofs(ld.where, i)
-                    per_comp.append(wd[wd < n_owned])
-                if self.mesh.comm.allreduce(sum(len(x) for x in per_comp)) == 0:
-                    raise BoundaryError(f"NodalForce on {ld.where!r}: no node found")
-                self._nodal.append((per_comp, ld))
+        return locate_component_dofs(self.fm, self.W, self.mixed, where, component)
 
     def add_nodal_forces(self, b: np.ndarray) -> None:
         """Subtract the nodal forces at the current time from a residual array b."""
-        for per_comp, ld in self._nodal:
-            s = value_at(ld.scale, self.time)
-            for i in range(3):
-                b[per_comp[i]] -= s * ld.force[i]
+        if self.conditions is not None:
+            self.conditions.add_nodal_forces(b)
 
     # ------------------------------------------------------------------ solving
     def build(self) -> None:
         """Compile forms, boundary conditions and the Newton solver (once)."""
         if self._solver is not None:
             return
-        self._build_bcs()
+        self.conditions = Conditions(self, self.dirichlet, self.loads)
+        self.bcs = self.conditions.bcs
         R, K = self._forms()
         self.residual_form = compile_form(R)
         self.jacobian_form = compile_form(K)
         self._solver = NewtonSolver(self.residual_form, self.jacobian_form, self.w, self.bcs,
                                     self.newton_options,
-                                    add_to_residual=self.add_nodal_forces if self._nodal else None,
+                                    add_to_residual=(self.add_nodal_forces
+                                                     if self.conditions.nodal else None),
                                     predictor=self._predictor)
         self.set_time(self.time)
 
@@ -455,11 +364,7 @@ class SolidProblem:
         self.time = float(t)
         if self._solver is None:
             return
-        for g, d in self._bc_values:
-            if d.field is None:
-                g.value = value_at(d.value, t)
-            else:
-                g.interpolate(lambda x, d=d: d.field(x, t))
+        self.conditions.set_time(t)
         self.surface.set_time(t)
         for region, name, f in self._schedules:
             self.set_material_parameter(region, name, float(f(t)))
