@@ -470,3 +470,105 @@ def test_force_adds_passive_and_area():
     expected = AREA * (1e5 * (math.exp(3.36 * 0.15) - 1.0) + mooney_rivlin_P11(1.1))
     assert m.force(1.1, 0.0, 0.0, state) == pytest.approx(expected, rel=1e-12)
     assert m.static_force(1.1) == pytest.approx(expected, rel=1e-12)
+
+
+# ---------------------------------------------------------------------------------------------
+# (8) closed-form slopes, a muscle holding a load, the IC fit
+# ---------------------------------------------------------------------------------------------
+
+from lambdamuscle.muscle.lumped import (  # noqa: E402
+    fit_invariant_characteristic,
+    force_length_slope,
+    pair_stiffness_closed_form,
+    simulate_load,
+)
+
+
+@pytest.mark.parametrize("kind", ["blemker", "gaussian"])
+def test_force_length_slope_against_central_difference(kind):
+    # points inside every branch of Blemker's piecewise law, away from the kinks
+    x = np.array([0.3, 0.45, 0.55, 0.7, 0.95, 1.0, 1.2, 1.45, 1.55, 1.7])
+    h = 1e-6
+    fd = (laws.force_length(x + h, kind) - laws.force_length(x - h, kind)) / (2 * h)
+    np.testing.assert_allclose(force_length_slope(x, kind), fd, rtol=1e-7, atol=1e-8)
+
+
+@pytest.mark.parametrize("law", ["neo-hookean", "mooney-rivlin"])
+def test_passive_slope_is_the_derivative(law):
+    params = {"mu": 700.0} if law == "neo-hookean" else {"c10": C10, "c01": 300.0, "c20": C20}
+    P = passive_from_law(law, params)
+    lam = np.linspace(0.6, 1.5, 10)
+    h = 1e-5
+    fd = (P(lam + h) - P(lam - h)) / (2 * h)
+    np.testing.assert_allclose(P.derivative(lam), fd, rtol=1e-8)
+
+
+@pytest.mark.parametrize("cap", ["none", "hill", "hard"])
+@pytest.mark.parametrize("lofl", [1.0, 1.1])
+def test_static_stiffness_closed_form_against_central_difference(cap, lofl):
+    m = LumpedMuscle(dfm(lambda_star=0.82, cap=cap, lofl=lofl), L0, AREA, PASSIVE)
+    # below the threshold, on the exponential, on the cap (hill/hard) and beyond
+    lam = np.array([0.7, 0.85, 0.95, 1.05, 1.2, 1.3])
+    h = 1e-7
+    fd = (m.static_force(lam + h) - m.static_force(lam - h)) / (2 * h)
+    np.testing.assert_allclose(m.static_stiffness(lam), fd, rtol=1e-6)
+    hill = LumpedMuscle(HillParams(smax=1e5, activation=0.4, lofl=lofl), L0, AREA, PASSIVE)
+    fd = (hill.static_force(lam + h) - hill.static_force(lam - h)) / (2 * h)
+    np.testing.assert_allclose(hill.static_stiffness(lam), fd, rtol=1e-6)
+
+
+def test_static_stiffness_needs_a_closed_form_passive_slope():
+    m = LumpedMuscle(dfm(lambda_star=0.9), L0, AREA, passive=lambda lam: 0.0 * lam)
+    with pytest.raises(ValueError, match="closed-form slope"):
+        m.static_stiffness(1.0)
+
+
+def test_pair_stiffness_closed_form():
+    for r, c in [(0.0, 0.05), (0.04, 0.1), (-0.03, 0.0)]:
+        ag, an = pair(r, c, PASSIVE)
+        x = pair_equilibrium(ag, an)
+        kj = pair_stiffness_closed_form(ag, an, x)
+        assert kj == pytest.approx(pair_stiffness(ag, an, x, h=1e-7) / L0, rel=1e-6)
+    # no cap, no passive, both active at x = r: K = 2 sigma_max A0 k exp(k c) / L0
+    ag, an = pair(0.03, 0.1, cap="none")
+    kj = pair_stiffness_closed_form(ag, an, 0.03)
+    assert kj == pytest.approx(2e5 * AREA * 3.36 * math.exp(0.336) / L0, rel=1e-13)
+
+
+def test_static_stretch_inverts_the_static_force():
+    m = LumpedMuscle(dfm(lambda_star=0.8, cap="none"), L0, AREA, PASSIVE)
+    for lam in (0.82, 0.9, 1.05):
+        assert m.static_stretch(m.static_force(lam)) == pytest.approx(lam, abs=1e-13)
+    with pytest.raises(ValueError, match="force = 10000 N"):
+        m.static_stretch(1e4)
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.02])
+def test_simulate_load_settles_on_the_invariant_characteristic(delay):
+    """Unloading from 0.9 to a sixth of the load: the end state holds the new load on
+    F = A0 sigma_max (exp(k (lam - lambda*)) - 1) (no cap, no passive)."""
+    area, k, lstar = 9e-6, 3.36, 0.78
+    m = LumpedMuscle(dfm(lambda_star=lstar, cap="none", delay=delay), L0, area)
+    f0 = m.static_force(0.9)
+    assert f0 == pytest.approx(area * 1e5 * (math.exp(k * 0.12) - 1.0), rel=1e-14)
+    res = simulate_load(m, 0.05, lambda t: f0 if t < 0.1 - 1e-12 else f0 / 6, 3.0, 1e-3, 0.9,
+                        damping=4.0)
+    assert res.times[100] == pytest.approx(0.1, abs=1e-15)
+    assert res.stretch[99] == 0.9                            # at rest before the drop
+    assert res.stretch[100] < 0.9                            # it shortens at once
+    if delay > 0.0:
+        # the force keeps its old value for one delay after the drop (only the stretch
+        # since the drop acts, delayed), then falls
+        i = np.searchsorted(res.times, 0.1 + delay - 1e-9)
+        assert np.all(np.abs(res.force[100:i] - f0) < 1e-12 * f0)
+        assert res.force[i + 2] < f0
+    lam_e = res.stretch[-1]
+    ic = area * 1e5 * (math.exp(k * (lam_e - lstar)) - 1.0)
+    assert abs(ic - f0 / 6) < 1e-8 * f0 / 6
+    kf, lf = fit_invariant_characteristic([0.9, lam_e], [f0 / area, f0 / 6 / area], 1e5)
+    assert kf == pytest.approx(k, rel=1e-6) and lf == pytest.approx(lstar, rel=1e-6)
+
+
+def test_fit_invariant_characteristic_refuses_silent_points():
+    with pytest.raises(ValueError, match="threshold"):
+        fit_invariant_characteristic([0.9, 1.0], [0.0, 1e4], 1e5)

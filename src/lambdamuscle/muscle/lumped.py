@@ -32,6 +32,26 @@ the junction is displaced by X = x L0, positive towards the antagonist (the agon
 agonist stretch 1 + x, antagonist stretch 1 - x. Both pull on the junction, the agonist towards
 negative X, the antagonist towards positive X; equilibrium F_ag(1 + x) = F_ant(1 - x), motion
 m L0 x'' = F_ant - F_ag - b L0 x'.
+
+Closed-form slopes (``static_stiffness``, ``pair_stiffness_closed_form``): dF/dlam = A0 (ds/dlam
++ dP/dlam) with, for the DFM, ds_raw/dlam = sigma_max k exp(k A) [A > 0] and the smooth cap
+c(u, m) = u m / D, D = (u^n + m^n + eps^n)^(1/n) (u = s_raw / sigma_max, m = f_L / lofl):
+
+    dc/du = (m / D) (1 - u^n / D^n),   dc/dm = (u / D) (1 - m^n / D^n),
+    dm/dlam = f_L'(lam / lofl) / lofl^2;
+
+for Hill ds/dlam = smax a f_L'(x) / lofl^2 (quasi-static). The pair's joint stiffness at x is
+K = dg/dX = (F_ag'(1 + x) + F_ant'(1 - x)) / L0 (N/m), X = x L0.
+
+A muscle holding a load (``simulate_load``): one end fixed, a mass m and a dashpot b at the
+other, an external force F_load(t) pulling it longer:
+
+    m L0 lam'' + b L0 lam' = F_load(t) - F(lam, lam', t),
+
+backward Euler like ``simulate_pair``; at rest F(lam) = F_load. For the DFM without cap the
+static curve is Feldman's invariant characteristic (IC) F = A0 (sigma_max (exp(k (lam -
+lambda*)) - 1) + P(lam)); ``fit_invariant_characteristic`` recovers k and lambda* from points
+on it (ln(1 + s / sigma_max) = k lam - k lambda* is linear in lam where A > 0).
 """
 
 from __future__ import annotations
@@ -58,13 +78,18 @@ __all__ = [
     "PairResult",
     "PairState",
     "StretchHistory",
+    "LoadResult",
     "feldman_force",
+    "fit_invariant_characteristic",
+    "force_length_slope",
     "pair_equilibrium",
     "pair_residual",
     "pair_stiffness",
+    "pair_stiffness_closed_form",
     "passive_from_law",
     "rc_from_thresholds",
     "rc_pair",
+    "simulate_load",
     "simulate_pair",
     "state_from_snapshot",
 ]
@@ -220,16 +245,62 @@ def state_from_snapshot(d) -> DFMState | HillState:
 # --------------------------------------------------------------------------------------------
 
 
+def _passive_slope(law: str, params) -> Callable[[float], float] | None:
+    """dP11/dlam in closed form for the isotropic laws (None for the others):
+
+    neo-Hookean P = mu (l - l^-2):                dP = mu (1 + 2 l^-3)
+    Mooney-Rivlin P = 2 (l - l^-2) (W1 + c01 / l), W1 = c10 + 2 c20 (I1 - 3), I1 = l^2 + 2/l:
+        dP = 2 (1 + 2 l^-3) (W1 + c01 / l) + 2 (l - l^-2) (4 c20 (l - l^-2) - c01 / l^2)
+    """
+    from lambdamuscle.analytic.params import as_params, canonical_law
+
+    key = canonical_law(law)
+    p = as_params(key, params, need_kappa=False)
+    if key == "neo-hookean":
+        def dP(stretch):
+            lam = np.asarray(stretch, dtype=float)
+            return p.mu * (1.0 + 2.0 * lam**-3)
+    elif key == "mooney-rivlin":
+        def dP(stretch):
+            lam = np.asarray(stretch, dtype=float)
+            W1 = p.c10 + 2.0 * p.c20 * (lam**2 + 2.0 / lam - 3.0)
+            d = lam - lam**-2
+            return (2.0 * (1.0 + 2.0 * lam**-3) * (W1 + p.c01 / lam)
+                    + 2.0 * d * (4.0 * p.c20 * d - p.c01 / lam**2))
+    else:
+        return None
+    return dP
+
+
 def passive_from_law(law: str, params) -> Callable[[float], float]:
     """P(stretch) = first Piola P11 of ``law`` in incompressible uniaxial tension along the
-    fibres (``lambdamuscle.analytic.uniaxial_incompressible``), in Pa."""
+    fibres (``lambdamuscle.analytic.uniaxial_incompressible``), in Pa. For the isotropic laws
+    the returned function carries its closed-form slope as ``P.derivative`` (used by
+    ``LumpedMuscle.static_stiffness``)."""
     from lambdamuscle.analytic import uniaxial_incompressible
 
     def P(stretch):
         return uniaxial_incompressible(law, params, stretch).P11
 
     P.__name__ = f"P11[{law}]"
+    P.derivative = _passive_slope(law, params)
     return P
+
+
+def force_length_slope(x, kind: str = "blemker", gamma: float = 0.45):
+    """df_L/dx of ``laws.force_length`` (Blemker: 18 (x - 0.4) on (0.4, 0.6], 8 (1 - x) on
+    (0.6, 1.4), 18 (x - 1.6) on [1.4, 1.6), 0 outside; Gaussian: -2 (x - 1) / gamma f_L)."""
+    x = np.asarray(x, dtype=float)
+    if kind == "blemker":
+        out = np.where(x <= 0.4, 0.0,
+                       np.where(x <= 0.6, 18.0 * (x - 0.4),
+                                np.where(x < 1.4, 8.0 * (1.0 - x),
+                                         np.where(x < 1.6, 18.0 * (x - 1.6), 0.0))))
+    elif kind == "gaussian":
+        out = -2.0 * (x - 1.0) / gamma * np.exp(-((x - 1.0) ** 2) / gamma)
+    else:
+        raise ValueError(f"force_length = {kind!r}: allowed 'blemker', 'gaussian'")
+    return float(out) if out.ndim == 0 else out
 
 
 class LumpedMuscle:
@@ -394,6 +465,83 @@ class LumpedMuscle:
                            + np.asarray(self.passive_stress(stretch)))
         return float(out) if np.ndim(out) == 0 else out
 
+    def static_activation(self, t: float = 0.0) -> float:
+        """Hill: the activation a(t) of the quasi-static law (prescribed, or u(t))."""
+        p = self._need_hill()
+        if p.activation is not None:
+            return self._prescribed_activation(t)
+        return a_clip(float(p.excitation_signal(t)))
+
+    def static_stress_slope(self, stretch, t: float = 0.0):
+        """d(static_stress)/dlam (Pa) in closed form (module docstring)."""
+        p = self.params
+        lam = np.asarray(stretch, dtype=float)
+        fl_slope = force_length_slope(lam / p.lofl, p.force_length, p.gamma) / p.lofl**2
+        if not self.is_dfm:
+            out = p.smax * self.static_activation(t) * np.asarray(fl_slope)
+            return float(out) if out.ndim == 0 else out
+        A = np.asarray(laws.dfm_activation(lam, p.lambda_star_at(t)))
+        u = np.exp(p.k * A) - 1.0                                  # s_raw / sigma_max
+        du = np.where(A > 0.0, p.k * np.exp(p.k * A), 0.0)
+        if p.cap == "none":
+            out = p.sigma_max * du
+        else:
+            m = np.asarray(laws.force_length(lam / p.lofl, p.force_length, p.gamma)) / p.lofl
+            dm = np.asarray(fl_slope)
+            if p.cap == "hard":
+                out = p.sigma_max * np.where(u <= m, du, dm)
+            else:
+                n = p.cap_sharpness
+                D = (u**n + m**n + CAP_EPS_REL**n) ** (1.0 / n)
+                out = p.sigma_max * ((m / D) * (1.0 - (u / D) ** n) * du
+                                     + (u / D) * (1.0 - (m / D) ** n) * dm)
+        out = np.asarray(out, dtype=float)
+        return float(out) if out.ndim == 0 else out
+
+    def passive_slope(self, stretch):
+        """dP/dlam (Pa) in closed form (0 without passive); a passive function without a
+        ``derivative`` attribute is refused."""
+        if self.passive is None:
+            return 0.0 * np.asarray(stretch, dtype=float) if np.ndim(stretch) else 0.0
+        d = getattr(self.passive, "derivative", None)
+        if d is None:
+            raise ValueError(f"passive {getattr(self.passive, '__name__', self.passive)!r} has "
+                             "no closed-form slope: give it a 'derivative' attribute "
+                             "(passive_from_law does for neo-hookean and mooney-rivlin)")
+        return d(stretch)
+
+    def static_stiffness(self, stretch, t: float = 0.0):
+        """dF/dlam = A0 (d static_stress/dlam + dP/dlam) in N per unit stretch (closed form;
+        divide by L0 for N/m)."""
+        out = self.area * (np.asarray(self.static_stress_slope(stretch, t))
+                           + np.asarray(self.passive_slope(stretch)))
+        return float(out) if np.ndim(out) == 0 else out
+
+    def static_stretch(self, force: float, t: float = 0.0, lo: float = 0.45,
+                       hi: float = 1.55) -> float:
+        """The stretch in [lo, hi] at which static_force = ``force`` (N), by Brent's method on
+        a bracket found by sampling; the root nearest 1 where there are several. Raises
+        ValueError naming the force when the muscle cannot hold it there."""
+        from scipy.optimize import brentq
+
+        f = float(force)
+        lams = np.linspace(lo, hi, 2001)
+        g = np.asarray(self.static_force(lams, t)) - f
+        idx = np.flatnonzero(np.sign(g[:-1]) * np.sign(g[1:]) <= 0.0)
+        if len(idx) == 0:
+            raise ValueError(f"static_stretch: force = {f:g} N is outside what "
+                             f"{self.params.name!r} holds on [{lo:g}, {hi:g}] (from "
+                             f"{np.min(g) + f:.4g} to {np.max(g) + f:.4g} N)")
+        roots = []
+        for i in idx:
+            if g[i] == 0.0:
+                roots.append(float(lams[i]))
+            elif g[i + 1] != 0.0:
+                roots.append(float(brentq(lambda x: self.static_force(x, t) - f, lams[i],
+                                          lams[i + 1], xtol=1e-15,
+                                          rtol=4.0 * np.finfo(float).eps, maxiter=200)))
+        return min(roots, key=lambda r: abs(r - 1.0))
+
     def _need_dfm(self) -> DFMParams:
         if not self.is_dfm:
             raise TypeError("this is a Hill muscle; the DFM drive A is not defined")
@@ -478,6 +626,15 @@ def pair_stiffness(agonist: LumpedMuscle, antagonist: LumpedMuscle, x: float, t:
     """dg/dx at x (N per unit x; divide by L0 for N/m) by a central difference."""
     return (pair_residual(agonist, antagonist, x + h, t)
             - pair_residual(agonist, antagonist, x - h, t)) / (2.0 * h)
+
+
+def pair_stiffness_closed_form(agonist: LumpedMuscle, antagonist: LumpedMuscle, x: float,
+                               t: float = 0.0) -> float:
+    """Joint stiffness K = dg/dX = (F_ag'(1 + x) + F_ant'(1 - x)) / L0 in N/m (closed form):
+    the force needed per metre of junction displacement from the equilibrium."""
+    L0 = _check_pair(agonist, antagonist)
+    return float((agonist.static_stiffness(1.0 + x, t)
+                  + antagonist.static_stiffness(1.0 - x, t)) / L0)
 
 
 def _bisect(g, lo: float, hi: float, left_neg: bool) -> float:
@@ -677,3 +834,75 @@ def simulate_pair(agonist: LumpedMuscle, antagonist: LumpedMuscle, mass: float, 
         f_an[n] = antagonist.area * (fn + float(antagonist.passive_stress(1.0 - x_new)))
     return PairResult(times, xs, vs, f_ag, f_an, state)
 
+
+
+# --------------------------------------------------------------------------------------------
+# a muscle holding a load
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class LoadResult:
+    times: np.ndarray
+    stretch: np.ndarray
+    rate: np.ndarray
+    #: muscle force A0 (s + P) (N)
+    force: np.ndarray
+    #: external load F_load(t) (N)
+    load: np.ndarray
+
+
+def simulate_load(muscle: LumpedMuscle, mass: float, load: Callable[[float], float],
+                  t_end: float, dt: float, stretch0: float, damping: float = 0.0,
+                  t0: float = 0.0) -> LoadResult:
+    """m L0 lam'' + b L0 lam' = F_load(t) - F(lam, lam', t) from rest at ``stretch0`` (the
+    muscle at rest there for all t < t0); ``mass`` m (kg) and ``damping`` b (N s/m) at the
+    free end, ``load(t)`` in N. Backward Euler on (lam, lam'), the law at t_{n+1} (one scalar
+    equation per step, Brent), then the muscle state is committed."""
+    m, b, dt = float(mass), float(damping), float(dt)
+    if not (m > 0.0 and dt > 0.0 and b >= 0.0):
+        raise ValueError("simulate_load: mass > 0, dt > 0 and damping >= 0 are required")
+    L0 = muscle.L0
+    state = muscle.initial_state(float(stretch0), float(t0))
+    n_steps = max(0, int(math.ceil((float(t_end) - float(t0)) / dt - 1e-9)))
+    times = float(t0) + dt * np.arange(n_steps + 1)
+    lam, rate = np.empty(n_steps + 1), np.empty(n_steps + 1)
+    force, loads = np.empty(n_steps + 1), np.empty(n_steps + 1)
+    lam[0], rate[0] = float(stretch0), 0.0
+    force[0] = muscle.force(lam[0], 0.0, times[0], state)
+    loads[0] = float(load(times[0]))
+    inertia = m * L0 / dt**2 + b * L0 / dt
+    for n in range(1, n_steps + 1):
+        t = float(times[n])
+        ln, vn, fl = lam[n - 1], rate[n - 1], float(load(t))
+
+        def R(x, t=t, ln=ln, vn=vn, fl=fl):
+            v = (x - ln) / dt
+            return m * L0 * (v - vn) / dt + b * L0 * v + muscle.force(x, v, t, state) - fl
+
+        x = _solve_increasing(R, ln + dt * vn, inertia)
+        if not 0.0 < x < 3.0:
+            raise RuntimeError(f"simulate_load: stretch {x:g} at t = {t:g}; reduce dt or add "
+                               "damping")
+        v = (x - ln) / dt
+        s = muscle.advance(x, v, t, state)
+        lam[n], rate[n], loads[n] = x, v, fl
+        force[n] = muscle.area * (s + float(muscle.passive_stress(x)))
+    return LoadResult(times, lam, rate, force, loads)
+
+
+def fit_invariant_characteristic(stretch, active_stress, sigma_max: float
+                                 ) -> tuple[float, float]:
+    """(k, lambda*) of s = sigma_max (exp(k (lam - lambda*)) - 1) from points (lam_i, s_i)
+    with s_i > 0: the least-squares line ln(1 + s_i / sigma_max) = k lam_i - k lambda*."""
+    lam = np.asarray(stretch, dtype=float)
+    s = np.asarray(active_stress, dtype=float)
+    if lam.shape != s.shape or lam.size < 2:
+        raise ValueError("fit_invariant_characteristic: give at least two (stretch, stress) "
+                         "points of the same shape")
+    if np.any(s <= 0.0):
+        raise ValueError(f"fit_invariant_characteristic: active stress {s.min():g} Pa <= 0: "
+                         "only points above the threshold (A > 0) lie on the exponential")
+    y = np.log1p(s / float(sigma_max))
+    k, b = np.polyfit(lam, y, 1)
+    return float(k), float(-b / k)
