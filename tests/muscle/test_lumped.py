@@ -572,3 +572,11 @@ def test_simulate_load_settles_on_the_invariant_characteristic(delay):
 def test_fit_invariant_characteristic_refuses_silent_points():
     with pytest.raises(ValueError, match="threshold"):
         fit_invariant_characteristic([0.9, 1.0], [0.0, 1e4], 1e5)
+
+
+def test_static_stiffness_at_the_threshold_is_the_central_difference():
+    m = LumpedMuscle(dfm(lambda_star=0.9, cap="none"), L0, AREA)
+    h = 1e-8
+    fd = (m.static_force(0.9 + h) - m.static_force(0.9 - h)) / (2 * h)
+    assert m.static_stiffness(0.9) == pytest.approx(fd, rel=1e-6)
+    assert m.static_stiffness(0.9) == pytest.approx(0.5 * AREA * 1e5 * 3.36, rel=1e-14)

@@ -13,6 +13,19 @@ sigma_max is S times the antagonist's. Passive tissue: the face tissue law (Moon
 c10 = 2500 Pa, c20 = 1175 Pa) in parallel in both muscles, or a negligible matrix (off).
 Result: x = junction displacement / L0, positive when the agonist lengthens.
 
+Joint stiffness at the equilibrium (N/m): the force per metre of junction displacement,
+
+    3D: K = 1 / (mean u_x of the junction nodes per unit force there), from one solve with
+        the FE tangent at the equilibrium (``lambdamuscle.fem.stiffness``);
+    1D: K = (F_ag'(1 + x) + F_ant'(1 - x)) / L0 in closed form
+        (``lumped.pair_stiffness_closed_form``).
+
+``junction_force`` (N, along +x, split over the junction nodes) loads the junction, so that
+a finite difference of two equilibria checks the tangent. With ``passive`` off the 3D model
+keeps a negligible matrix (neo-Hookean, mu = 1e-4 sigma_max) for a well-posed FE problem;
+the 1D twin then has no passive stress at all, so the equal-strength pair gives x = r there
+exactly (the matrix moves the 3D x by ~1e-4 of r).
+
 Newton keeps its factorised tangent while |R| at least halves per iteration (``tangent =
 "lagged"``, :mod:`lambdamuscle.solvers.newton`): at 236 unknowns a residual costs ~0.1 ms and
 a tangent + factorisation ~0.6 ms, so 102 cheap iterations with 3 factorisations beat 31 full
@@ -27,9 +40,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lambdamuscle._dolfinx import MPI
-from lambdamuscle.fem.boundary import Dirichlet
+from lambdamuscle.fem.boundary import Dirichlet, NodalForce
 from lambdamuscle.fem.fe_mesh import create_fe_mesh
 from lambdamuscle.fem.solid import MaterialRegion, SolidProblem, collapse
+from lambdamuscle.fem.stiffness import tangent_stiffness
 from lambdamuscle.materials.isotropic import MooneyRivlin, NeoHookean
 from lambdamuscle.mesh.generators import box_mesh
 from lambdamuscle.mesh.sets import cell_set_where
@@ -56,6 +70,8 @@ class AntagonistSettings:
     kappa: float = 1.0e9
     tissue: dict = field(default_factory=lambda: {"c10": 2500.0, "c20": 1175.0})
     steps: int = 10
+    #: external force on the junction along +x (N), for finite-difference checks
+    junction_force: float = 0.0
     #: NewtonOptions fields over ANTAGONIST_NEWTON
     newton: dict = field(default_factory=dict)
 
@@ -88,13 +104,23 @@ def run_antagonist_3d(s: AntagonistSettings, comm=MPI.COMM_WORLD) -> dict:
     md = box_mesh(2 * L0, w, w, 2 * n, 1, 1)
     ag_cells = cell_set_where(md, lambda x: x[:, 0] < L0, name="agonist")
     md.cell_sets["antagonist"] = np.setdiff1d(np.arange(md.num_cells), ag_cells)
+    n_junction = int(np.count_nonzero(np.abs(md.points[:, 0] - L0) < 1e-9 * L0))
     fm = create_fe_mesh(md, comm)
     law = s.passive_law()
+
+    def at_junction(x):
+        return np.abs(x[0] - L0) < 1e-9 * L0
+
+    loads = []
+    if s.junction_force != 0.0:
+        loads.append(NodalForce(at_junction, (float(s.junction_force) / n_junction, 0.0, 0.0),
+                                scale=lambda t: min(max(t, 0.0), 1.0)))
     pr = SolidProblem(
         fm, [MaterialRegion("agonist", law), MaterialRegion("antagonist", law)],
         fibres=(1.0, 0.0, 0.0),
         dirichlet=[Dirichlet("xmin", 0), Dirichlet("xmax", 0), Dirichlet("ymin", 1),
                    Dirichlet("zmin", 2)],
+        loads=loads,
         newton=NewtonOptions(**(ANTAGONIST_NEWTON | s.newton)),
     )
     ag, an = s.laws()
@@ -108,22 +134,36 @@ def run_antagonist_3d(s: AntagonistSettings, comm=MPI.COMM_WORLD) -> dict:
     total = comm.allreduce(float(pr.w.x.array[mapping[junction]].sum()), op=MPI.SUM)
     count = comm.allreduce(len(junction), op=MPI.SUM)
     force = pr.reaction_force("xmax")[0]
+    stiffness = tangent_stiffness(pr, at_junction, (1.0, 0.0, 0.0)).stiffness
     return {"x_3d": total / count / L0, "force_N": float(-force),
+            "stiffness_3d_N_per_m": float(stiffness),
             "newton_iterations": summary.newton_iterations, "steps": len(summary.steps)}
 
 
-def run_antagonist_1d(s: AntagonistSettings) -> dict:
-    from lambdamuscle.muscle.lumped import LumpedMuscle, pair_equilibrium, passive_from_law
+def lumped_pair(s: AntagonistSettings):
+    """The 1D twins (agonist, antagonist) of the pair: the same laws, area width^2, the tissue
+    in parallel when ``passive`` is on (none when off)."""
+    from lambdamuscle.muscle.lumped import LumpedMuscle, passive_from_law
 
     ag, an = s.laws()
-    law = s.passive_law()
-    name = "mooney-rivlin" if s.passive else "neo-hookean"
-    prm = {k: v for k, v in law.parameters().items() if k not in ("kappa", "volumetric")}
-    passive = passive_from_law(name, prm)
+    passive = None
+    if s.passive:
+        law = s.passive_law()
+        prm = {k: v for k, v in law.parameters().items() if k not in ("kappa", "volumetric")}
+        passive = passive_from_law("mooney-rivlin", prm)
     area = s.width**2
-    m_ag = LumpedMuscle(ag, s.L0, area, passive)
-    m_an = LumpedMuscle(an, s.L0, area, passive)
-    return {"x_1d": float(pair_equilibrium(m_ag, m_an, t=1.0))}
+    return LumpedMuscle(ag, s.L0, area, passive), LumpedMuscle(an, s.L0, area, passive)
+
+
+def run_antagonist_1d(s: AntagonistSettings) -> dict:
+    from lambdamuscle.muscle.lumped import pair_equilibrium, pair_stiffness_closed_form
+
+    m_ag, m_an = lumped_pair(s)
+    if s.junction_force != 0.0:
+        raise ValueError("run_antagonist_1d: junction_force is a 3D check only (give 0)")
+    x = float(pair_equilibrium(m_ag, m_an, t=1.0))
+    return {"x_1d": x,
+            "stiffness_1d_N_per_m": pair_stiffness_closed_form(m_ag, m_an, x, t=1.0)}
 
 
 def run_antagonist(s: AntagonistSettings) -> dict:
@@ -134,4 +174,5 @@ def run_antagonist(s: AntagonistSettings) -> dict:
     out.update(run_antagonist_3d(s))
     out.update(run_antagonist_1d(s))
     out["difference"] = out["x_3d"] - out["x_1d"]
+    out["stiffness_ratio_3d_1d"] = out["stiffness_3d_N_per_m"] / out["stiffness_1d_N_per_m"]
     return out

@@ -34,7 +34,8 @@ negative X, the antagonist towards positive X; equilibrium F_ag(1 + x) = F_ant(1
 m L0 x'' = F_ant - F_ag - b L0 x'.
 
 Closed-form slopes (``static_stiffness``, ``pair_stiffness_closed_form``): dF/dlam = A0 (ds/dlam
-+ dP/dlam) with, for the DFM, ds_raw/dlam = sigma_max k exp(k A) [A > 0] and the smooth cap
++ dP/dlam) with, for the DFM, ds_raw/dlam = sigma_max k exp(k A) H(lam - lambda*) (H(0) = 1/2:
+the mean of the one-sided slopes at the threshold) and the smooth cap
 c(u, m) = u m / D, D = (u^n + m^n + eps^n)^(1/n) (u = s_raw / sigma_max, m = f_L / lofl):
 
     dc/du = (m / D) (1 - u^n / D^n),   dc/dm = (u / D) (1 - m^n / D^n),
@@ -480,9 +481,12 @@ class LumpedMuscle:
         if not self.is_dfm:
             out = p.smax * self.static_activation(t) * np.asarray(fl_slope)
             return float(out) if out.ndim == 0 else out
-        A = np.asarray(laws.dfm_activation(lam, p.lambda_star_at(t)))
+        above = lam - p.lambda_star_at(t)
+        A = np.maximum(above, 0.0)
         u = np.exp(p.k * A) - 1.0                                  # s_raw / sigma_max
-        du = np.where(A > 0.0, p.k * np.exp(p.k * A), 0.0)
+        # at the threshold the one-sided slopes are 0 and k: their mean (a central difference)
+        du = p.k * np.exp(p.k * A) * np.where(above > 0.0, 1.0, np.where(above == 0.0, 0.5,
+                                                                          0.0))
         if p.cap == "none":
             out = p.sigma_max * du
         else:
