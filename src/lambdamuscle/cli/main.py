@@ -13,7 +13,9 @@ from lambdamuscle.cli import (
     face_cmd,
     figures_cmd,
     material_test_cmd,
+    motor_tasks_cmd,
     run_cmd,
+    unloading_cmd,
 )
 from lambdamuscle.cli.errors import UsageError
 
@@ -31,6 +33,8 @@ def build_parser() -> argparse.ArgumentParser:
     face_cmd.add_parsers(sub)
     figures_cmd.add_parsers(sub)
     antagonist_cmd.add_parser(sub)
+    unloading_cmd.add_parser(sub)
+    motor_tasks_cmd.add_parser(sub)
     run_cmd.add_parser(sub)
     bench_cmd.add_parser(sub)
     return parser

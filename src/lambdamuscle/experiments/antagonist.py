@@ -21,10 +21,11 @@ Joint stiffness at the equilibrium (N/m): the force per metre of junction displa
         (``lumped.pair_stiffness_closed_form``).
 
 ``junction_force`` (N, along +x, split over the junction nodes) loads the junction, so that
-a finite difference of two equilibria checks the tangent. With ``passive`` off the 3D model
-keeps a negligible matrix (neo-Hookean, mu = 1e-4 sigma_max) for a well-posed FE problem;
-the 1D twin then has no passive stress at all, so the equal-strength pair gives x = r there
-exactly (the matrix moves the 3D x by ~1e-4 of r).
+a finite difference of two equilibria checks the tangent. Tensions (N, positive pulling):
+3D from the wall reactions (agonist at x = 0, antagonist at x = 2 L0), 1D A0 (s + P).
+With ``passive`` off the 3D model keeps a negligible matrix (neo-Hookean, mu = 1e-4
+sigma_max) for a well-posed FE problem; the 1D twin then has no passive stress at all, so
+the equal-strength pair gives x = r there exactly (the matrix moves the 3D x by ~1e-4 of r).
 
 Newton keeps its factorised tangent while |R| at least halves per iteration (``tangent =
 "lagged"``, :mod:`lambdamuscle.solvers.newton`): at 236 unknowns a residual costs ~0.1 ms and
@@ -134,8 +135,10 @@ def run_antagonist_3d(s: AntagonistSettings, comm=MPI.COMM_WORLD) -> dict:
     total = comm.allreduce(float(pr.w.x.array[mapping[junction]].sum()), op=MPI.SUM)
     count = comm.allreduce(len(junction), op=MPI.SUM)
     force = pr.reaction_force("xmax")[0]
+    force_ag = pr.reaction_force("xmin")[0]
     stiffness = tangent_stiffness(pr, at_junction, (1.0, 0.0, 0.0)).stiffness
     return {"x_3d": total / count / L0, "force_N": float(-force),
+            "tension_agonist_N": float(-force_ag), "tension_antagonist_N": float(force),
             "stiffness_3d_N_per_m": float(stiffness),
             "newton_iterations": summary.newton_iterations, "steps": len(summary.steps)}
 
@@ -163,7 +166,9 @@ def run_antagonist_1d(s: AntagonistSettings) -> dict:
         raise ValueError("run_antagonist_1d: junction_force is a 3D check only (give 0)")
     x = float(pair_equilibrium(m_ag, m_an, t=1.0))
     return {"x_1d": x,
-            "stiffness_1d_N_per_m": pair_stiffness_closed_form(m_ag, m_an, x, t=1.0)}
+            "stiffness_1d_N_per_m": pair_stiffness_closed_form(m_ag, m_an, x, t=1.0),
+            "tension_agonist_1d_N": float(m_ag.static_force(1.0 + x, 1.0)),
+            "tension_antagonist_1d_N": float(m_an.static_force(1.0 - x, 1.0))}
 
 
 def run_antagonist(s: AntagonistSettings) -> dict:
