@@ -203,7 +203,9 @@ def summarise(s: MotorTaskSettings, rows: list[dict]) -> dict:
             entry[f"x_range_over_r_{dim}"] = float(xs.max() - xs.min())
             entry[f"dx_dr_{dim}"] = (float(np.polyfit(rs, xs, 1)[0]) if len(rs) > 1
                                      else None)
-            entry[f"tension_relative_spread_{dim}"] = float((t.max() - t.min()) / t.mean())
+            spread = float(t.max() - t.min())
+            entry[f"tension_relative_spread_{dim}"] = (
+                spread / float(t.mean()) if t.mean() > 0.0 else (0.0 if spread == 0.0 else None))
         per_c.append(entry)
     return {"passive": s.passive, "rs": list(s.rs), "cs": list(s.cs), "dims": list(s.dims),
             "strength_ratio": s.strength_ratio, "width_m": s.width,
