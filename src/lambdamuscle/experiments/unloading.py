@@ -368,10 +368,15 @@ def run_unloading_3d(s: UnloadingSettings, model: str,
         end.activate(True)
         run_steps(pr, StepControl(t_start=t_hold, t_end=t_drop, dt=s.dt_3d, dt_max=s.dt_3d))
         end.activate(False)
-    V_dofs, _, _, _ = pr.locate_component_dofs("xmax", 0)
+    from lambdamuscle._dolfinx import MPI
+
+    end_dofs, _, _, _ = pr.locate_component_dofs("xmax", 0)
+    end_dofs = end_dofs[end_dofs < pr.W.dofmap.index_map.size_local * pr.W.dofmap.index_map_bs]
+    comm = pr.mesh.comm
+    n_end = comm.allreduce(len(end_dofs), op=MPI.SUM)
 
     def state() -> tuple[float, float]:
-        u_end = float(np.mean(pr.w.x.array[V_dofs]))
+        u_end = comm.allreduce(float(pr.w.x.array[end_dofs].sum()), op=MPI.SUM) / n_end
         return 1.0 + u_end / L0, float(-pr.reaction_force("xmin")[0])
 
     saved = pr.save_state()
