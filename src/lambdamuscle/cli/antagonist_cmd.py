@@ -1,4 +1,5 @@
-"""``lambdamuscle antagonist``: the 3D agonist-antagonist pair and its 1D twin."""
+"""``lambdamuscle antagonist``: the 3D agonist-antagonist pair and its 1D twin: positions,
+tensions and the joint stiffness at equilibrium (3D from the FE tangent, 1D closed form)."""
 
 from __future__ import annotations
 
@@ -18,13 +19,20 @@ def add_parser(sub) -> None:
     p.add_argument("--strength-ratio", type=float, default=1.0,
                    help="agonist sigma_max / antagonist sigma_max")
     p.add_argument("--passive", choices=("on", "off"), default="on")
+    p.add_argument("--width", type=float, default=0.003,
+                   help="cross-section side (m; L0 = 0.03 m); 0.0015 for a slender pair")
+    p.add_argument("--cells-per-muscle", type=int, default=8, help="hexahedra per muscle")
     p.add_argument("--json", action="store_true", help="print the result as JSON only")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    if not (args.width > 0.0 and args.cells_per_muscle >= 1):
+        raise ValueError(f"antagonist: --width = {args.width} must be > 0 and "
+                         f"--cells-per-muscle = {args.cells_per_muscle} >= 1")
     s = AntagonistSettings(r=args.r, c=args.c, k=args.k, strength_ratio=args.strength_ratio,
-                           passive=args.passive == "on")
+                           passive=args.passive == "on", width=args.width,
+                           cells_per_muscle=args.cells_per_muscle)
     result = run_antagonist(s)
     if args.json:
         print(json.dumps(result))
