@@ -98,8 +98,8 @@ def test_1d_hill_at_constant_activation_follows_its_force_length_curve():
 def test_3d_column_equilibria_on_the_ic():
     """Coarse slender column (4 hexahedra, width / L0 = 0.1): the 3D DFM equilibria on the IC
     to 1 %, at the 1D twin's stretch."""
-    s = UnloadingSettings(models=("dfm",), passive=False, levels=1, cells=4, t_after_3d=0.8,
-                          dt_3d=1e-2, t_settle_3d=0.3)
+    s = UnloadingSettings(models=("dfm",), passive=False, levels=1, cells=4, t_after_3d=0.6,
+                          dt_3d=1e-2, t_settle_3d=0.3, t_after_1d=2.0, dt_1d=2e-3)
     rec, transients = run_unloading(s)
     row = rec["levels"][0]
     lam3, f3 = row["dfm_3d"]["stretch"], row["dfm_3d"]["force_N"]
@@ -107,7 +107,7 @@ def test_3d_column_equilibria_on_the_ic():
     assert abs(f3 - row["load_N"]) < 1e-2 * row["load_N"]
     assert lam3 == pytest.approx(row["dfm_1d"]["stretch"], abs=1e-3)
     t3 = next(t for t in transients if t.dim == "3d")
-    assert t3.times[0] == 0.0 and t3.times[-1] == pytest.approx(0.8)
+    assert t3.times[0] == 0.0 and t3.times[-1] == pytest.approx(0.6)
     assert t3.stretch[0] == pytest.approx(s.initial_stretch, abs=1e-4)   # settled preload
     assert rec["dfm_3d_fit_k"] == pytest.approx(s.k_value, rel=0.02)
 

@@ -36,8 +36,10 @@ d = 20 ms; the 1D twin has the same damping in its single mode.
 Equilibria (the end of each transient, t = t_end):
 
 - DFM: on the IC, F = A0 (sigma_max (exp(k (lam - lambda*)) - 1) + P(lam)) (P = 0 with passive
-  off); the fit ``fit_invariant_characteristic`` of ln(1 + (F / A0 - P) / sigma_max) against
-  lam recovers k and lambda*.
+  off; the 3D column then keeps a negligible neo-Hookean matrix, mu = 1e-4 sigma_max, that
+  shifts its equilibria by ~1e-3 of the load at the lowest level); the fit
+  ``fit_invariant_characteristic`` of ln(1 + (F / A0 - P) / sigma_max) against lam recovers
+  k and lambda*.
 - Hill at constant a0: on its force-length curve F = A0 (a0 sigma_max f_L(lam) + P(lam)),
   far from the DFM's: it needs the activation a_i = (F_i / A0 - P(lam_i)) / (sigma_max
   f_L(lam_i)) to land where the DFM lands (lam_i) -- the activation a Hill model must be
