@@ -168,6 +168,20 @@ def test_rate_term_against_stretch_ramp():
     assert got == pytest.approx(expected, rel=2e-3)
 
 
+def test_delay_shorter_than_the_step():
+    """dt > d: t - d falls inside the step, and lam(t - d) interpolates between the committed
+    stretch lam_n and lam (exact for a ramp), not the stored history."""
+    r, d, lam_star, dt = 1.0, 0.004, 0.95, 0.01
+    law = DFMParams(sigma_max=1e4, k=3.0, delay=d, lambda_star=lam_star, cap="none")
+    pr, m = _cube(law, dynamic=True, stretch=lambda t: 1.0 + r * t)
+    run_steps(pr, StepControl(t_end=0.05, dt=dt, dt_max=dt, grow=1.0))
+    t = 0.05
+    lam_bar = m.current_stretch().mean()
+    lam_bar_d = (1.0 + r * (t - d)) * lam_bar / (1.0 + r * t)
+    expected = laws.dfm_raw_stress(laws.dfm_activation(lam_bar_d, lam_star), 1e4, 3.0)
+    assert m.current_stress().mean() == pytest.approx(expected, rel=2e-3)
+
+
 def test_history_restart_is_exact():
     law = DFMParams(sigma_max=1e4, k=5.0, mu=0.02, delay=0.012, lambda_star=0.95)
     pr, m = _cube(law, dynamic=True, n=2, stretch=lambda t: 1.0 + np.sin(20 * t) * 0.1)

@@ -302,15 +302,15 @@ class SolidProblem:
     # ------------------------------------------------------------------ dofs and values
     def interpolate_displacement(self, u: Callable[[np.ndarray], np.ndarray]) -> None:
         """Set the displacement of ``w`` to the interpolant of ``u(x)`` (coordinates (3, n) ->
-        values (3, n)); the p and J of the mixed formulation are left as they are."""
-        if self.mixed:
-            V, mapping = collapse(self.W.sub(0))
-            f = dolfinx.fem.Function(V)
-            f.interpolate(u)
-            self.w.x.array[mapping] = f.x.array
-        else:
-            self.w.interpolate(u)
+        values (3, n)); the p and J of the mixed formulation are left as they are. With
+        dynamics, the body starts from there (u_n; velocity and acceleration as they were)."""
+        V, mapping = self.displacement_space()
+        f = dolfinx.fem.Function(V)
+        f.interpolate(u)
+        self.w.x.array[mapping] = f.x.array
         self.w.x.scatter_forward()
+        if self.dynamics is not None:
+            self.dynamics.u_n.x.array[:] = self.w.x.array[self.dynamics.dofs]
 
     def _geometry_displacement(self) -> np.ndarray:
         """u at the geometry nodes (local), (n, 3)."""

@@ -6,7 +6,8 @@ With t_n the last converged time, dt = t - t_n and theta = (t - d - t_n)/dt:
     lamdot(t - d) = (lam - lam_n)/dt    if t - d > t_n (implicit, exact tangent)
                   = slope of the stored history at t - d   otherwise (explicit)
 
-lam_hist is the history interpolated at t - d (a quadrature-space ring buffer). d = 0 gives
+lam_hist is the history interpolated at t - d (a quadrature-space ring buffer) when t - d
+falls before t_n, and lam_n when it falls inside the step. d = 0 gives
 the implicit law in lam with its exact tangent; quasi-static runs use lam(t) and drop mu and
 tau. Then (:mod:`lambdamuscle.muscle.laws`)
 
@@ -76,9 +77,10 @@ class DFMStress(ActiveStress):
         self.lambda_star.value = law.lambda_star_at(t)
         if pts.dynamic and dt > 0.0:
             td = t - law.delay
-            if td > pts.t_n:
+            if td > pts.t_n:  # t - d inside this step: between lam_n (at t_n) and lam (at t)
                 self.theta.value = (td - pts.t_n) / dt
                 self.implicit_rate.value = 1.0
+                self.lam_hist.x.array[:] = pts.lam_n.x.array
             else:
                 self.theta.value = 0.0
                 self.implicit_rate.value = 0.0
