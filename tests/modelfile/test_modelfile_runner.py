@@ -104,7 +104,8 @@ def test_sigkill_then_resume_ends_in_the_same_state(tmp_path):
     muscle_b, dyn_b = b.state[1]
     for x, y in zip(dyn_a[:3], dyn_b[:3], strict=True):  # u_n, v_n, a_n
         np.testing.assert_allclose(y, x, rtol=1e-8, atol=1e-8 * np.abs(x).max())
-    np.testing.assert_allclose(muscle_b["history"]["values"], muscle_a["history"]["values"],
+    np.testing.assert_allclose(muscle_b["law"]["history"]["values"],
+                               muscle_a["law"]["history"]["values"],
                                rtol=1e-8)
     rows_full, rows_resumed = check_outputs(full), check_outputs(killed)
     assert len(rows_full) == len(rows_resumed) == STEPS + 2

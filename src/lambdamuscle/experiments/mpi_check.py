@@ -37,7 +37,9 @@ def run(n: int = 4) -> dict:
                       fibres=(0.0, 0.3, 1.0), dirichlet=bcs,
                       newton=NewtonOptions(rtol=1e-11))
     histories = []
-    summary = run_steps(pr, StepControl(t_end=1.0, dt=0.25, dt_max=0.25),
+    # steps of 0.125: each converges in 5-6 iterations (a first step of 0.25 needs exactly the
+    # 20 allowed, and whether it makes it then turns on round-off, not on the partition)
+    summary = run_steps(pr, StepControl(t_end=1.0, dt=0.125, dt_max=0.125),
                         on_step=lambda rec: histories.append(rec.residual_norms))
     return {
         "ranks": MPI.COMM_WORLD.size,

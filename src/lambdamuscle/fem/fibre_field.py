@@ -52,7 +52,7 @@ def build_fibre_field(fm: FEMesh, regions: list[MaterialRegion], fibres, samplin
         return _cell_fibres(fm, fibres)
     if sampling == "quadrature":
         return _quadrature_fibres(fm, fibres, quadrature_degree)
-    raise ModelError(f"fibre_sampling = {sampling!r}: allowed {', '.join(FIBRE_SAMPLING)}")
+    raise ModelError(f"fibre_sampling = {sampling!r}: allowed 'cell', 'quadrature'")
 
 
 def _cell_fibres(fm: FEMesh, fibres):
