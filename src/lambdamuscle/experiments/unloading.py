@@ -336,10 +336,9 @@ def run_unloading_3d(s: UnloadingSettings, model: str,
     L0, w, A0 = s.L0, s.width, s.area
     F0 = s.initial_load()
     # the column starts homogeneously at lam0 under F0 with its command; a few quasi-static
-    # steps, then a dynamic settling hold at the full load before the drop. (The FE muscle's
-    # history starts at stretch 1, and with steps longer than the delay its delayed stretch
-    # is not the committed one -- it reads its history only when t - d falls before the
-    # last commit -- so the muscle is settled with dynamic steps shorter than d.)
+    # steps, then a dynamic settling hold at the full load before the drop (the FE muscle's
+    # stretch history starts at 1: the hold fills it with the held stretch before the
+    # delayed reflex is probed).
     t_hold, n_hold = 3.0, 3
     t_drop = t_hold + s.t_settle_3d
     level = {"fraction": 1.0}
