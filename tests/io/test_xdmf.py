@@ -1,17 +1,21 @@
-"""Output: the XDMF time series (XML structure and HDF5 values) and CSV tables written
-atomically after each append."""
+"""Output: the XDMF time series read back whole, every step and field, with the readers users
+use (meshio's TimeSeriesReader, pyvista / VTK); the input mesh's order and ids, cell sets and
+muscles as cell fields, fibre fields only where there are fibres; 1 and 2 ranks write the same
+file contents. CSV tables written atomically after each append."""
 
 from __future__ import annotations
 
 import csv
+import json
+import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-import h5py
 import numpy as np
 import pytest
 
 from lambdamuscle import analytic
+from lambdamuscle._dolfinx import MPI
 from lambdamuscle.fem.boundary import Dirichlet
 from lambdamuscle.fem.fe_mesh import create_fe_mesh
 from lambdamuscle.fem.solid import MaterialRegion, SolidProblem
@@ -20,21 +24,34 @@ from lambdamuscle.io.csv_table import CsvTable
 from lambdamuscle.io.xdmf import XdmfSeries
 from lambdamuscle.materials import make_material
 from lambdamuscle.mesh.generators import box_mesh
+from lambdamuscle.modelfile.outputs import FieldSeries
+from lambdamuscle.muscle.fe_muscle import FEMuscle, Muscle
+from lambdamuscle.muscle.params import HillParams
 from lambdamuscle.solvers.newton import NewtonOptions
 from lambdamuscle.solvers.stepping import StepControl, run_steps
 
 L = 1e-3
 TI = dict(c1=1e3, c2=150.0, c3=300.0, c4=9.0, c5=3e4, lam_max=1.3, kappa=1e7)
 STRETCH_PER_STEP = 0.1
-FIELDS = ("displacement", "J", "fibre_stretch", "fibre_stress", "von_mises")
+FIELDS = ("displacement_m", "J", "fibre_stretch", "fibre_stress_Pa", "von_mises_Pa")
+NH = dict(mu=1e3, kappa=1e6)
+NODE_IDS = 1000 + 7 * np.arange(12)  # the source file's ids: not index + 1
+CELL_IDS = np.array([41, 17])
+
+
+def _bar():
+    md = box_mesh(2 * L, L, L, 2, 1, 1)
+    md.node_ids, md.cell_ids = NODE_IDS.copy(), CELL_IDS.copy()
+    return md
 
 
 @pytest.fixture(scope="module")
 def series(tmp_path_factory):
     """3 steps of a uniaxial stretch of a 2x1x1 trans-iso bar (fibres along x), written at
-    each step; returns (folder, per-step records)."""
+    each step; returns (folder, mesh data, per-step records, CSV checks)."""
     out = tmp_path_factory.mktemp("xdmf")
-    fm = create_fe_mesh(box_mesh(2 * L, L, L, 2, 1, 1))
+    md = _bar()
+    fm = create_fe_mesh(md)
     lx = 2 * L
     bcs = [Dirichlet("xmin", 0), Dirichlet("ymin", 1), Dirichlet("zmin", 2),
            Dirichlet("xmax", 0, lambda t: STRETCH_PER_STEP * t * lx)]
@@ -57,83 +74,208 @@ def series(tmp_path_factory):
                                sorted(p.name for p in out.iterdir())))
 
         run_steps(pr, StepControl(t_end=3.0, dt=1.0, grow=1.0), on_step=on_step)
-    return out, records, csv_checks
+    return out, md, records, csv_checks
 
 
-def _collections(root):
-    dom = root.find("Domain")
-    assert dom is not None
-    return {g.get("Name"): g for g in dom.findall("Grid")
-            if g.get("GridType") == "Collection" and g.get("CollectionType") == "Temporal"}
+def read_meshio(path: Path) -> tuple[np.ndarray, np.ndarray, list]:
+    """(points, cells, [(t, point_data, cell_data)]) of every step, with meshio."""
+    import meshio
+
+    with meshio.xdmf.TimeSeriesReader(str(path)) as r:
+        points, blocks = r.read_points_cells()
+        steps = []
+        for k in range(r.num_steps):
+            t, pd, cd = r.read_data(k)
+            steps.append((t, pd, {n: v[0] for n, v in cd.items()}))
+    assert len(blocks) == 1
+    return points, blocks[0].data, steps
 
 
-def _h5_path(item_text: str) -> tuple[str, str]:
-    file, _, dataset = item_text.strip().partition(":")
-    return file, dataset
+def read_pyvista(path: Path) -> list:
+    """[(t, grid)] of every step, with pyvista's reader (VTK's XDMF reader)."""
+    import pyvista as pv
+
+    reader = pv.get_reader(str(path))
+    out = []
+    for t in reader.time_values:
+        reader.set_active_time_value(t)
+        out.append((t, reader.read()))
+    return out
 
 
-def test_xdmf_has_three_steps_of_every_field(series):
-    out, records, _ = series
-    assert len(records) == 3
-    root = ET.parse(out / "run.xdmf").getroot()
-    assert root.tag == "Xdmf"
-    cols = _collections(root)
-    assert set(FIELDS) <= set(cols), sorted(cols)
-    for name in FIELDS:
-        steps = cols[name].findall("Grid")
-        assert len(steps) == 3, name
-        times = [float(g.find("Time").get("Value")) for g in steps]
-        np.testing.assert_allclose(times, [1.0, 2.0, 3.0])
-        for g in steps:
-            att = g.find("Attribute")
-            assert att.get("Name") == name
-            assert att.get("Center") == ("Node" if name == "displacement" else "Cell")
-            file, _ = _h5_path(att.find("DataItem").text)
-            assert file == "run.h5"
-    # the mesh itself: 2 hexahedra
-    mesh = [g for g in root.find("Domain").findall("Grid") if g.get("GridType") == "Uniform"]
-    assert mesh and mesh[0].find("Topology").get("NumberOfElements") == "2"
-
-
-def _h5_series(out: Path, name: str) -> list[np.ndarray]:
-    root = ET.parse(out / "run.xdmf").getroot()
-    steps = _collections(root)[name].findall("Grid")
-    vals = []
-    with h5py.File(out / "run.h5", "r") as h5:
-        for g in steps:
-            _, ds = _h5_path(g.find("Attribute").find("DataItem").text)
-            vals.append(np.asarray(h5[ds]))
-    return vals
-
-
-def test_hdf5_values_match_the_problem(series):
-    out, records, _ = series
-    J = _h5_series(out, "J")
-    lam_f = _h5_series(out, "fibre_stretch")
-    s_f = _h5_series(out, "fibre_stress")
-    vm = _h5_series(out, "von_mises")
-    u = _h5_series(out, "displacement")
-    for k, rec in enumerate(records):
-        stretch = 1.0 + STRETCH_PER_STEP * rec["time"]
+def test_meshio_reads_every_step_and_field(series):
+    out, md, records, _ = series
+    points, cells, steps = read_meshio(out / "run.xdmf")
+    assert len(steps) == 3
+    np.testing.assert_allclose([t for t, _, _ in steps], [1.0, 2.0, 3.0])
+    for (t, pd, cd), rec in zip(steps, records, strict=True):
+        assert set(FIELDS) <= set(pd) | set(cd), (sorted(pd), sorted(cd))
+        stretch = 1.0 + STRETCH_PER_STEP * t
         ref = analytic.uniaxial("trans-iso-mooney-rivlin", TI, stretch)
-        assert J[k].shape == (2, 1)
-        np.testing.assert_allclose(J[k].ravel(), rec["J"], rtol=1e-9)
-        np.testing.assert_allclose(J[k].ravel(), ref.J, rtol=1e-6)
-        np.testing.assert_allclose(lam_f[k].ravel(), stretch, rtol=1e-9)
+        assert cd["J"].shape == (2,)
+        np.testing.assert_allclose(cd["J"], rec["J"], rtol=1e-9)
+        np.testing.assert_allclose(cd["J"], ref.J, rtol=1e-6)
+        np.testing.assert_allclose(cd["fibre_stretch"], stretch, rtol=1e-9)
         # fibres along x: a . sigma a = sigma11; uniaxial: von Mises = |sigma11|
-        np.testing.assert_allclose(s_f[k].ravel(), rec["sigma"][0, 0], rtol=1e-7)
-        np.testing.assert_allclose(s_f[k].ravel(), ref.sigma11, rtol=1e-6)
-        np.testing.assert_allclose(vm[k].ravel(), abs(ref.sigma11), rtol=1e-6)
-        # nodal displacement: u = (F - I) X for the homogeneous state
-        with h5py.File(out / "run.h5", "r") as h5:
-            X = np.asarray(h5["/Mesh/mesh/geometry"])
-        exact = (X @ (rec["F"] - np.eye(3)).T)
-        np.testing.assert_allclose(u[k], exact, atol=1e-9 * L)
-    assert J[0][0, 0] != pytest.approx(J[2][0, 0], rel=1e-9)  # the steps differ
+        np.testing.assert_allclose(cd["fibre_stress_Pa"], rec["sigma"][0, 0], rtol=1e-7)
+        np.testing.assert_allclose(cd["fibre_stress_Pa"], ref.sigma11, rtol=1e-6)
+        np.testing.assert_allclose(cd["von_mises_Pa"], abs(ref.sigma11), rtol=1e-6)
+        # nodal displacement: u = (F - I) X for the homogeneous state, at the input nodes
+        exact = md.points @ (rec["F"] - np.eye(3)).T
+        np.testing.assert_allclose(pd["displacement_m"], exact, atol=1e-9 * L)
+    assert steps[0][2]["J"][0] != pytest.approx(steps[2][2]["J"][0], rel=1e-9)
 
 
+def test_input_order_ids_and_sets(series):
+    out, md, _, _ = series
+    points, cells, steps = read_meshio(out / "run.xdmf")
+    np.testing.assert_array_equal(points, md.points)  # the input's node order
+    np.testing.assert_array_equal(cells, md.cells)  # and cell order, VTK node order
+    for _, pd, cd in steps:
+        np.testing.assert_array_equal(pd["node_id"], NODE_IDS)
+        np.testing.assert_array_equal(cd["cell_id"], CELL_IDS)
+        np.testing.assert_array_equal(cd["set_all"], [1, 1])
+        np.testing.assert_array_equal(cd["region"], [0, 0])
+    root = ET.parse(out / "run.xdmf").getroot()
+    info = json.loads(next(root.iter("Information")).get("Value"))
+    assert info["units"]["displacement_m"] == "m" and info["units"]["von_mises_Pa"] == "Pa"
+    assert info["regions"] == ["all"]
+
+
+def test_pyvista_reads_every_step_and_field_alike(series):
+    out, md, _, _ = series
+    _, _, steps = read_meshio(out / "run.xdmf")
+    grids = read_pyvista(out / "run.xdmf")
+    assert len(grids) == 3
+    for (t, grid), (tm, pd, cd) in zip(grids, steps, strict=True):
+        assert t == pytest.approx(tm)
+        assert grid.n_points == 12 and grid.n_cells == 2
+        np.testing.assert_array_equal(grid.points, md.points)
+        for name, v in pd.items():
+            np.testing.assert_array_equal(grid.point_data[name], v, err_msg=name)
+        for name, v in cd.items():
+            np.testing.assert_array_equal(grid.cell_data[name], v, err_msg=name)
+
+
+# -------------------------------------------- regions without fibres, muscles, the run output
+def _two_regions(comm=MPI.COMM_WORLD, muscle: bool = True):
+    """A 3x1x1 bar: cells 0-1 isotropic tissue, cell 2 a Hill muscle along x (at rest, so
+    that the state stays homogeneous), stretched 5 % along x. ``muscle=False``: cell 2 is
+    trans-iso Mooney-Rivlin instead (no active law)."""
+    md = box_mesh(3 * L, L, L, 3, 1, 1)
+    md.cell_sets = {"tissue": np.array([0, 1]), "muscle": np.array([2]), "all": np.arange(3)}
+    fm = create_fe_mesh(md, comm)
+    nh = make_material("neo-hookean", **NH)
+    bcs = [Dirichlet("xmin", 0), Dirichlet("ymin", 1), Dirichlet("zmin", 2),
+           Dirichlet("xmax", 0, lambda t: 0.05 * t * 3 * L)]
+    other = nh if muscle else make_material("trans-iso-mooney-rivlin", **TI)
+    pr = SolidProblem(fm, [MaterialRegion("tissue", nh), MaterialRegion("muscle", other)],
+                      fibres=(1.0, 0.0, 0.0), dirichlet=bcs)
+    if muscle:
+        FEMuscle(pr, Muscle("orbicularis oris", "muscle", HillParams(smax=1e4, activation=0.0)))
+    return md, pr
+
+
+@pytest.fixture(scope="module")
+def muscle_series(tmp_path_factory):
+    out = tmp_path_factory.mktemp("muscle")
+    md, pr = _two_regions()
+    with XdmfSeries(pr, out / "m.xdmf") as xs:
+        xs.write(0.0)
+        run_steps(pr, StepControl(t_end=1.0, dt=1.0), on_step=lambda r: xs.write(r.time))
+    return out, md
+
+
+def test_fibre_fields_only_on_cells_with_fibres(muscle_series):
+    out, _ = muscle_series
+    _, _, steps = read_meshio(out / "m.xdmf")
+    assert len(steps) == 2
+    for _, _, cd in steps:
+        for name in ("fibre_stretch", "fibre_stress_Pa"):
+            assert np.all(np.isnan(cd[name][:2])), name  # isotropic tissue: no fibres
+            assert np.isfinite(cd[name][2]), name
+        assert np.all(np.isfinite(cd["J"])) and np.all(np.isfinite(cd["von_mises_Pa"]))
+    assert steps[1][2]["fibre_stretch"][2] == pytest.approx(1.05, rel=1e-6)
+    ref = analytic.uniaxial("neo-hookean", NH, 1.05)
+    assert steps[1][2]["fibre_stress_Pa"][2] == pytest.approx(ref.sigma11, rel=1e-6)
+
+
+def test_cell_sets_and_muscles_as_cell_fields(muscle_series):
+    out, _ = muscle_series
+    for _, _, cd in read_meshio(out / "m.xdmf")[2]:
+        np.testing.assert_array_equal(cd["set_tissue"], [1, 1, 0])
+        np.testing.assert_array_equal(cd["set_muscle"], [0, 0, 1])
+        np.testing.assert_array_equal(cd["muscle_orbicularis_oris"], [0, 0, 1])
+        np.testing.assert_array_equal(cd["region"], [0, 0, 1])
+    info = json.loads(next(ET.parse(out / "m.xdmf").getroot().iter("Information"))
+                      .get("Value"))
+    assert info["muscles"] == ["orbicularis oris"] and info["regions"] == ["tissue", "muscle"]
+    # VTK reads the NaN cells too
+    grid = read_pyvista(out / "m.xdmf")[-1][1]
+    assert np.isnan(grid.cell_data["fibre_stretch"][:2]).all()
+
+
+def test_run_snapshots_and_series_read_whole(tmp_path):
+    """The model-file run's output: every fields/step_*.xdmf and displacement.xdmf."""
+    md, pr = _two_regions()
+    fs = FieldSeries(pr, tmp_path, None)
+    fs.write(0, 0.0)
+    run_steps(pr, StepControl(t_end=1.0, dt=0.5, grow=1.0),
+              on_step=lambda r: fs.write(r.step, r.time))
+    snaps = sorted((tmp_path / "fields").glob("step_*.xdmf"))
+    assert [p.name for p in snaps] == ["step_000000.xdmf", "step_000001.xdmf",
+                                       "step_000002.xdmf"]
+    _, _, series = read_meshio(tmp_path / "displacement.xdmf")
+    np.testing.assert_allclose([t for t, _, _ in series], [0.0, 0.5, 1.0])
+    for snap, (t, pd, cd) in zip(snaps, series, strict=True):
+        points, cells, one = read_meshio(snap)
+        np.testing.assert_array_equal(points, md.points)
+        assert len(one) == 1 and one[0][0] == t
+        for name, v in pd.items():
+            np.testing.assert_array_equal(one[0][1][name], v)
+        for name, v in cd.items():
+            np.testing.assert_array_equal(one[0][2][name], v)
+        (tp, grid), = read_pyvista(snap)
+        np.testing.assert_array_equal(grid.point_data["displacement_m"], pd["displacement_m"])
+    grids = read_pyvista(tmp_path / "displacement.xdmf")
+    assert len(grids) == 3
+    ux = series[-1][1]["displacement_m"][:, 0]
+    np.testing.assert_allclose(grids[-1][1].point_data["displacement_m"][:, 0], ux)
+    assert ux.max() == pytest.approx(0.05 * 3 * L, rel=1e-9)
+
+
+def _write_two_regions(out: Path, comm) -> None:
+    # no active muscle: FEMuscle fails on a rank that holds none of its cells
+    _, pr = _two_regions(comm, muscle=False)
+    with XdmfSeries(pr, out / "m.xdmf") as xs:
+        run_steps(pr, StepControl(t_end=1.0, dt=1.0), on_step=lambda r: xs.write(r.time))
+
+
+@pytest.mark.mpi
+def test_two_ranks_write_what_one_rank_writes(tmp_path):
+    from mpi_script import run_on_ranks  # tests/ (not on the path when this runs as a script)
+
+    one = tmp_path / "one"
+    one.mkdir()
+    _write_two_regions(one, MPI.COMM_SELF)
+    res = run_on_ranks(__file__, 2, tmp_path / "two.json")
+    two = Path(res["out"])
+    p1, c1, s1 = read_meshio(one / "m.xdmf")
+    p2, c2, s2 = read_meshio(two / "m.xdmf")
+    np.testing.assert_array_equal(p1, p2)
+    np.testing.assert_array_equal(c1, c2)
+    (_, pd1, cd1), = s1
+    (_, pd2, cd2), = s2
+    assert sorted(pd1) == sorted(pd2) and sorted(cd1) == sorted(cd2)
+    for name in pd1:
+        np.testing.assert_allclose(pd2[name], pd1[name], rtol=1e-9, atol=1e-15)
+    for name in cd1:
+        np.testing.assert_allclose(cd2[name], cd1[name], rtol=1e-8, atol=1e-9)
+
+
+# ------------------------------------------------------------------------------ CSV tables
 def test_csv_complete_after_each_append_without_temporary_files(series):
-    out, records, checks = series
+    out, _, records, checks = series
     assert len(checks) == 3
     for k, (text, names) in enumerate(checks, start=1):
         rows = list(csv.reader(text.splitlines()))
@@ -184,3 +326,13 @@ def test_failed_write_keeps_old_file_and_leaves_no_temporary(tmp_path, monkeypat
         t.append([2.0])
     assert path.read_text() == "a\n1\n"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["t.csv"]
+
+
+if __name__ == "__main__":
+    out = Path(sys.argv[1]).with_suffix("")
+    if MPI.COMM_WORLD.rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+    MPI.COMM_WORLD.Barrier()
+    _write_two_regions(out, MPI.COMM_WORLD)
+    if MPI.COMM_WORLD.rank == 0:
+        Path(sys.argv[1]).write_text(json.dumps({"out": str(out)}))

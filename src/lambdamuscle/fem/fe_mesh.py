@@ -38,6 +38,9 @@ class FEMesh:
     cell_fibres: np.ndarray | None = None
     #: original (MeshData) index of each local cell
     original_cell_index: np.ndarray | None = None
+    #: the source file's node / element ids of every MeshData node / cell (same on all ranks)
+    node_ids: np.ndarray | None = None
+    cell_ids: np.ndarray | None = None
 
     @property
     def comm(self):
@@ -77,6 +80,7 @@ def create_fe_mesh(md: MeshData, comm=MPI.COMM_WORLD) -> FEMesh:
             f"cell_type = {md.cell_type!r}: allowed are {', '.join(_DOLFINX_CELL)}"
         )
     basix_name, degree, ctype, nnodes = _DOLFINX_CELL[md.cell_type]
+    node_ids, cell_ids = md.original_node_ids, md.original_cell_ids
     if md.cell_type == "hexahedron" and _has_repeated_nodes(md.cells):
         # wedges written as degenerate hexahedra: no two may double the same edge
         md = arrange_wedges(md)
@@ -122,4 +126,6 @@ def create_fe_mesh(md: MeshData, comm=MPI.COMM_WORLD) -> FEMesh:
         node_sets=node_sets,
         cell_fibres=fibres,
         original_cell_index=orig,
+        node_ids=node_ids,
+        cell_ids=cell_ids,
     )

@@ -7,6 +7,10 @@
 and the displacement, interpolated into Lagrange of the mesh's geometric degree. The cell
 values are quadrature-weighted averages over the problem's own quadrature points (where the
 per-point muscle history lives).
+
+The fibre fields exist only where fibres mean something: on the cells of regions whose
+material has fibres or that carry an active muscle (``fibre_cells``); elsewhere they are NaN
+(ParaView leaves NaN cells out of the colour range and draws them in its NaN colour).
 """
 
 from __future__ import annotations
@@ -18,7 +22,29 @@ from lambdamuscle.fem.jit import compile_expression
 from lambdamuscle.fem.solid import collapse
 
 
+def muscle_cells(problem) -> dict[str, np.ndarray]:
+    """Name -> local cells (owned and ghost) of each active muscle of the problem: the laws
+    attached to a region's fibre-stress slot (a :class:`~lambdamuscle.muscle.fe_muscle.FEMuscle`
+    gives its muscle's name, any other term the region's cell set)."""
+    out: dict[str, np.ndarray] = {}
+    for region, terms in sorted(getattr(problem, "_fibre_terms", {}).items()):
+        for term in terms:
+            muscle = getattr(getattr(term, "__self__", None), "muscle", None)
+            name = getattr(muscle, "name", None) or problem.regions[region].cell_set
+            out[name] = np.asarray(problem.region_cells[region], dtype=np.int32)
+    return out
+
+
+def fibre_regions(problem) -> list[int]:
+    """Regions with fibres: an anisotropic material or an active muscle."""
+    active = set(getattr(problem, "_fibre_terms", {}))
+    return [t for t, r in enumerate(problem.regions)
+            if r.material.has_fibres or t in active]
+
+
 class FieldSampler:
+    """Displacement (nodal) and cell fields (DG0) of a solid problem, updated on demand."""
+
     def __init__(self, problem):
         self.problem = problem
         mesh = problem.mesh
@@ -29,8 +55,11 @@ class FieldSampler:
         if problem.a0 is not None:
             names += ["fibre_stretch", "fibre_stress"]
         self.cell_fields = {n: dolfinx.fem.Function(Q0, name=n) for n in names}
+        for n in names[2:]:
+            self.cell_fields[n].x.array[:] = np.nan  # no fibres: no value
         pts, wts = basix.make_quadrature(mesh.basix_cell(), problem.quadrature_degree)
         self._weights = wts / wts.sum()
+        fibres = fibre_regions(problem)
         u, p, _ = problem.fields()
         kin = problem.kinematics(u)
         self._exprs = []
@@ -38,7 +67,7 @@ class FieldSampler:
             sigma = problem.cauchy(tag, kin, p if problem.mixed else None)
             dev = sigma - ufl.tr(sigma) / 3.0 * ufl.Identity(3)
             e = {"J": kin.J, "von_mises": ufl.sqrt(1.5 * ufl.inner(dev, dev))}
-            if problem.a0 is not None:
+            if problem.a0 is not None and tag in fibres:
                 e["fibre_stretch"] = kin.lam
                 e["fibre_stress"] = ufl.dot(kin.a, sigma * kin.a)
             cells = problem.region_cells[tag]

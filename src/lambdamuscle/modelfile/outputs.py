@@ -2,10 +2,12 @@
 
 - ``results.csv``: step, time, dt, Newton iterations and the probes (node-set mean
   displacements ``NAME_ux..``, reaction forces ``NAME_Rx..``), rewritten atomically;
-- ``fields/step_NNNNNN.xdmf`` + ``.h5``: the fields of one output step, written in
+- ``fields/step_NNNNNN.xdmf`` + ``.h5``: the mesh (input node and cell order, ids, cell
+  sets, muscles) and the fields of one output step (:mod:`lambdamuscle.io.xdmf`), written in
   ``fields/.partial/`` and renamed into place when complete;
-- ``displacement.xdmf``: a time series over those snapshots (for ParaView), rewritten
-  atomically after each snapshot.
+- ``displacement.xdmf``: a time series over those snapshots, rewritten atomically after
+  each snapshot; ParaView, ``meshio.xdmf.TimeSeriesReader`` and ``pyvista.get_reader``
+  read every field of every step of it (and of each snapshot).
 
 A resumed run drops the rows and snapshots after its checkpoint and carries on.
 """
@@ -19,12 +21,22 @@ import shutil
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import h5py
 import numpy as np
 
-from lambdamuscle._dolfinx import MPI, dolfinx
+from lambdamuscle._dolfinx import MPI
 from lambdamuscle.io.atomic import atomic_write_text
 from lambdamuscle.io.csv_table import CsvTable
 from lambdamuscle.io.fields import FieldSampler
+from lambdamuscle.io.output_mesh import OutputMesh
+from lambdamuscle.io.xdmf import (
+    field_specs,
+    grid_element,
+    sample,
+    series_document,
+    write_fields_h5,
+    write_mesh_h5,
+)
 
 __all__ = ["FieldSeries", "Probes", "ResultsTable"]
 
@@ -109,6 +121,7 @@ class FieldSeries:
         self.partial = self.folder / ".partial"
         self.series = out / "displacement.xdmf"
         self.sampler = FieldSampler(problem)
+        self.layout = OutputMesh(problem, self.sampler)
         self.snapshots: list[tuple[int, float, Path]] = []
         if self.comm.rank == 0:
             self.folder.mkdir(parents=True, exist_ok=True)
@@ -132,13 +145,16 @@ class FieldSeries:
         name = f"step_{step:06d}"
         if self.comm.rank == 0:
             self.partial.mkdir(parents=True, exist_ok=True)
-        self.comm.Barrier()
-        self.sampler.update()
+        fields = sample(self.layout, self.sampler)
         tmp = self.partial / f"{name}.xdmf"
-        with dolfinx.io.XDMFFile(self.comm, str(tmp), "w") as f:
-            f.write_mesh(self.problem.mesh)
-            for fn in self.sampler.functions():
-                f.write_function(fn, t)
+        if self.comm.rank == 0:
+            with h5py.File(tmp.with_suffix(".h5"), "w") as h5:
+                write_mesh_h5(h5, self.layout)
+                write_fields_h5(h5, "fields", fields)
+            h5name = f"{name}.h5"
+            grid = grid_element(self.layout, t, name, h5name, h5name, "fields",
+                                field_specs(fields))
+            atomic_write_text(tmp, series_document([grid], self.layout))
         self.comm.Barrier()
         if self.comm.rank == 0:
             final = self.folder / f"{name}.xdmf"
@@ -150,28 +166,21 @@ class FieldSeries:
         self.comm.Barrier()
 
     def _write_series(self) -> None:
-        """One temporal collection of grids, each with the snapshot's topology, geometry and
-        attributes (HDF5 paths made relative to the series file)."""
-        root = ET.Element("Xdmf", {"Version": "3.0"})
-        domain = ET.SubElement(root, "Domain")
-        coll = ET.SubElement(domain, "Grid", {"Name": "results", "GridType": "Collection",
-                                              "CollectionType": "Temporal"})
+        """One temporal collection of the snapshots' grids (HDF5 paths made relative to the
+        series file)."""
+        grids = []
         for step, t, path in sorted(self.snapshots):
-            parts = _snapshot_parts(path)
-            if parts is None:
+            grid = _snapshot_grid(path)
+            if grid is None:
                 continue
-            grid = ET.SubElement(coll, "Grid", {"Name": f"step_{step:06d}",
-                                                "GridType": "Uniform"})
-            ET.SubElement(grid, "Time", {"Value": repr(float(t))})
-            for el in parts:
-                for item in el.iter("DataItem"):
-                    if item.get("Format") == "HDF" and item.text:
-                        item.text = f"fields/{item.text.strip()}"
-                grid.append(el)
-        ET.indent(root)
-        text = '<?xml version="1.0"?>\n<!DOCTYPE Xdmf SYSTEM "Xdmf.dtd" []>\n' + \
-            ET.tostring(root, encoding="unicode") + "\n"
-        atomic_write_text(self.series, text)
+            grid.set("Name", f"step_{step:06d}")
+            for el in grid.iter("Time"):
+                el.set("Value", repr(float(t)))
+            for item in grid.iter("DataItem"):
+                if item.get("Format") == "HDF" and item.text:
+                    item.text = f"fields/{item.text.strip()}"
+            grids.append(grid)
+        atomic_write_text(self.series, series_document(grids, self.layout))
 
 
 def _snapshot_time(path: Path) -> float | None:
@@ -183,18 +192,11 @@ def _snapshot_time(path: Path) -> float | None:
     return None
 
 
-def _snapshot_parts(path: Path) -> list | None:
-    """Topology, Geometry (of the mesh grid) and every Attribute of a DOLFINx XDMF file."""
+def _snapshot_grid(path: Path) -> ET.Element | None:
+    """The (first) uniform grid of a snapshot file: mesh, time and every field."""
     try:
         tree = ET.parse(path)
     except (ET.ParseError, OSError):
         return None
-    dom = tree.getroot().find("Domain")
-    if dom is None:
-        return None
-    mesh = next((g for g in dom.findall("Grid") if g.get("GridType") == "Uniform"), None)
-    if mesh is None:
-        return None
-    parts = [el for el in mesh if el.tag in ("Topology", "Geometry")]
-    parts += list(dom.iter("Attribute"))
-    return parts
+    return next((g for g in tree.getroot().iter("Grid") if g.get("GridType") == "Uniform"),
+                None)
