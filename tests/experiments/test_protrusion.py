@@ -33,21 +33,31 @@ def test_lips_protrude_forward(lips, model, tmp_path):
                            dfm_lambda_final=0.7)
     info = run_protrusion(lips, s, tmp_path)
     rows = _rows(tmp_path / "protrusion.csv")
-    assert list(rows[0]) == ["time", "upper_lip_dx", "lower_lip_dx"]
+    assert list(rows[0]) == ["time_s", "upper_lip_protrusion_m", "lower_lip_protrusion_m"]
     assert len(rows) == info["steps"] + 1
-    dx = np.array([float(r["upper_lip_dx"]) for r in rows])
-    assert dx[-1] < -1e-5  # protrusion is towards -x
-    assert np.all(np.diff(dx[5:]) < 1e-9)  # monotone forward motion during the ramp
+    up = np.array([float(r["upper_lip_protrusion_m"]) for r in rows])
+    assert up[-1] > 1e-5  # protrusion (forward, -x) is positive
+    assert np.all(np.diff(up[5:]) > -1e-9)  # monotone forward motion during the ramp
     # the symmetric model moves both lips alike
-    lo = np.array([float(r["lower_lip_dx"]) for r in rows])
-    np.testing.assert_allclose(lo, dx, rtol=1e-6, atol=1e-12)
-    # XDMF series with the fields, a picture and a summary
+    lo = np.array([float(r["lower_lip_protrusion_m"]) for r in rows])
+    np.testing.assert_allclose(lo, up, rtol=1e-6, atol=1e-12)
+    assert not any(v.startswith("-0,") or v == "-0" for r in rows for v in r.values())
+    # -u_x of the lip point in the final state (final_state.npz: the dof values)
+    state = np.load(tmp_path / "final_state.npz")
+    i = np.argmin(np.linalg.norm(state["points"] - lips.mesh.points[lips.upper_lip_node],
+                                 axis=1))
+    assert up[-1] == pytest.approx(-state["displacement"][i, 0], rel=1e-9)
+    # XDMF series with the fields (units in the names), a picture and a summary
     tree = ET.parse(tmp_path / "displacement.xdmf")
     names = {a.get("Name") for a in tree.iter("Attribute")}
-    assert {"displacement", "J", "fibre_stretch", "fibre_stress", "von_mises"} <= names
+    assert {"displacement_m", "J", "fibre_stretch", "fibre_stress_Pa", "von_mises_Pa",
+            "muscle_orbicularis_oris", "node_id", "cell_id"} <= names
     assert (tmp_path / "final.png").stat().st_size > 5_000
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["newton_iterations"] >= summary["steps"]
+    assert summary["final_upper_lip_protrusion_m"] == pytest.approx(up[-1], rel=1e-9)
+    assert summary["teeth"] == summary["settings"]["teeth"] == "none"
+    assert summary["settings_units"]["sigma_max"] == "Pa"
 
 
 def test_t90():
@@ -65,7 +75,18 @@ def test_fig3_on_lips(lips, tmp_path):
     assert summary["dfm_final_protrusion_m"] > 0 and summary["hill_final_protrusion_m"] > 0
     data = json.loads((tmp_path / "fig3.json").read_text())
     assert data["max_shape_distance_m"] == pytest.approx(summary["max_shape_distance_m"])
-    assert (tmp_path / "fig3.png").exists()
+    for name in ("fig3.png", "fig3_shapes.png", "fig3_profile.png"):
+        assert (tmp_path / name).stat().st_size > 10_000, name
+    rows = _rows(tmp_path / "fig3_protrusion.csv")
+    assert list(rows[0]) == ["model", "time_s", "upper_lip_protrusion_m",
+                             "lower_lip_protrusion_m"]
+    for m in ("dfm", "hill"):
+        last = [r for r in rows if r["model"] == m][-1]
+        assert float(last["upper_lip_protrusion_m"]) == pytest.approx(
+            data[f"{m}_final_protrusion_m"], rel=1e-9)
+        assert float(last["lower_lip_protrusion_m"]) == pytest.approx(
+            data[f"{m}_final_lower_lip_protrusion_m"], rel=1e-9)
+    assert not any(v.startswith("-0,") or v == "-0" for r in rows for v in r.values())
 
 
 def test_face_command_missing_folder(tmp_path, capsys):

@@ -1,11 +1,16 @@
-"""Figure 3: both muscle models drive the same face; the final shapes are alike, the time
-histories differ. Runs DFM and Hill, plots both protrusion histories, renders both final
-shapes side by side, and writes fig3.json:
+"""Both muscle models drive the same face (the paper's third figure): the final shapes are
+alike, the time histories differ. Runs DFM and Hill and writes, in SI units with protrusion
+forward positive:
 
-    dfm_final_protrusion_m, hill_final_protrusion_m   final -upper_lip_dx (> 0: forward)
-    max_shape_distance_m                              largest node distance between the two
-                                                      final shapes
-    dfm_t90_s, hill_t90_s                             time to 90 % of the final protrusion
+    fig3.json            dfm_final_protrusion_m, hill_final_protrusion_m (upper lip),
+                         dfm/hill_final_lower_lip_protrusion_m, max_shape_distance_m (largest
+                         node distance between the two final shapes), dfm_t90_s, hill_t90_s
+                         (time to 90 % of the final upper-lip protrusion)
+    fig3_protrusion.csv  model, time_s, upper_lip_protrusion_m, lower_lip_protrusion_m
+    fig3.png             the commands (DFM lambda*, Hill excitation) over time, and both
+                         lips' protrusion for both laws
+    fig3_shapes.png      front and side views of both final shapes with the rest outline
+    fig3_profile.png     the midsagittal lip profile at rest and at the end, both laws
 """
 
 from __future__ import annotations
@@ -17,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from lambdamuscle.experiments.protrusion import ProtrusionSettings, run_protrusion
-from lambdamuscle.io.csv_table import CsvTable
+from lambdamuscle.io.csv_table import CsvTable, clean_json
 from lambdamuscle.models.face_setup import FaceSetup
 
 
@@ -36,9 +41,16 @@ def t90(times: np.ndarray, protrusion: np.ndarray) -> float:
     return float(times[j - 1] + (0.9 - p0) / (p1 - p0) * (times[j] - times[j - 1]))
 
 
-def _history(table_path: Path) -> tuple[np.ndarray, np.ndarray]:
+MODEL_LABEL = {"dfm": "DFM", "hill": "Hill"}
+#: Okabe-Ito colours (colour-blind safe)
+MODEL_COLOUR = {"dfm": "#D55E00", "hill": "#0072B2"}
+
+
+def _history(table_path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(time, upper, lower lip protrusion) of a protrusion.csv."""
     data = np.genfromtxt(table_path, delimiter=",", names=True)
-    return np.atleast_1d(data["time"]), -np.atleast_1d(data["upper_lip_dx"])
+    return (np.atleast_1d(data["time_s"]), np.atleast_1d(data["upper_lip_protrusion_m"]),
+            np.atleast_1d(data["lower_lip_protrusion_m"]))
 
 
 def run_fig3(setup: FaceSetup, base: ProtrusionSettings, out: str | Path,
@@ -59,45 +71,86 @@ def run_fig3(setup: FaceSetup, base: ProtrusionSettings, out: str | Path,
         "face": setup.name,
         "dfm_final_protrusion_m": float(hist["dfm"][1][-1]),
         "hill_final_protrusion_m": float(hist["hill"][1][-1]),
+        "dfm_final_lower_lip_protrusion_m": float(hist["dfm"][2][-1]),
+        "hill_final_lower_lip_protrusion_m": float(hist["hill"][2][-1]),
         "max_shape_distance_m": float(dist.max()),
-        "dfm_t90_s": t90(*hist["dfm"]),
-        "hill_t90_s": t90(*hist["hill"]),
+        "dfm_t90_s": t90(*hist["dfm"][:2]),
+        "hill_t90_s": t90(*hist["hill"][:2]),
         "dfm_lambda_final": replace(base, model="dfm").dfm_lambda_final
         if dfm_lambda_final is None else dfm_lambda_final,
+        "ramp_time_s": base.ramp_time,
         "wall_s": {m: r["wall_s"] for m, r in results.items()},
     }
-    (out / "fig3.json").write_text(json.dumps(summary, indent=2))
-    table = CsvTable(out / "fig3_protrusion.csv", ["model", "time", "protrusion_m"])
-    for m, (t, p) in hist.items():
-        for a, b in zip(t, p, strict=True):
-            table.append([m, float(a), float(b)], flush=False)
+    (out / "fig3.json").write_text(json.dumps(clean_json(summary), indent=2))
+    table = CsvTable(out / "fig3_protrusion.csv",
+                     ["model", "time_s", "upper_lip_protrusion_m", "lower_lip_protrusion_m"])
+    for m, (t, up, lo) in hist.items():
+        for a, b, c in zip(t, up, lo, strict=True):
+            table.append([m, float(a), float(b), float(c)], flush=False)
     table.flush()
-    _plot(hist, summary, out / "fig3.png")
+    _plot(hist, summary, base, out / "fig3.png")
+    shapes = [(MODEL_LABEL[m], states[m]["points"], states[m]["displacement"])
+              for m in results]
     try:
-        from lambdamuscle.io.render import render_face
-        render_face(setup, states["dfm"]["points"], states["dfm"]["displacement"],
-                    out / "fig3_shapes.png", title="DFM: final shape",
-                    others=[("Hill: final shape", states["hill"]["points"],
-                             states["hill"]["displacement"])])
+        from lambdamuscle.io.render import plot_midsagittal_profile, render_views
+        render_views(setup, shapes, out / "fig3_shapes.png",
+                     title=f"{setup.name}: final shapes")
+        plot_midsagittal_profile(setup, shapes, out / "fig3_profile.png",
+                                 colours=[MODEL_COLOUR[m] for m in results])
     except Exception as exc:
-        print(f"fig3_shapes.png not rendered: {exc}")
+        print(f"fig3_shapes.png / fig3_profile.png not rendered: {exc}")
     return summary
 
 
-def _plot(hist, summary, path: Path) -> None:
+def commands(base: ProtrusionSettings, lambda_final: float, t: np.ndarray):
+    """The two commands of the runs over t: DFM lambda*(t) and Hill excitation u(t)."""
+    ramp = np.clip(t / base.ramp_time, 0.0, 1.0)
+    return 1.0 + (lambda_final - 1.0) * ramp, ramp
+
+
+def _plot(hist, summary, base: ProtrusionSettings, path: Path) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7, 4.2))
-    for m, col in (("dfm", "tab:red"), ("hill", "tab:blue")):
-        t, p = hist[m]
-        ax.plot(t, 1e3 * p, color=col, label=f"{m.upper()} (t90 = {summary[f'{m}_t90_s']:.3f} s)")
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel("upper lip protrusion (mm, forward > 0)")
-    ax.set_title(f"Figure 3: lip protrusion by the orbicularis oris ({summary['face']})")
+    fig, (axc, ax) = plt.subplots(2, 1, figsize=(7.5, 6.0), sharex=True,
+                                  gridspec_kw={"height_ratios": [1, 2.4]})
+    t_end = max(float(h[0][-1]) for h in hist.values())
+    t = np.linspace(0.0, t_end, 400)
+    lam, u = commands(base, summary["dfm_lambda_final"], t)
+    axc.plot(t, lam, color=MODEL_COLOUR["dfm"], label="DFM threshold λ*")
+    axc.set_ylabel("λ*")
+    axc.set_ylim(min(lam.min(), 1.0) - 0.05, 1.05)
+    axu = axc.twinx()
+    axu.plot(t, u, color=MODEL_COLOUR["hill"], ls="--", label="Hill excitation u")
+    axu.set_ylabel("u")
+    axu.set_ylim(-0.05, 1.05)
+    lines = axc.get_lines() + axu.get_lines()
+    axc.legend(lines, [ln.get_label() for ln in lines], fontsize=8, loc="lower center",
+               bbox_to_anchor=(0.5, 1.0), ncol=2, frameon=False)
+    for m in ("dfm", "hill"):
+        tm, up, lo = hist[m]
+        lab = MODEL_LABEL[m]
+        ax.plot(tm, 1e3 * up, color=MODEL_COLOUR[m], label=f"{lab}, upper lip")
+        ax.plot(tm, 1e3 * lo, color=MODEL_COLOUR[m], ls="--", label=f"{lab}, lower lip")
+        t9 = summary[f"{m}_t90_s"]
+        if np.isfinite(t9):
+            ax.plot([t9], [1e3 * np.interp(t9, tm, up)], "o", color=MODEL_COLOUR[m], ms=5,
+                    label=f"{lab} upper lip t90 = {t9:.3f} s")
+    ramp_end = min(base.ramp_time, t_end)
+    for a in (axc, ax):
+        a.axvspan(0.0, ramp_end, color="0.94", zorder=0)
+        if base.ramp_time <= t_end:
+            a.axvline(base.ramp_time, color="0.5", lw=0.8, ls=":")
+    ax.text(0.5 * ramp_end, 0.97, f"commands ramp (0 to {base.ramp_time:g} s)",
+            transform=ax.get_xaxis_transform(), ha="center", va="top", fontsize=8,
+            color="0.35")
     ax.axhline(0, color="0.7", lw=0.6)
-    ax.legend()
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("lip protrusion (mm, forward > 0)")
+    ax.set_title(f"lip protrusion by the orbicularis oris ({summary['face']})")
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(0.0, 0.92))
+    ax.set_xlim(0.0, t_end)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)

@@ -49,11 +49,13 @@ dental arch and, contracting, straighten and pull the lips back through where th
 - ``"hold-x"``: those nodes held in x (both ways: the lip cannot leave the teeth either);
 - ``"none"``: free (the behaviour before the support existed).
 
-Outputs (OUT/): protrusion.csv (time, upper_lip_dx, lower_lip_dx: x-displacement (m) of the
-most anterior midsagittal node of each lip; protrusion is towards -x), displacement.xdmf
-(+ .h5: displacement, J, fibre stretch, fibre stress, von Mises every ``write_every`` steps),
-final.png (the deformed face with the muscle ring), summary.json (with "contact": the
-penalty, the largest penetration over the run and at the end, the final support force).
+Outputs (OUT/), SI units, protrusion forward positive (-x on the face models):
+protrusion.csv (time_s, upper_lip_protrusion_m, lower_lip_protrusion_m: -u_x of the most
+anterior midsagittal node of each lip), displacement.xdmf (+ .h5: displacement, J, fibre
+stretch, fibre stress, von Mises every ``write_every`` steps, see :mod:`lambdamuscle.io.xdmf`),
+final.png (front and side views of the final shape with the rest outline), summary.json
+(the settings with the teeth mode used and the settings' units; with "contact": the penalty,
+the largest penetration over the run and at the end, the final support force).
 """
 
 from __future__ import annotations
@@ -70,7 +72,7 @@ from lambdamuscle.fem.boundary import UnilateralSupport, fixed
 from lambdamuscle.fem.dynamics import Dynamics
 from lambdamuscle.fem.fe_mesh import create_fe_mesh
 from lambdamuscle.fem.solid import MaterialRegion, SolidProblem, collapse
-from lambdamuscle.io.csv_table import CsvTable
+from lambdamuscle.io.csv_table import CsvTable, clean_json
 from lambdamuscle.io.progress import StepProgress, print_summary
 from lambdamuscle.io.xdmf import XdmfSeries
 from lambdamuscle.materials.isotropic import MooneyRivlin
@@ -81,6 +83,14 @@ from lambdamuscle.solvers.newton import NewtonOptions
 from lambdamuscle.solvers.stepping import StepControl, run_steps
 
 MODELS = ("dfm", "hill")
+#: protrusion.csv: time and forward (-x) displacement of the lip points, SI
+PROTRUSION_COLUMNS = ["time_s", "upper_lip_protrusion_m", "lower_lip_protrusion_m"]
+#: units of the ProtrusionSettings fields (summary.json)
+SETTINGS_UNITS = {"t_end": "s", "dt": "s", "density": "kg/m^3", "rayleigh_alpha": "1/s",
+                  "rayleigh_beta": "s", "c10": "Pa", "c20": "Pa", "kappa": "Pa",
+                  "sigma_max": "Pa", "ramp_time": "s", "dfm_lambda_final": "1",
+                  "dfm_l0": "m", "dfm_delay": "s", "dfm_mu": "s", "write_every": "steps",
+                  "teeth_penalty_factor": "1"}
 #: Newton settings of the protrusion runs (``ProtrusionSettings.newton`` overrides them)
 FACE_NEWTON = {"rtol": 1e-8, "tangent": "broyden"}
 
@@ -197,7 +207,7 @@ def run_protrusion(setup: FaceSetup, s: ProtrusionSettings, out: str | Path) -> 
     compile_s = time.perf_counter() - t0
     pts = setup.mesh.points[[setup.upper_lip_node, setup.lower_lip_node]]
     probe = LipProbe(pr, pts)
-    table = CsvTable(out / "protrusion.csv", ["time", "upper_lip_dx", "lower_lip_dx"])
+    table = CsvTable(out / "protrusion.csv", PROTRUSION_COLUMNS)
     table.append([0.0, 0.0, 0.0])
     series = XdmfSeries(pr, out / "displacement.xdmf")
     series.write(0.0)
@@ -207,7 +217,7 @@ def run_protrusion(setup: FaceSetup, s: ProtrusionSettings, out: str | Path) -> 
 
     def on_step(rec) -> None:
         up, lo = probe.values()
-        table.append([rec.time, up, lo])
+        table.append([rec.time, -up, -lo])  # forward (-x) positive
         state["n"] += 1
         if contact:
             state["penetration"] = max(state["penetration"], pr.support_penetration(0))
@@ -230,11 +240,14 @@ def run_protrusion(setup: FaceSetup, s: ProtrusionSettings, out: str | Path) -> 
         "steps": len(summary.steps), "failed_attempts": summary.failed_attempts,
         "newton_iterations": summary.newton_iterations,
         "compile_s": compile_s, "wall_s": time.perf_counter() - wall0,
-        "slowest_step": {"time": slow.time, "wall_s": slow.wall, "iterations": slow.iterations}
+        "slowest_step": {"time_s": slow.time, "wall_s": slow.wall,
+                         "iterations": slow.iterations}
         if slow else None,
-        "final_upper_lip_dx_m": float(final[0]), "final_lower_lip_dx_m": float(final[1]),
+        "final_upper_lip_protrusion_m": float(final[0]),
+        "final_lower_lip_protrusion_m": float(final[1]),
         "teeth": teeth,
-        "settings": asdict(s) | {"newton": s.newton},
+        "settings": asdict(s) | {"newton": s.newton, "teeth": teeth},
+        "settings_units": SETTINGS_UNITS,
     }
     if contact:
         info |= {"teeth_penalty_Pa_per_m": pr.support_info[0]["penalty"],
@@ -243,7 +256,7 @@ def run_protrusion(setup: FaceSetup, s: ProtrusionSettings, out: str | Path) -> 
                  "teeth_final_penetration_m": max(pr.support_penetration(0), 0.0),
                  "teeth_final_force_N": pr.support_force(0)}
     _final_shape(pr, setup, out)
-    (out / "summary.json").write_text(json.dumps(info, indent=2, default=str))
+    (out / "summary.json").write_text(json.dumps(clean_json(info), indent=2, default=str))
     if pr.mesh.comm.rank == 0:
         print_summary(f"{title}: summary", {
             "steps": info["steps"], "Newton iterations": info["newton_iterations"],
@@ -251,12 +264,12 @@ def run_protrusion(setup: FaceSetup, s: ProtrusionSettings, out: str | Path) -> 
             "form compilation (s)": f"{compile_s:.1f}",
             "slowest step": f"t = {slow.time:.3f} s, {slow.wall:.2f} s, {slow.iterations} it."
             if slow else "-",
-            "final upper lip dx (mm)": f"{1e3 * final[0]:.3f}",
-            "final lower lip dx (mm)": f"{1e3 * final[1]:.3f}",
+            "final upper lip protrusion (mm)": f"{1e3 * final[0]:.3f}",
+            "final lower lip protrusion (mm)": f"{1e3 * final[1]:.3f}",
             "teeth": info["teeth"] + (
                 f" (k = {info['teeth_penalty_Pa_per_m']:.3g} Pa/m, max penetration "
                 f"{1e3 * info['teeth_max_penetration_m']:.4f} mm, final force "
-                f"{1e3 * info['teeth_final_force_N']:.2f} mN)" if contact else ""),
+                f"{info['teeth_final_force_N']:.3g} N)" if contact else ""),
         })
     return info
 
@@ -275,7 +288,8 @@ def _final_shape(pr: SolidProblem, setup: FaceSetup, out: Path) -> None:
     x, u = final_displacement(pr)
     np.savez_compressed(out / "final_state.npz", points=x, displacement=u)
     try:
-        from lambdamuscle.io.render import render_face
-        render_face(setup, x, u, out / "final.png", title=f"{setup.name}: final shape")
+        from lambdamuscle.io.render import render_views
+        render_views(setup, [("final shape", x, u)], out / "final.png",
+                     title=f"{setup.name}: final shape")
     except Exception as exc:  # rendering is a convenience: report, never lose the run
         print(f"final.png not rendered: {exc}")
