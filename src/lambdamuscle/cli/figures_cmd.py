@@ -1,4 +1,4 @@
-"""``lambdamuscle fig1`` and ``fig2``: the paper's Figures 1 and 2 (CSV, PNG, summary)."""
+"""``lambdamuscle fig1`` and ``fig2``: the paper's first two figures (CSV, PNG, summary)."""
 
 from __future__ import annotations
 
@@ -11,14 +11,18 @@ from lambdamuscle.io.progress import console
 
 
 def add_parsers(sub) -> None:
-    for name, helptext in (("fig1", "Figure 1: DFM stress-stretch curves with and without "
-                                    "passive tissue, and the shift the tissue causes"),
-                           ("fig2", "Figure 2: Hill vs DFM (capped) stress-stretch curves")):
-        p = sub.add_parser(name, help=helptext, description=helptext)
+    d = FigureSettings()
+    for name, helptext in (("fig1", "DFM stress-stretch curves with and without passive "
+                                    "tissue, and the threshold shift the tissue causes"),
+                           ("fig2", "Hill vs DFM (capped) stress-stretch curves")):
+        p = sub.add_parser(name, help=helptext, description=helptext,
+                           formatter_class=argparse.ArgumentDefaultsHelpFormatter)
         p.add_argument("--out", required=True, help="output folder")
-        p.add_argument("--points", type=int, default=41, help="stretch samples (0.6 to 1.4)")
-        p.add_argument("--sigma-max", type=float, default=1.0e5, help="sigma_max (Pa)")
-        p.add_argument("--l0", type=float, default=0.03,
+        p.add_argument("--points", type=int, default=d.points,
+                       help=f"equally spaced stretch samples ({d.stretch_min:g} to "
+                            f"{d.stretch_max:g}); each lambda* is added")
+        p.add_argument("--sigma-max", type=float, default=d.sigma_max, help="sigma_max (Pa)")
+        p.add_argument("--l0", type=float, default=d.l0,
                        help="rest fibre length l0 (m); k = c l0 with c = 112 /m")
         p.set_defaults(func=run, figure=name)
 

@@ -1,4 +1,4 @@
-"""The paper's Figures 1 and 2 (quasi-static, single element, uniaxial along the fibres).
+"""The paper's first two figures (quasi-static, single element, uniaxial along the fibres).
 
 Figure 1: DFM fibre stress-stretch curves for several lambda*, without (DFM alone, a
 negligible matrix that only keeps the element stable) and with the passive surrounding tissue
@@ -10,6 +10,12 @@ Figure 2: Hill active curves at several activation levels and DFM curves at seve
 with the maximum-voluntary cap, both on the negligible matrix. For each DFM curve the
 activation whose Hill curve is closest (least squares) is found and the differences below and
 above rest length are reported.
+
+Stretches: ``points`` equally spaced from ``stretch_min`` to ``stretch_max`` plus the kinks of
+the curves (each lambda*, where the DFM's [lam - lambda*]^+ switches on), so that the piecewise
+curves are drawn with their corners where they are. CSV and JSON in SI units (stress in Pa,
+the unit in the column name: ``P11_Pa``); the plots in kPa. Colours: the Okabe-Ito palette
+(colour-blind safe) and greys.
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from lambdamuscle.experiments.material_test import run_material_test
-from lambdamuscle.io.csv_table import CsvTable
+from lambdamuscle.io.csv_table import CsvTable, clean_json
 from lambdamuscle.materials.isotropic import MooneyRivlin, NeoHookean
 from lambdamuscle.muscle import laws
 from lambdamuscle.muscle.params import C_LITERATURE, DFMParams, HillParams
@@ -34,7 +40,7 @@ class FigureSettings:
     c: float = C_LITERATURE           # 1/m
     stretch_min: float = 0.6
     stretch_max: float = 1.4
-    points: int = 41
+    points: int = 81
     lambda_stars: tuple[float, ...] = (0.7, 0.8, 0.9, 1.0, 1.1, 1.2)
     activations: tuple[float, ...] = (0.25, 0.5, 0.75, 1.0)
     kappa: float = 1.0e9
@@ -42,7 +48,14 @@ class FigureSettings:
 
     @property
     def stretches(self) -> np.ndarray:
-        return np.linspace(self.stretch_min, self.stretch_max, self.points)
+        """The sampled stretches: equally spaced, with the kinks (each lambda*) added."""
+        grid = np.linspace(self.stretch_min, self.stretch_max, self.points)
+        kinks = [ls for ls in self.lambda_stars if self.stretch_min < ls < self.stretch_max]
+        both = np.concatenate([grid, kinks])
+        both = np.sort(both)
+        keep = np.concatenate([[True], np.diff(both) > 1e-9 * (self.stretch_max
+                                                               - self.stretch_min)])
+        return both[keep]
 
     def negligible_matrix(self) -> NeoHookean:
         return NeoHookean(mu=1e-4 * self.sigma_max, kappa=self.kappa)
@@ -70,7 +83,7 @@ def figure1(settings: FigureSettings, out: Path, progress=None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     lam = settings.stretches
     k = settings.c * settings.l0
-    table = CsvTable(out / "fig1.csv", ["model", "lambda_star", "stretch", "stress"])
+    table = CsvTable(out / "fig1.csv", ["model", "lambda_star", "stretch", "P11_Pa"])
     curves: dict[tuple[str, float], np.ndarray] = {}
     for ls in settings.lambda_stars:
         law = DFMParams(sigma_max=settings.sigma_max, lambda_star=ls, k=k, cap="none")
@@ -97,12 +110,12 @@ def figure1(settings: FigureSettings, out: Path, progress=None) -> dict:
         "reference_stress_Pa": level,
         "k": k,
         "shifts": shifts,
-        "passive_stress_at_0.8": float(np.interp(0.8, lam, passive)),
-        "passive_stress_at_1.2": float(np.interp(1.2, lam, passive)),
+        "passive_P11_at_stretch_0.8_Pa": float(np.interp(0.8, lam, passive)),
+        "passive_P11_at_stretch_1.2_Pa": float(np.interp(1.2, lam, passive)),
         "statement": _shift_statement(shifts),
     }
-    (out / "fig1_summary.json").write_text(json.dumps(summary, indent=2))
-    _plot_fig1(lam, curves, settings, out / "fig1.png")
+    (out / "fig1_summary.json").write_text(json.dumps(clean_json(summary), indent=2))
+    _plot_fig1(lam, curves, shifts, level, settings, out / "fig1.png")
     return summary
 
 
@@ -126,7 +139,7 @@ def figure2(settings: FigureSettings, out: Path, progress=None) -> dict:
     lam = settings.stretches
     k = settings.c * settings.l0
     matrix = settings.negligible_matrix()
-    table = CsvTable(out / "fig2.csv", ["model", "level", "stretch", "stress"])
+    table = CsvTable(out / "fig2.csv", ["model", "level", "stretch", "P11_Pa"])
     hill_curves, dfm_curves = {}, {}
     for a in settings.activations:
         stress = _curve(matrix, HillParams(smax=settings.sigma_max, activation=a), lam)
@@ -168,7 +181,7 @@ def figure2(settings: FigureSettings, out: Path, progress=None) -> dict:
                "max_dfm_over_mvc": float(max(((dfm_curves[ls] - passive) / np.maximum(mvc, 1e-9))
                                              [mvc > 1e-3 * settings.sigma_max].max()
                                              for ls in dfm_curves))}
-    (out / "fig2_summary.json").write_text(json.dumps(summary, indent=2))
+    (out / "fig2_summary.json").write_text(json.dumps(clean_json(summary), indent=2))
     _plot_fig2(lam, hill_curves, dfm_curves, mvc, out / "fig2.png")
     return summary
 
@@ -180,24 +193,46 @@ def _plt():
     return plt
 
 
-def _plot_fig1(lam, curves, settings, path):
+#: Okabe-Ito palette without black and yellow (too light on white)
+OKABE_ITO = ("#0072B2", "#E69F00", "#009E73", "#D55E00", "#CC79A7", "#56B4E9")
+
+
+def _plot_fig1(lam, curves, shifts, level, settings, path):
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    cmap = plt.get_cmap("viridis")
-    n = len(settings.lambda_stars)
+    fig, (ax, axs) = plt.subplots(1, 2, figsize=(11, 4.6),
+                                  gridspec_kw={"width_ratios": [1.5, 1]})
     for i, ls in enumerate(settings.lambda_stars):
-        col = cmap(i / max(n - 1, 1))
+        col = OKABE_ITO[i % len(OKABE_ITO)]
         ax.plot(lam, curves[("dfm", ls)] / 1e3, "-", color=col, label=f"λ* = {ls:g}")
         ax.plot(lam, curves[("dfm+passive", ls)] / 1e3, "--", color=col)
     ax.plot([], [], "k-", label="DFM alone")
     ax.plot([], [], "k--", label="DFM + passive tissue")
     ax.axhline(0, color="0.7", lw=0.6)
+    ax.axhline(level / 1e3, color="0.5", lw=0.6, ls=":")
     ax.axvline(1, color="0.7", lw=0.6)
     ax.set_ylim(-0.5 * settings.sigma_max / 1e3, 4 * settings.sigma_max / 1e3)
     ax.set_xlabel("fibre stretch λ")
     ax.set_ylabel("fibre stress P11 (kPa)")
-    ax.set_title("Figure 1: DFM stress-stretch, single element, quasi-static")
-    ax.legend(fontsize=8, ncol=2)
+    ax.set_title("DFM stress-stretch, single element, quasi-static", fontsize=10)
+    ax.legend(fontsize=8, ncol=2, loc="upper left")
+    # the shift the tissue causes, at the reference stress
+    ls = np.array([s["lambda_star"] for s in shifts])
+    d = np.array([s["shift"] for s in shifts])
+    ok = np.isfinite(d)
+    axs.axhline(0, color="0.6", lw=0.8)
+    axs.axvline(1, color="0.7", lw=0.6)
+    axs.plot(ls[ok], d[ok], "-", color="0.4", lw=1)
+    for i in np.flatnonzero(ok):
+        axs.plot(ls[i], d[i], "o", color=OKABE_ITO[i % len(OKABE_ITO)], ms=7)
+    axs.set_xlabel("threshold λ*")
+    axs.set_ylabel("shift of the curve Δλ (with tissue − alone)")
+    axs.set_title(f"threshold shift by the tissue (at P11 = {level / 1e3:g} kPa)", fontsize=10)
+    axs.text(0.03, 0.95, "> 0: later onset (to the right)", transform=axs.transAxes,
+             fontsize=8, va="top", color="0.3")
+    axs.text(0.97, 0.05, "< 0: earlier onset (to the left)", transform=axs.transAxes,
+             fontsize=8, ha="right", color="0.3")
+    span = max(float(np.abs(d[ok]).max()) if ok.any() else 0.0, 1e-4)
+    axs.set_ylim(-1.3 * span, 1.3 * span)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)
@@ -205,19 +240,20 @@ def _plot_fig1(lam, curves, settings, path):
 
 def _plot_fig2(lam, hill, dfm, mvc, path):
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 4.5))
-    for a, s in hill.items():
-        ax.plot(lam, s / 1e3, "-", color="tab:blue", alpha=0.4 + 0.6 * a,
-                label=f"Hill a = {a:g}")
-    cmap = plt.get_cmap("autumn")
+    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    greys = np.linspace(0.7, 0.0, len(hill))
+    for (a, s), g in zip(hill.items(), greys, strict=True):
+        ax.plot(lam, s / 1e3, "-", color=str(g), lw=1.6, label=f"Hill a = {a:g}")
     for i, (ls, s) in enumerate(dfm.items()):
-        ax.plot(lam, s / 1e3, "--", color=cmap(i / max(len(dfm) - 1, 1)), label=f"DFM λ* = {ls:g}")
-    ax.plot(lam, mvc / 1e3, "k:", lw=1.2, label="max voluntary (cap)")
+        ax.plot(lam, s / 1e3, "--", color=OKABE_ITO[i % len(OKABE_ITO)], lw=1.6,
+                label=f"DFM λ* = {ls:g}")
+    ax.plot(lam, mvc / 1e3, ":", color="black", lw=1.4, label="max voluntary (cap)")
     ax.axvline(1, color="0.7", lw=0.6)
     ax.set_xlabel("fibre stretch λ")
-    ax.set_ylabel("active fibre stress P11 (kPa)")
-    ax.set_title("Figure 2: Hill vs DFM (capped), quasi-static voluntary action")
-    ax.legend(fontsize=7, ncol=2)
+    ax.set_ylabel("fibre stress P11 (kPa)")
+    ax.set_title("Hill vs DFM (capped), quasi-static voluntary action", fontsize=10)
+    ax.legend(fontsize=7.5, ncol=2, loc="upper left")
+    ax.set_ylim(top=1.35 * float(mvc.max()) / 1e3)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)
