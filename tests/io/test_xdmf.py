@@ -273,6 +273,32 @@ def test_two_ranks_write_what_one_rank_writes(tmp_path):
         np.testing.assert_allclose(cd2[name], cd1[name], rtol=1e-8, atol=1e-9)
 
 
+def test_badin_face_keeps_the_ansys_numbering(tmp_path):
+    """On the Badin face the file's node 292 (the upper lip point) and its element ids come
+    out as in the ANSYS files, with the ring as the muscle and fibres only on the ring."""
+    from lambdamuscle.experiments.protrusion import ProtrusionSettings, build_problem
+    from lambdamuscle.models.face_setup import badin_setup
+    from shared_data import require_badin
+
+    setup = badin_setup(require_badin())
+    pr, _, _ = build_problem(setup, ProtrusionSettings(model="hill", teeth="none"))
+    with XdmfSeries(pr, tmp_path / "face.xdmf") as xs:
+        xs.write(0.0)
+    points, cells, ((_, pd, cd),) = read_meshio(tmp_path / "face.xdmf")
+    md = setup.mesh
+    np.testing.assert_array_equal(pd["node_id"], md.node_ids)
+    np.testing.assert_array_equal(cd["cell_id"], md.cell_ids)
+    i = int(np.flatnonzero(pd["node_id"] == 292)[0])
+    np.testing.assert_allclose(points[i], [0.0373560401, 0.0, 0.101623566], atol=1e-12)
+    assert i == setup.upper_lip_node
+    ring = cd["muscle_orbicularis_oris"] == 1
+    assert ring.sum() == len(md.cell_sets[setup.muscle_set]) > 0
+    np.testing.assert_array_equal(np.flatnonzero(ring), md.cell_sets[setup.muscle_set])
+    assert np.all(np.isnan(cd["fibre_stretch"][~ring]))
+    np.testing.assert_allclose(cd["fibre_stretch"][ring], 1.0, rtol=1e-12)
+    np.testing.assert_array_equal(pd["displacement_m"], 0.0)
+
+
 # ------------------------------------------------------------------------------ CSV tables
 def test_csv_complete_after_each_append_without_temporary_files(series):
     out, _, records, checks = series

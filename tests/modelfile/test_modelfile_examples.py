@@ -61,7 +61,7 @@ def test_badin_example_matches_the_face_experiment(tmp_path):
     pr, _, _ = build_problem(setup, s)
     probe = LipProbe(pr, setup.mesh.points[[setup.upper_lip_node, setup.lower_lip_node]])
     run_steps(pr, StepControl(t_end=0.1, dt=s.dt, dt_max=s.dt, dt_min=s.dt / 64))
-    np.testing.assert_allclose([last["upper_lip_ux"], last["lower_lip_ux"]], probe.values(),
+    np.testing.assert_allclose([last["upper_lip_ux_m"], last["lower_lip_ux_m"]], probe.values(),
                                rtol=1e-9)
 
 
@@ -98,19 +98,19 @@ def test_defaults_run(runner):
     rc, _, err = runner.run(p, "--no-progress", "--set", "analysis.t_end=0.3")
     assert rc == 0, err
     rows = _rows(runner.tmp / "out" / "defaults" / "results.csv")
-    assert rows[-1]["time"] == pytest.approx(0.3) and rows[-1]["tip_ux"] < -1e-5
+    assert rows[-1]["time_s"] == pytest.approx(0.3) and rows[-1]["tip_ux_m"] < -1e-5
     # the same run with UFL's automatic tangent: the same answers (to the Newton tolerance)
     rc, _, err = runner.run(p, "--no-progress", "--set", "analysis.t_end=0.3", "--set",
                             "analysis.variations=automatic", "--out", "auto")
     assert rc == 0, err
     auto = _rows(runner.tmp / "auto" / "results.csv")
-    assert auto[-1]["tip_ux"] == pytest.approx(rows[-1]["tip_ux"], rel=1e-8)
+    assert auto[-1]["tip_ux_m"] == pytest.approx(rows[-1]["tip_ux_m"], rel=1e-8)
     # the same run factorising the whole tangent instead of the reduced system
     rc, _, err = runner.run(p, "--no-progress", "--set", "analysis.t_end=0.3", "--set",
                             "analysis.newton.linear_system=full", "--out", "full")
     assert rc == 0, err
     full = _rows(runner.tmp / "full" / "results.csv")
-    assert full[-1]["tip_ux"] == pytest.approx(rows[-1]["tip_ux"], rel=1e-8)
+    assert full[-1]["tip_ux_m"] == pytest.approx(rows[-1]["tip_ux_m"], rel=1e-8)
 
 
 # ------------------------------------------------------------------------------ runs
@@ -133,7 +133,7 @@ def test_lips_examples_match_the_protrusion_experiment(tmp_path, law):
     ref = []
     run_steps(pr, StepControl(t_end=t_end, dt=s.dt, dt_max=s.dt, dt_min=s.dt / 64),
               on_step=lambda r: ref.append(probe.values()))
-    got = np.array([[r["upper_lip_ux"], r["lower_lip_ux"]] for r in rows[1:]])
+    got = np.array([[r["upper_lip_ux_m"], r["lower_lip_ux_m"]] for r in rows[1:]])
     np.testing.assert_allclose(got, np.array(ref), rtol=1e-9, atol=1e-15)
     assert got[-1, 0] < -1e-6  # protrusion towards -x
 
@@ -145,8 +145,8 @@ def test_antagonist_example_matches_the_antagonist_experiment(tmp_path):
     assert res.status == "finished"
     last = _rows(tmp_path / "results.csv")[-1]
     ref = run_antagonist_3d(AntagonistSettings(r=0.05, c=0.05))
-    assert last["junction_ux"] / 0.03 == pytest.approx(ref["x_3d"], rel=1e-9)
-    assert last["wall_Rx"] == pytest.approx(-ref["force_N"], rel=1e-6)
+    assert last["junction_ux_m"] / 0.03 == pytest.approx(ref["x_3d"], rel=1e-9)
+    assert last["wall_Rx_N"] == pytest.approx(-ref["force_N"], rel=1e-6)
 
 
 def test_material_test_example_against_the_closed_form(tmp_path):
@@ -154,8 +154,8 @@ def test_material_test_example_against_the_closed_form(tmp_path):
                     progress=False)
     assert res.status == "finished"
     rows = _rows(tmp_path / "results.csv")[1:]
-    lam = 1.0 + np.array([r["end_ux"] for r in rows]) / 1e-3
-    force = -np.array([r["wall_Rx"] for r in rows])
+    lam = 1.0 + np.array([r["end_ux_m"] for r in rows]) / 1e-3
+    force = -np.array([r["wall_Rx_N"] for r in rows])
 
     def s(lam_bar):  # the uncapped DFM at rest (quasi-static): sigma_max (e^{k (lam - 0.9)} - 1)
         return 1e5 * (np.exp(3.36 * max(lam_bar - 0.9, 0.0)) - 1.0)

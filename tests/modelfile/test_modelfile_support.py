@@ -51,7 +51,7 @@ def _last_tip_ux(runner, text):
     assert rc == 0, err
     with open(runner.tmp / "out" / "results.csv") as f:
         rows = list(csv.DictReader(f))
-    return float(rows[-1]["tip_ux"])
+    return float(rows[-1]["tip_ux_m"])
 
 
 def test_support_stops_a_pushed_block(runner):

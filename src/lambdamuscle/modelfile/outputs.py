@@ -1,7 +1,8 @@
 """Results written as a run goes, never half-written:
 
-- ``results.csv``: step, time, dt, Newton iterations and the probes (node-set mean
-  displacements ``NAME_ux..``, reaction forces ``NAME_Rx..``), rewritten atomically;
+- ``results.csv``: step, time_s, dt_s, Newton iterations and the probes (node-set mean
+  displacements ``NAME_ux_m..``, reaction forces ``NAME_Rx_N..``), SI units named in the
+  columns, rewritten atomically;
 - ``fields/step_NNNNNN.xdmf`` + ``.h5``: the mesh (input node and cell order, ids, cell
   sets, muscles) and the fields of one output step (:mod:`lambdamuscle.io.xdmf`), written in
   ``fields/.partial/`` and renamed into place when complete;
@@ -63,8 +64,8 @@ class Probes:
     def columns(self) -> list[str]:
         cols = []
         for p, _ in self.items:
-            kind = "u" if p.type == "displacement" else "R"
-            cols += [f"{p.name}_{kind}{c}" for c in "xyz"]
+            kind, unit = ("u", "m") if p.type == "displacement" else ("R", "N")
+            cols += [f"{p.name}_{kind}{c}_{unit}" for c in "xyz"]
         return cols
 
     def values(self) -> list[float]:
@@ -84,7 +85,7 @@ class Probes:
 class ResultsTable:
     """results.csv, written by rank 0 (atomically, after each row)."""
 
-    BASE = ["step", "time", "dt", "iterations"]
+    BASE = ["step", "time_s", "dt_s", "iterations"]
 
     def __init__(self, path: Path, probe_columns: list[str], comm, resume_step: int | None):
         self.comm = comm
