@@ -255,7 +255,7 @@ def run_protrusion(setup: FaceSetup, s: ProtrusionSettings, out: str | Path) -> 
                  "teeth_max_penetration_m": state["penetration"],
                  "teeth_final_penetration_m": max(pr.support_penetration(0), 0.0),
                  "teeth_final_force_N": pr.support_force(0)}
-    _final_shape(pr, setup, out)
+    _final_shape(pr, setup, out, {"dfm": "DFM", "hill": "Hill"}[s.model])
     (out / "summary.json").write_text(json.dumps(clean_json(info), indent=2, default=str))
     if pr.mesh.comm.rank == 0:
         print_summary(f"{title}: summary", {
@@ -282,14 +282,14 @@ def final_displacement(pr: SolidProblem) -> tuple[np.ndarray, np.ndarray]:
     return x, u
 
 
-def _final_shape(pr: SolidProblem, setup: FaceSetup, out: Path) -> None:
+def _final_shape(pr: SolidProblem, setup: FaceSetup, out: Path, label: str) -> None:
     if pr.mesh.comm.size > 1:
         return
     x, u = final_displacement(pr)
     np.savez_compressed(out / "final_state.npz", points=x, displacement=u)
     try:
         from lambdamuscle.io.render import render_views
-        render_views(setup, [("final shape", x, u)], out / "final.png",
+        render_views(setup, [(label, x, u)], out / "final.png",
                      title=f"{setup.name}: final shape")
     except Exception as exc:  # rendering is a convenience: report, never lose the run
         print(f"final.png not rendered: {exc}")

@@ -169,25 +169,26 @@ def plot_midsagittal_profile(setup, shapes, path: Path, colours=SHAPE_COLOURS) -
     zc = float(lips[:, 2].mean())
     half = max(0.022, 1.6 * float(np.ptp(lips[:, 2])))
     fig, ax = plt.subplots(figsize=(6.2, 6.0))
-    entries = [("rest", np.zeros_like(md.points), "0.55", "-")]
+    markers = "s^vD"
+    entries = [("rest", np.zeros_like(md.points), "0.55", "-", "o")]
     entries += [(f"{label}, final", nodal_displacement(md, x, u), colours[k % len(colours)],
-                 "-" if k == 0 else "--")
+                 "-" if k == 0 else "--", markers[k % len(markers)])
                 for k, (label, x, u) in enumerate(shapes)]
-    for label, d, colour, ls in entries:
+    for label, d, colour, ls, marker in entries:
         seg = midsagittal_section(md, d, y0)
         xy = 1e3 * np.stack([-seg[..., 0], seg[..., 2]], axis=-1)
         ax.add_collection(LineCollection(xy, colors=colour, linestyles=ls, linewidths=1.6,
                                          label=label))
         p = lips + d[[setup.upper_lip_node, setup.lower_lip_node]]
-        ax.plot(-1e3 * p[:, 0], 1e3 * p[:, 2], "o", color=colour, ms=5)
-    ax.plot([], [], "o", color="0.3", ms=5, label="lip points")
+        ax.plot(-1e3 * p[:, 0], 1e3 * p[:, 2], marker, color=colour, mfc="none", ms=7,
+                mew=1.5, label=f"{label}: lip points")
     ax.set_xlim(1e3 * (front - 1.5 * half), 1e3 * (front + 0.4 * half))
     ax.set_ylim(1e3 * (zc - half), 1e3 * (zc + half))
     ax.set_aspect("equal")
     ax.set_xlabel("forward position −x (mm)")
     ax.set_ylabel("height z (mm)")
     ax.set_title(f"{setup.name}: midsagittal lip profile (y = {1e3 * y0:.1f} mm)")
-    ax.legend(fontsize=8, loc="lower left")
+    ax.legend(fontsize=8, loc="upper left")
     ax.grid(color="0.9", lw=0.5)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
