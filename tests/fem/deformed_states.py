@@ -3,6 +3,8 @@ smooth non-homogeneous large deformation with p and J away from their trivial va
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from lambdamuscle._dolfinx import dolfinx
@@ -25,7 +27,10 @@ def deformed_problem(law, formulation, cell_type="hexahedron", stretch=1.2,
                      variations="invariant", muscles=None):
     md = box_mesh(1e-3, 1e-3, 1e-3, 2, 2, 2, cell_type=cell_type)
     fm = create_fe_mesh(md)
-    mat = make_material(law, **LAWS[law])
+    with warnings.catch_warnings():  # blemker's kappa / mu = 71 on purpose (tangent checks)
+        warnings.filterwarnings("ignore", "blemker: kappa .* times the shear modulus",
+                                UserWarning)
+        mat = make_material(law, **LAWS[law])
     pr = SolidProblem(fm, [MaterialRegion("all", mat)],
                       fibres=lambda x: np.c_[np.ones(len(x)), 0.3 * x[:, 1] / 1e-3,
                                              0.2 * np.ones(len(x))],

@@ -3,6 +3,8 @@ solver's answer."""
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from lambdamuscle.fem.boundary import Dirichlet
@@ -15,7 +17,10 @@ from lambdamuscle.solvers.newton import NewtonOptions
 
 def _solve(petsc_options):
     fm = create_fe_mesh(box_mesh(1e-3, 1e-3, 2e-3, 2, 2, 4))
-    mat = make_material("neo-hookean", mu=1e3, kappa=5e4)
+    with warnings.catch_warnings():  # kappa / mu = 50 on purpose: the iterative solver's case
+        warnings.filterwarnings("ignore", "neo-hookean: kappa .* times the shear modulus",
+                                UserWarning)
+        mat = make_material("neo-hookean", mu=1e3, kappa=5e4)
     bcs = [Dirichlet("zmin", i) for i in range(3)] + [
         Dirichlet("zmax", 0, lambda t: 2e-4 * t), Dirichlet("zmax", 2, lambda t: 3e-4 * t)]
     opts = NewtonOptions(petsc_options=petsc_options) if petsc_options else NewtonOptions()

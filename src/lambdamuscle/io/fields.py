@@ -9,8 +9,8 @@ values are quadrature-weighted averages over the problem's own quadrature points
 per-point muscle history lives).
 
 The fibre fields exist only where fibres mean something: on the cells of regions whose
-material has fibres or that carry an active muscle (``fibre_cells``); elsewhere they are NaN
-(ParaView leaves NaN cells out of the colour range and draws them in its NaN colour).
+material has fibres or that carry an active muscle (:func:`fibre_regions`); elsewhere they
+are NaN (ParaView leaves NaN cells out of the colour range and draws them in its NaN colour).
 """
 
 from __future__ import annotations
@@ -25,7 +25,8 @@ from lambdamuscle.fem.solid import collapse
 def muscle_cells(problem) -> dict[str, np.ndarray]:
     """Name -> local cells (owned and ghost) of each active muscle of the problem: the laws
     attached to a region's fibre-stress slot (a :class:`~lambdamuscle.muscle.fe_muscle.FEMuscle`
-    gives its muscle's name, any other term the region's cell set)."""
+    gives its muscle's name, any other term the region's cell set). Read from the problem's
+    fibre-stress terms (``SolidProblem`` keeps no public list of its muscles)."""
     out: dict[str, np.ndarray] = {}
     for region, terms in sorted(getattr(problem, "_fibre_terms", {}).items()):
         for term in terms:
