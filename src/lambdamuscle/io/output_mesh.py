@@ -100,8 +100,11 @@ class OutputMesh:
             else np.arange(1, self.num_cells + 1, dtype=np.int64)
         self.cell_fields: dict[str, np.ndarray | None] = {"cell_id": cell_ids}
         for name, local in static.items():
-            self.cell_fields[name] = self._to_rank0(local.astype(np.int64), self._cell_index,
+            self.cell_fields[name] = self._to_rank0(local.astype(np.int32), self._cell_index,
                                                     self.num_cells)
+        #: name -> dtype of each static cell field (ids int64, flags and regions int32)
+        self.cell_field_types = {k: np.dtype(np.int64 if k == "cell_id" else np.int32)
+                                 for k in self.cell_fields}
         if comm.rank != 0:
             self.cell_fields = {k: None for k in self.cell_fields}
             self.node_ids = None

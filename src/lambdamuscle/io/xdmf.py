@@ -50,11 +50,11 @@ def sample(layout: OutputMesh, sampler: FieldSampler) -> dict[str, tuple[str, np
 
 def write_mesh_h5(h5: h5py.File, layout: OutputMesh, group: str = "mesh") -> None:
     g = h5.require_group(group)
-    g.create_dataset("geometry", data=layout.points)
-    g.create_dataset("topology", data=layout.cells)
-    g.create_dataset("node_id", data=layout.node_ids)
-    for name, vals in layout.cell_fields.items():
-        g.create_dataset(name, data=vals)
+    g.create_dataset("geometry", data=np.asarray(layout.points, dtype=np.float64))
+    g.create_dataset("topology", data=np.asarray(layout.cells, dtype=np.int64))
+    g.create_dataset("node_id", data=np.asarray(layout.node_ids, dtype=np.int64))
+    for name, dtype in layout.cell_field_types.items():
+        g.create_dataset(name, data=np.asarray(layout.cell_fields[name], dtype=dtype))
 
 
 def write_fields_h5(h5: h5py.File, group: str, fields: dict) -> None:
@@ -65,44 +65,45 @@ def write_fields_h5(h5: h5py.File, group: str, fields: dict) -> None:
         g.create_dataset(name, data=vals)
 
 
-def _item(parent: ET.Element, h5name: str, path: str, shape: tuple, kind: str) -> None:
-    number = "Float" if kind == "f" else "Int"
+def _item(parent: ET.Element, h5name: str, path: str, shape: tuple, dtype) -> None:
+    dtype = np.dtype(dtype)
+    number = {"f": "Float", "i": "Int", "u": "UInt"}[dtype.kind]
     ET.SubElement(parent, "DataItem", {
         "Dimensions": " ".join(str(int(n)) for n in shape), "NumberType": number,
-        "Precision": "8", "Format": "HDF"}).text = f"{h5name}:{path}"
+        "Precision": str(dtype.itemsize), "Format": "HDF"}).text = f"{h5name}:{path}"
 
 
 def _attribute(grid: ET.Element, name: str, centre: str, h5name: str, path: str,
-               shape: tuple, kind: str) -> None:
+               shape: tuple, dtype) -> None:
     kind_name = "Vector" if len(shape) == 2 and shape[1] == 3 else "Scalar"
     att = ET.SubElement(grid, "Attribute", {"Name": name, "AttributeType": kind_name,
                                             "Center": centre})
-    _item(att, h5name, path, shape, kind)
+    _item(att, h5name, path, shape, dtype)
 
 
 def grid_element(layout: OutputMesh, t: float, name: str, mesh_h5: str, fields_h5: str,
                  fields_group: str, fields: Iterable[tuple[str, str, tuple, str]],
                  mesh_group: str = "mesh") -> ET.Element:
     """One uniform grid at time t: the mesh in ``mesh_h5:/mesh_group``, the static fields
-    and ``fields`` ((name, centre, shape, dtype kind)) in ``fields_h5:/fields_group``."""
+    and ``fields`` ((name, centre, shape, dtype)) in ``fields_h5:/fields_group``."""
     grid = ET.Element("Grid", {"Name": name, "GridType": "Uniform"})
     ET.SubElement(grid, "Time", {"Value": repr(float(t))})
     n, m = layout.num_nodes, layout.num_cells
     topo = ET.SubElement(grid, "Topology", {"TopologyType": layout.topology_type,
                                             "NumberOfElements": str(m)})
-    _item(topo, mesh_h5, f"/{mesh_group}/topology", (m, layout.nodes_per_cell), "i")
+    _item(topo, mesh_h5, f"/{mesh_group}/topology", (m, layout.nodes_per_cell), np.int64)
     geom = ET.SubElement(grid, "Geometry", {"GeometryType": "XYZ"})
-    _item(geom, mesh_h5, f"/{mesh_group}/geometry", (n, 3), "f")
-    for fname, centre, shape, kind in fields:
-        _attribute(grid, fname, centre, fields_h5, f"/{fields_group}/{fname}", shape, kind)
-    _attribute(grid, "node_id", "Node", mesh_h5, f"/{mesh_group}/node_id", (n,), "i")
-    for sname in layout.cell_fields:
-        _attribute(grid, sname, "Cell", mesh_h5, f"/{mesh_group}/{sname}", (m,), "i")
+    _item(geom, mesh_h5, f"/{mesh_group}/geometry", (n, 3), np.float64)
+    for fname, centre, shape, dtype in fields:
+        _attribute(grid, fname, centre, fields_h5, f"/{fields_group}/{fname}", shape, dtype)
+    _attribute(grid, "node_id", "Node", mesh_h5, f"/{mesh_group}/node_id", (n,), np.int64)
+    for sname, dtype in layout.cell_field_types.items():
+        _attribute(grid, sname, "Cell", mesh_h5, f"/{mesh_group}/{sname}", (m,), dtype)
     return grid
 
 
 def field_specs(fields: dict) -> list[tuple[str, str, tuple, str]]:
-    return [(n, c, v.shape, v.dtype.kind) for n, (c, v) in fields.items()]
+    return [(n, c, v.shape, v.dtype) for n, (c, v) in fields.items()]
 
 
 def series_document(grids: list[ET.Element], layout: OutputMesh) -> str:
