@@ -64,7 +64,11 @@ class MusclePoints:
 
     def evaluate(self, compiled) -> np.ndarray:
         """A compiled expression at the muscle's points, (n_cells, n_points)."""
-        return np.asarray(compiled.eval(self.mesh, self.cells)).reshape(len(self.cells), -1)
+        n_points = len(self.qpoints)
+        if len(self.cells) == 0:  # a rank that holds none of the muscle's cells
+            return np.zeros((0, n_points))
+        return np.asarray(compiled.eval(self.mesh, self.cells)).reshape(len(self.cells),
+                                                                       n_points)
 
     def current_stretch(self) -> np.ndarray:
         """lam_bar at the points, (n_cells, n_points)."""
