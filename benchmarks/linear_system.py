@@ -30,12 +30,12 @@ REPEATS = 5
 def _problem(case: str):
     if case == "face":
         from lambdamuscle.bench.cases import badin_dir
-        from lambdamuscle.experiments.protrusion import ProtrusionSettings, build_problem
+        from lambdamuscle.experiments.protrusion import ProtrusionSettings, protrusion_simulation
         from lambdamuscle.models.face_setup import badin_setup
 
         s = ProtrusionSettings(model="hill", t_end=0.01, dt=0.005, show_progress=False)
-        pr, _muscle, _dyn = build_problem(badin_setup(badin_dir()), s, MPI.COMM_WORLD)
-        control = StepControl(t_end=s.t_end, dt=s.dt, dt_max=s.dt)
+        sim, control = protrusion_simulation(badin_setup(badin_dir()), s, MPI.COMM_WORLD)
+        pr = sim.problem
     else:
         from lambdamuscle.bench.cube import cube_problem
 

@@ -47,9 +47,13 @@ def test_badin_example_default_folder_is_the_shared_data():
 
 @pytest.mark.slow
 def test_badin_example_matches_the_face_experiment(tmp_path):
-    from lambdamuscle.experiments.protrusion import LipProbe, ProtrusionSettings, build_problem
+    from lambdamuscle.experiments.protrusion import (
+        LipProbe,
+        ProtrusionSettings,
+        protrusion_simulation,
+    )
     from lambdamuscle.models.face_setup import badin_setup
-    from lambdamuscle.solvers.stepping import StepControl, run_steps
+    from lambdamuscle.solvers.stepping import run_steps
 
     folder = require_badin()
     model = load_model(EXAMPLES / "badin_face_hill.toml",
@@ -58,9 +62,10 @@ def test_badin_example_matches_the_face_experiment(tmp_path):
     last = _rows(tmp_path / "results.csv")[-1]
     setup = badin_setup(folder)
     s = ProtrusionSettings(model="hill", t_end=0.1, show_progress=False)
-    pr, _, _ = build_problem(setup, s)
+    sim, control = protrusion_simulation(setup, s)
+    pr = sim.problem
     probe = LipProbe(pr, setup.mesh.points[[setup.upper_lip_node, setup.lower_lip_node]])
-    run_steps(pr, StepControl(t_end=0.1, dt=s.dt, dt_max=s.dt, dt_min=s.dt / 64))
+    run_steps(pr, control)
     np.testing.assert_allclose([last["upper_lip_ux"], last["lower_lip_ux"]], probe.values(),
                                rtol=1e-9)
 
@@ -116,9 +121,13 @@ def test_defaults_run(runner):
 # ------------------------------------------------------------------------------ runs
 @pytest.mark.parametrize("law", ["hill", "dfm"])
 def test_lips_examples_match_the_protrusion_experiment(tmp_path, law):
-    from lambdamuscle.experiments.protrusion import LipProbe, ProtrusionSettings, build_problem
+    from lambdamuscle.experiments.protrusion import (
+        LipProbe,
+        ProtrusionSettings,
+        protrusion_simulation,
+    )
     from lambdamuscle.models.face_setup import lips_setup
-    from lambdamuscle.solvers.stepping import StepControl, run_steps
+    from lambdamuscle.solvers.stepping import run_steps
 
     t_end = 0.04
     model = load_model(EXAMPLES / f"lips_protrusion_{law}.toml", [f"analysis.t_end={t_end}"])
@@ -128,11 +137,11 @@ def test_lips_examples_match_the_protrusion_experiment(tmp_path, law):
 
     setup = lips_setup(1)
     s = ProtrusionSettings(model=law, t_end=t_end, show_progress=False, dfm_lambda_final=0.7)
-    pr, _, _ = build_problem(setup, s)
+    sim, control = protrusion_simulation(setup, s)
+    pr = sim.problem
     probe = LipProbe(pr, setup.mesh.points[[setup.upper_lip_node, setup.lower_lip_node]])
     ref = []
-    run_steps(pr, StepControl(t_end=t_end, dt=s.dt, dt_max=s.dt, dt_min=s.dt / 64),
-              on_step=lambda r: ref.append(probe.values()))
+    run_steps(pr, control, on_step=lambda r: ref.append(probe.values()))
     got = np.array([[r["upper_lip_ux"], r["lower_lip_ux"]] for r in rows[1:]])
     np.testing.assert_allclose(got, np.array(ref), rtol=1e-9, atol=1e-15)
     assert got[-1, 0] < -1e-6  # protrusion towards -x

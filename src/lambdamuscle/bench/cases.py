@@ -130,9 +130,12 @@ def _cube(case, timer, comm, warmup, t_end):
 
 
 def _face(case, timer, comm, warmup, t_end):
-    from lambdamuscle.experiments.protrusion import LipProbe, ProtrusionSettings, build_problem
+    from lambdamuscle.experiments.protrusion import (
+        LipProbe,
+        ProtrusionSettings,
+        protrusion_simulation,
+    )
     from lambdamuscle.models.face_setup import badin_setup
-    from lambdamuscle.solvers.stepping import StepControl
 
     missing = badin_missing_message()
     if missing:
@@ -143,7 +146,8 @@ def _face(case, timer, comm, warmup, t_end):
     t0 = time.perf_counter()
     setup = badin_setup(badin_dir())
     s = ProtrusionSettings(model=case.model, t_end=t_end, dt=FACE_DT, show_progress=False)
-    pr, _muscle, _dyn = build_problem(setup, s, comm)
+    sim, control = protrusion_simulation(setup, s, comm)
+    pr = sim.problem
     construct = time.perf_counter() - t0
     probe = LipProbe(pr, setup.mesh.points[[setup.upper_lip_node, setup.lower_lip_node]])
     rows: list[tuple[float, float, float]] = []
@@ -152,12 +156,11 @@ def _face(case, timer, comm, warmup, t_end):
         up, lo = probe.values()
         rows.append((rec.time, up, lo))
 
-    # the same control as run_protrusion
-    control = StepControl(t_end=s.t_end, dt=s.dt, dt_max=s.dt, dt_min=s.dt / 64)
     timer.run(pr, control, on_step=on_step)
     up, lo = rows[-1][1:] if rows else (0.0, 0.0)
     return CaseOutcome(pr, {"upper_lip_dx_m": float(up), "lower_lip_dx_m": float(lo)},
-                       {"simulated_s": t_end, "dt_s": s.dt, "scheme": s.scheme,
+                       {"simulated_s": t_end, "dt_s": s.dt,
+                        "scheme": sim.model.spec.analysis.scheme,
                         "model": case.model, "badin_dir": str(badin_dir())}, construct)
 
 

@@ -1,26 +1,39 @@
-"""``lambdamuscle face``, ``fig3`` and ``demo``: lip protrusion by the orbicularis oris."""
+"""``lambdamuscle face``, ``fig3`` and ``demo``: lip protrusion by the orbicularis oris.
+
+Each runs the bundled model files of its face model (``lambdamuscle/models/data``:
+``badin_face_<law>.toml`` for ``face`` and ``fig3``, ``lips_<law>.toml`` for ``demo``);
+an option left out keeps the file's value (see :mod:`lambdamuscle.experiments.protrusion`).
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
-from dataclasses import replace
+import sys
 from pathlib import Path
 
-from lambdamuscle.experiments.protrusion import ProtrusionSettings, run_protrusion
+from lambdamuscle.experiments.protrusion import ProtrusionFailedError, ProtrusionSettings
 
 
-def _common(p, t_end: float, dt: float) -> None:
-    p.add_argument("--t-end", type=float, default=t_end, help=f"end time (s, default {t_end})")
-    p.add_argument("--dt", type=float, default=dt, help=f"time step (s, default {dt})")
+def _common(p, t_end: float | None) -> None:
+    if t_end is None:
+        p.add_argument("--t-end", type=float, default=None,
+                       help="end time (s; default: the model file's, 1 s)")
+    else:
+        p.add_argument("--t-end", type=float, default=t_end, help=f"end time (s, default {t_end})")
+    p.add_argument("--dt", type=float, default=None,
+                   help="time step (s; default: the model file's, 5 ms; dt_min and dt_max "
+                        "keep their ratios to it)")
     p.add_argument("--dfm-lambda-final", type=float, default=None,
-                   help="final DFM threshold lambda* of the command ramp")
-    p.add_argument("--write-every", type=int, default=10, help="XDMF output every N steps")
-    p.add_argument("--tangent", choices=("broyden", "lagged", "full"), default="broyden",
+                   help="final DFM threshold lambda* of the command ramp (default: the model "
+                        "file's calibrated value)")
+    p.add_argument("--write-every", type=int, default=None,
+                   help="XDMF output every N steps (default: the model file's, 10)")
+    p.add_argument("--tangent", choices=("broyden", "lagged", "full"), default=None,
                    help="Newton tangent: keep the factorisation while it converges, with "
-                        "Broyden updates (broyden, default) or without (lagged), or refresh "
-                        "it every iteration (full)")
-    p.add_argument("--no-progress", action="store_true")
+                        "Broyden updates (broyden, the model file's) or without (lagged), or "
+                        "refresh it every iteration (full)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def _teeth(p) -> None:
@@ -29,7 +42,8 @@ def _teeth(p) -> None:
                         "penalty support (contact, the face model's default), the teeth-side "
                         "lip surface held in x (hold-x), or nothing (none)")
     p.add_argument("--teeth-penalty-factor", type=float, default=None,
-                   help="teeth contact penalty k = factor * 6 c10 / h (default 100)")
+                   help="teeth contact penalty k = factor * 6 c10 / h (default: the model "
+                        "file's, 100)")
 
 
 def add_parsers(sub) -> None:
@@ -38,7 +52,7 @@ def add_parsers(sub) -> None:
     p.add_argument("--model", choices=("dfm", "hill"), required=True)
     p.add_argument("--ring", default="7M", help="orbicularis oris ring (default 7M)")
     p.add_argument("--out", required=True)
-    _common(p, 1.0, 0.005)
+    _common(p, None)
     _teeth(p)
     p.set_defaults(func=run_face)
 
@@ -46,7 +60,7 @@ def add_parsers(sub) -> None:
     p.add_argument("--mesh-dir", required=True)
     p.add_argument("--ring", default="7M")
     p.add_argument("--out", required=True)
-    _common(p, 1.0, 0.005)
+    _common(p, None)
     _teeth(p)
     p.set_defaults(func=run_fig3_cmd)
 
@@ -54,26 +68,33 @@ def add_parsers(sub) -> None:
                                     "lips model (no files needed)")
     p.add_argument("--out", default="out/demo")
     p.add_argument("--resolution", type=int, default=1, help="lips mesh resolution (1-4)")
-    _common(p, 0.6, 0.005)
+    _common(p, 0.6)
     p.set_defaults(func=run_demo)
 
 
 def _settings(args, model: str = "hill") -> ProtrusionSettings:
-    s = ProtrusionSettings(model=model, t_end=args.t_end, dt=args.dt,
-                           write_every=args.write_every, show_progress=not args.no_progress,
-                           newton={"tangent": args.tangent})
-    if args.dfm_lambda_final is not None:
-        s.dfm_lambda_final = args.dfm_lambda_final
-    teeth = {k: getattr(args, k, None) for k in ("teeth", "teeth_penalty_factor")}
-    teeth = {k: v for k, v in teeth.items() if v is not None}
-    return replace(s, **teeth) if teeth else s
+    return ProtrusionSettings(
+        model=model, t_end=args.t_end, dt=args.dt, dfm_lambda_final=args.dfm_lambda_final,
+        write_every=args.write_every, show_progress=not args.no_progress,
+        newton={} if args.tangent is None else {"tangent": args.tangent},
+        teeth=getattr(args, "teeth", None),
+        teeth_penalty_factor=getattr(args, "teeth_penalty_factor", None))
+
+
+def _failed(exc: ProtrusionFailedError) -> int:
+    print(str(exc), file=sys.stderr)
+    return 3
 
 
 def run_face(args: argparse.Namespace) -> int:
+    from lambdamuscle.experiments.protrusion import run_protrusion
     from lambdamuscle.models.face_setup import badin_setup
 
     setup = badin_setup(args.mesh_dir, args.ring)
-    run_protrusion(setup, _settings(args, args.model), Path(args.out))
+    try:
+        run_protrusion(setup, _settings(args, args.model), Path(args.out))
+    except ProtrusionFailedError as exc:
+        return _failed(exc)
     print(f"face: wrote {args.out}/protrusion.csv, displacement.xdmf, final.png")
     return 0
 
@@ -83,7 +104,10 @@ def run_fig3_cmd(args: argparse.Namespace) -> int:
     from lambdamuscle.models.face_setup import badin_setup
 
     setup = badin_setup(args.mesh_dir, args.ring)
-    summary = run_fig3(setup, _settings(args), Path(args.out), args.dfm_lambda_final)
+    try:
+        summary = run_fig3(setup, _settings(args), Path(args.out))
+    except ProtrusionFailedError as exc:
+        return _failed(exc)
     print(json.dumps(summary, indent=2))
     return 0
 
@@ -94,10 +118,10 @@ def run_demo(args: argparse.Namespace) -> int:
     from lambdamuscle.models.face_setup import lips_setup
 
     setup = lips_setup(args.resolution)
-    base = _settings(args)
-    if args.dfm_lambda_final is None:
-        base.dfm_lambda_final = LIPS_DFM_LAMBDA_FINAL
-    summary = run_fig3(setup, base, Path(args.out))
+    try:
+        summary = run_fig3(setup, _settings(args), Path(args.out))
+    except ProtrusionFailedError as exc:
+        return _failed(exc)
     print_summary("demo: orbicularis oris on the built-in lips model", {
         "cells": setup.mesh.num_cells,
         "DFM final protrusion (mm)": f"{1e3 * summary['dfm_final_protrusion_m']:.3f}",
@@ -110,7 +134,3 @@ def run_demo(args: argparse.Namespace) -> int:
         "outputs": f"{args.out}/fig3.png, fig3_shapes.png, fig3.json, dfm/, hill/",
     })
     return 0
-
-
-#: DFM threshold at the end of the ramp for the built-in lips model (see the issue note)
-LIPS_DFM_LAMBDA_FINAL = 0.70

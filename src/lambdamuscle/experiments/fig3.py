@@ -16,7 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from lambdamuscle.experiments.protrusion import ProtrusionSettings, run_protrusion
+from lambdamuscle.experiments.protrusion import (
+    ProtrusionSettings,
+    dfm_final_lambda,
+    run_protrusion,
+)
 from lambdamuscle.io.csv_table import CsvTable
 from lambdamuscle.models.face_setup import FaceSetup
 
@@ -62,7 +66,7 @@ def run_fig3(setup: FaceSetup, base: ProtrusionSettings, out: str | Path,
         "max_shape_distance_m": float(dist.max()),
         "dfm_t90_s": t90(*hist["dfm"]),
         "hill_t90_s": t90(*hist["hill"]),
-        "dfm_lambda_final": replace(base, model="dfm").dfm_lambda_final
+        "dfm_lambda_final": dfm_final_lambda(setup, replace(base, model="dfm"))
         if dfm_lambda_final is None else dfm_lambda_final,
         "wall_s": {m: r["wall_s"] for m, r in results.items()},
     }

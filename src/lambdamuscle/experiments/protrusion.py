@@ -1,26 +1,25 @@
-"""Lip protrusion by the orbicularis oris: dynamic runs of a face model with either muscle law.
+"""Lip protrusion by the orbicularis oris: the bundled model files of a face model
+(``lambdamuscle/models/data/<face>_<law>.toml``), run by :func:`~lambdamuscle.modelfile.run_model`
+with the changes a :class:`ProtrusionSettings` asks for, and the protrusion outputs.
 
-Tissue: Mooney-Rivlin c10 = 2500 Pa, c20 = 1175 Pa (the Badin face's law), density
-1040 kg/m^3, Rayleigh damping C = 19 M + 0.055 K0 (ArtiSynth's values for this face),
-implicit backward Euler (ArtiSynth's integrator for the face) with a 5 ms step, mixed u/p/J
-elements; Newton to rtol 1e-8 with a kept tangent and Broyden updates (``tangent =
-"broyden"`` of :mod:`lambdamuscle.solvers.newton`: the factorisation is kept across
-iterations and steps while |R| halves per iteration; at dt = 5 ms the tangent is dominated by
-M / dt^2 and the Rayleigh term (beta / dt) K0 and changes little). Measured on the Badin face,
-first 0.1 s, Hill, 1 rank: 52.6 s with a fresh tangent per iteration (90 iterations), 11.2 s
-lagged (183 iterations, 10 factorisations), 8.9 s with Broyden (148, 8); lip displacements
-equal to 1e-10 relative. ``newton={"tangent": "full"}`` restores full Newton.
+What the bundled files set (each value lives in the file; see its comments):
 
-The orbicularis oris ring carries the active law along its circumferential fibres:
-
-- Hill: sigma_max = 0.1 MPa, excitation ramp 0 -> 1 over 0.4 s then held (ArtiSynth's
-  ``oop_excitation.txt``), first-order activation dynamics (Thelen 2003), f_L and f_V;
-- DFM: sigma_max = 0.1 MPa, k = c l0 (c = 112 /m, l0 = 30 mm), reflex delay 10 ms, damping
-  mu = 10 ms, command lambda* ramped over 0.4 s from 1 (rest: no force) to
-  ``dfm_lambda_final`` and held. The default 0.65 is calibrated on the Badin face (teeth
-  contact, 1 s): final upper / lower lip dx -1.55 / -2.92 mm with 0.80, -2.39 / -4.29 mm with
-  0.70, -2.67 / -4.75 mm with 0.66, against Hill's -2.77 / -5.07 mm (fig3.json has the
-  values of the default).
+- tissue: Mooney-Rivlin c10 = 2500 Pa, c20 = 1175 Pa (the Badin face's law), density
+  1040 kg/m^3, Rayleigh damping C = 19 M + 0.055 K0 (ArtiSynth's values for this face),
+  implicit backward Euler (ArtiSynth's integrator for the face) with a 5 ms step, mixed
+  u/p/J elements; Newton to rtol 1e-8 with a kept tangent and Broyden updates (``tangent =
+  "broyden"`` of :mod:`lambdamuscle.solvers.newton`: the factorisation is kept across
+  iterations and steps while |R| halves per iteration; at dt = 5 ms the tangent is dominated
+  by M / dt^2 and the Rayleigh term (beta / dt) K0 and changes little; the lip displacements
+  equal those of full Newton to 1e-10 relative). ``newton={"tangent": "full"}`` restores full
+  Newton.
+- the orbicularis oris ring carries the active law along its circumferential fibres.
+  Hill: sigma_max = 0.1 MPa, excitation ramp 0 -> 1 over 0.4 s then held (ArtiSynth's
+  ``oop_excitation.txt``), first-order activation dynamics (Thelen 2003), f_L and f_V.
+  DFM: sigma_max = 0.1 MPa, k = c l0 (c = 112 /m, l0 = 30 mm), reflex delay 10 ms, damping
+  mu = 10 ms, command lambda* ramped over 0.4 s from 1 (rest: no force) to its calibrated
+  final value and held: 0.65 on the Badin face, 0.70 on the lips model.
+  ``dfm_lambda_final`` replaces that value and ``ramp_time`` the ramp's duration.
 
 Teeth (``teeth``, default: the face model's, ``"contact"`` for the Badin face): the face mesh
 holds no teeth, and its lips' mucosal surface (the free lip nodes' exterior faces facing
@@ -38,98 +37,182 @@ dental arch and, contracting, straighten and pull the lips back through where th
   g = p / k = (p / E) h / factor. The default factor 100 gives k = 5.7e8 Pa/m on the Badin
   face (h = 2.6 mm). Measured (Hill, 0.6 s in 20 ms steps): largest penetration 0.021 mm
   with factor 1000, 0.19 mm with factor 100 (pressure peaks where the ring wraps round the
-  arch's lateral part), lip displacements within 0.005 mm of each other. At the face
-  command's dt = 5 ms (Hill, first 0.25 s, Broyden tangent, 1 rank, idle machine): factor
-  100 / 300 / 1000 took 18.9 / 27.1 / 45.4 s (15 / 39 / 78 factorisations: a stiffer penalty
-  changes the tangent more when contact opens or closes), final penetration 0.094 / 0.035 /
-  0.011 mm, upper lip dx -0.9409 / -0.9377 / -0.9372 mm. The support stands for teeth under
-  gums and mucosa, themselves soft; a 0.1-0.2 mm compliance moves the lips by 0.3 % and
-  makes the run 1.4x (2.4x) faster than factor 300 (1000). The penalty acts at the facet
-  vertices (vertex quadrature);
+  arch's lateral part), lip displacements within 0.005 mm of each other; at dt = 5 ms a
+  stiffer penalty changes the tangent more when contact opens or closes, so it costs more
+  factorisations (benchmarks/README.md). The support stands for teeth under gums and mucosa,
+  themselves soft; a 0.1-0.2 mm compliance moves the lips by 0.3 %. The penalty acts at the
+  facet vertices (vertex quadrature);
 - ``"hold-x"``: those nodes held in x (both ways: the lip cannot leave the teeth either);
 - ``"none"``: free (the behaviour before the support existed).
 
-Outputs (OUT/): protrusion.csv (time, upper_lip_dx, lower_lip_dx: x-displacement (m) of the
-most anterior midsagittal node of each lip; protrusion is towards -x), displacement.xdmf
-(+ .h5: displacement, J, fibre stretch, fibre stress, von Mises every ``write_every`` steps),
-final.png (the deformed face with the muscle ring), summary.json (with "contact": the
-penalty, the largest penetration over the run and at the end, the final support force).
+Outputs (OUT/): those of ``lambdamuscle run`` (results.csv with the lip probes, fields/ and
+displacement.xdmf: displacement, J, fibre stretch, fibre stress, von Mises every
+``write_every`` steps), and protrusion.csv (time, upper_lip_dx, lower_lip_dx: x-displacement
+(m) of the most anterior midsagittal node of each lip; protrusion is towards -x),
+final_state.npz, final.png (the deformed face with the muscle ring), summary.json (the run's
+summary with the protrusion's: final lip displacements and, with "contact", the penalty, the
+largest penetration over the run and at the end, the final support force).
 """
 
 from __future__ import annotations
 
+import copy
 import json
+import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from lambdamuscle._dolfinx import MPI
-from lambdamuscle.fem.boundary import UnilateralSupport, fixed
-from lambdamuscle.fem.dynamics import Dynamics
-from lambdamuscle.fem.fe_mesh import create_fe_mesh
-from lambdamuscle.fem.solid import MaterialRegion, SolidProblem, collapse
+from lambdamuscle.fem.solid import SolidProblem, collapse
 from lambdamuscle.io.csv_table import CsvTable
-from lambdamuscle.io.progress import StepProgress, print_summary
-from lambdamuscle.io.xdmf import XdmfSeries
-from lambdamuscle.materials.isotropic import MooneyRivlin
+from lambdamuscle.io.progress import print_summary
+from lambdamuscle.modelfile.build import Simulation, build_simulation, step_control
+from lambdamuscle.modelfile.meshbuild import build_mesh
+from lambdamuscle.modelfile.model import Model, model_from_dict
+from lambdamuscle.modelfile.runner import run_model
+from lambdamuscle.models import bundled_model_dict, bundled_model_path
 from lambdamuscle.models.face_setup import TEETH, FaceSetup
-from lambdamuscle.muscle.fe_muscle import FEMuscle, Muscle
-from lambdamuscle.muscle.params import C_LITERATURE, DFMParams, HillParams
-from lambdamuscle.solvers.newton import NewtonOptions
-from lambdamuscle.solvers.stepping import StepControl, run_steps
+from lambdamuscle.solvers.stepping import StepControl
 
 MODELS = ("dfm", "hill")
-#: Newton settings of the protrusion runs (``ProtrusionSettings.newton`` overrides them)
-FACE_NEWTON = {"rtol": 1e-8, "tangent": "broyden"}
+
+
+class ProtrusionFailedError(RuntimeError):
+    """A protrusion run stopped at a step it could not solve (the report is the message)."""
 
 
 @dataclass
 class ProtrusionSettings:
+    """What a protrusion run changes in the bundled model file; None keeps the file's value."""
+
     model: str = "hill"
-    t_end: float = 1.0
-    dt: float = 0.005
-    scheme: str = "backward-euler"
-    density: float = 1040.0
-    rayleigh_alpha: float = 19.0
-    rayleigh_beta: float = 0.055
-    c10: float = 2500.0
-    c20: float = 1175.0
-    kappa: float = 1.0e6
-    sigma_max: float = 1.0e5
-    ramp_time: float = 0.4
-    dfm_lambda_final: float = 0.65
-    dfm_l0: float = 0.03
-    dfm_delay: float = 0.01
-    dfm_mu: float = 0.01
-    write_every: int = 10
+    t_end: float | None = None
+    #: the step size; the file's dt_min and dt_max keep their ratios to it
+    dt: float | None = None
+    #: the DFM's final lambda* (the command keeps its ramp)
+    dfm_lambda_final: float | None = None
+    #: duration of the command ramp (the command's times are scaled)
+    ramp_time: float | None = None
+    #: XDMF output every N steps
+    write_every: int | None = None
     show_progress: bool = True
+    #: overrides of analysis.newton
     newton: dict = field(default_factory=dict)
     #: stand-in for the teeth: "contact", "hold-x", "none"; None: the face model's default
     teeth: str | None = None
     #: teeth contact penalty k = factor * 6 c10 / h (h: the support facets' size, m)
-    teeth_penalty_factor: float = 100.0
+    teeth_penalty_factor: float | None = None
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
             raise ValueError(f"model = {self.model!r}: allowed {', '.join(MODELS)}")
         if self.teeth is not None and self.teeth not in TEETH:
             raise ValueError(f"teeth = {self.teeth!r}: allowed {', '.join(TEETH)}")
-        if not self.teeth_penalty_factor > 0:
-            raise ValueError(f"teeth_penalty_factor = {self.teeth_penalty_factor} must be > 0")
-        for name in ("t_end", "dt", "density", "sigma_max", "ramp_time", "kappa"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} = {getattr(self, name)} must be > 0")
+        for name in ("teeth_penalty_factor", "t_end", "dt", "ramp_time", "dfm_lambda_final"):
+            v = getattr(self, name)
+            if v is not None and not v > 0:
+                raise ValueError(f"{name} = {v} must be > 0")
+        if self.write_every is not None and self.write_every < 0:
+            raise ValueError(f"write_every = {self.write_every} must be >= 0")
 
-    def law(self):
-        ramp = [(0.0, 0.0), (self.ramp_time, 1.0), (max(self.t_end, self.ramp_time) + 1.0, 1.0)]
-        if self.model == "hill":
-            return HillParams(smax=self.sigma_max, excitation=ramp, name="orbicularis oris")
-        lam = [(t, 1.0 + (self.dfm_lambda_final - 1.0) * v) for t, v in ramp]
-        return DFMParams(sigma_max=self.sigma_max, k=C_LITERATURE * self.dfm_l0,
-                         lambda_star=lam, delay=self.dfm_delay, mu=self.dfm_mu,
-                         name="orbicularis oris")
+
+def teeth_mode(setup: FaceSetup, s: ProtrusionSettings) -> str:
+    """The teeth stand-in of a run: the settings' choice, else the face model's."""
+    teeth = setup.teeth if s.teeth is None else s.teeth
+    if teeth != "none" and setup.teeth_set is None:
+        raise ValueError(f"teeth = {teeth!r}: the face model {setup.name!r} has no teeth-side "
+                         "surface (use teeth = 'none')")
+    return teeth
+
+
+def _set(raw: dict, dotted: str, value) -> None:
+    keys = dotted.split(".")
+    node = raw
+    for k in keys[:-1]:
+        node = node.setdefault(k, {})
+    node[keys[-1]] = value
+
+
+def bundled_name(setup: FaceSetup, law: str) -> str:
+    return f"{setup.model_name}_{law}"
+
+
+def protrusion_model_dict(setup: FaceSetup, s: ProtrusionSettings) -> dict:
+    """The bundled model file of ``setup`` and ``s.model`` with the settings' changes."""
+    raw = bundled_model_dict(bundled_name(setup, s.model))
+    for key, value in setup.model_changes.items():
+        _set(raw, key, copy.deepcopy(value))
+    a = raw["analysis"]
+    if s.t_end is not None:
+        a["t_end"] = s.t_end
+    if s.dt is not None:
+        from lambdamuscle.modelfile.units import parse_quantity
+
+        old = parse_quantity(a.get("dt", 0.1), "time")
+        for key in ("dt_min", "dt_max"):
+            if key in a:
+                a[key] = parse_quantity(a[key], "time") * s.dt / old
+        a["dt"] = s.dt
+    if s.newton:
+        a["newton"] = {**a.get("newton", {}), **s.newton}
+    muscle = raw["muscles"][0]
+    rows = [list(map(float, r)) for r in muscle["command"]]
+    if s.ramp_time is not None:
+        t_ramp = rows[-1][0]
+        rows = [[t * s.ramp_time / t_ramp, v] for t, v in rows]
+    if s.model == "dfm" and s.dfm_lambda_final is not None:
+        final = rows[-1][1]
+        rows = [[t, 1.0 + (v - 1.0) * (s.dfm_lambda_final - 1.0) / (final - 1.0)]
+                for t, v in rows]
+    muscle["command"] = rows
+    teeth = teeth_mode(setup, s)
+    supports = [b for b in raw["boundary"] if b["type"] == "support"]
+    raw["boundary"] = [b for b in raw["boundary"] if b["type"] != "support"]
+    if teeth == "contact":
+        if not supports:
+            raise ValueError(f"teeth = 'contact': the model file {bundled_name(setup, s.model)}"
+                             " has no support entry")
+        sp = supports[0]
+        if s.teeth_penalty_factor is not None:
+            sp["factor"] = s.teeth_penalty_factor
+        raw["boundary"].append(sp)
+    elif teeth == "hold-x":
+        raw["boundary"].append({"type": "fixed", "node_set": setup.teeth_set,
+                                "components": "x"})
+    out = raw.setdefault("output", {})
+    out["checkpoint_every"] = 0
+    out["progress"] = s.show_progress
+    if s.write_every is not None:
+        out["xdmf_every"] = s.write_every
+    return raw
+
+
+def dfm_final_lambda(setup: FaceSetup, s: ProtrusionSettings) -> float:
+    """The final lambda* of the DFM command of a run (the bundled file's unless changed)."""
+    raw = protrusion_model_dict(setup, replace(s, model="dfm"))
+    return float(raw["muscles"][0]["command"][-1][1])
+
+
+def protrusion_model(setup: FaceSetup, s: ProtrusionSettings) -> Model:
+    """The checked model of a protrusion run (relative paths as in the bundled file)."""
+    return model_from_dict(protrusion_model_dict(setup, s),
+                           bundled_model_path(bundled_name(setup, s.model)))
+
+
+def protrusion_simulation(setup: FaceSetup, s: ProtrusionSettings,
+                          comm=MPI.COMM_WORLD) -> tuple[Simulation, StepControl]:
+    """The built (not yet solved) simulation of a protrusion run and its step control."""
+    model = protrusion_model(setup, s)
+    return build_simulation(model, build_mesh(model), comm), step_control(model)
+
+
+def build_problem(setup: FaceSetup, s: ProtrusionSettings, comm=MPI.COMM_WORLD):
+    """(problem, muscle, dynamics) of a protrusion run (see :func:`protrusion_simulation`)."""
+    sim, _ = protrusion_simulation(setup, s, comm)
+    return sim.problem, sim.muscles[0], sim.dynamics
 
 
 class LipProbe:
@@ -157,84 +240,38 @@ class LipProbe:
         return out
 
 
-def teeth_mode(setup: FaceSetup, s: ProtrusionSettings) -> str:
-    """The teeth stand-in of a run: the settings' choice, else the face model's."""
-    teeth = setup.teeth if s.teeth is None else s.teeth
-    if teeth != "none" and setup.teeth_set is None:
-        raise ValueError(f"teeth = {teeth!r}: the face model {setup.name!r} has no teeth-side "
-                         "surface (use teeth = 'none')")
-    return teeth
-
-
-def build_problem(setup: FaceSetup, s: ProtrusionSettings, comm=MPI.COMM_WORLD):
-    fm = create_fe_mesh(setup.mesh, comm)
-    tissue = MooneyRivlin(c10=s.c10, c20=s.c20, kappa=s.kappa)
-    bcs = [bc for name in setup.fixed_sets for bc in fixed(name)]
-    teeth = teeth_mode(setup, s)
-    if teeth == "hold-x":
-        bcs += fixed(setup.teeth_set, (0,))
-    newton = NewtonOptions(**(FACE_NEWTON | s.newton))
-    pr = SolidProblem(fm, [MaterialRegion(setup.tissue_set, tissue),
-                           MaterialRegion(setup.muscle_set, tissue)],
-                      dirichlet=bcs, newton=newton)
-    if teeth == "contact":
-        pr.add_support(UnilateralSupport(setup.teeth_set, normal="facet", modulus=6.0 * s.c10,
-                                         factor=s.teeth_penalty_factor,
-                                         facing=setup.teeth_facing, name="teeth"))
-    muscle = FEMuscle(pr, Muscle("orbicularis_oris", setup.muscle_set, s.law()), dynamic=True)
-    dyn = Dynamics(pr, s.density, scheme=s.scheme, rayleigh_alpha=s.rayleigh_alpha,
-                   rayleigh_beta=s.rayleigh_beta, initial_acceleration="zero")
-    return pr, muscle, dyn
-
-
 def run_protrusion(setup: FaceSetup, s: ProtrusionSettings, out: str | Path) -> dict:
+    """Run the protrusion model into ``out``; the summary (also OUT/summary.json)."""
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     wall0 = time.perf_counter()
-    pr, muscle, dyn = build_problem(setup, s)
-    t0 = time.perf_counter()
-    pr.build()
-    compile_s = time.perf_counter() - t0
-    pts = setup.mesh.points[[setup.upper_lip_node, setup.lower_lip_node]]
-    probe = LipProbe(pr, pts)
-    table = CsvTable(out / "protrusion.csv", ["time", "upper_lip_dx", "lower_lip_dx"])
-    table.append([0.0, 0.0, 0.0])
-    series = XdmfSeries(pr, out / "displacement.xdmf")
-    series.write(0.0)
-    state = {"n": 0, "penetration": 0.0}
+    model = protrusion_model(setup, s)
     teeth = teeth_mode(setup, s)
     contact = teeth == "contact"
+    state = {"penetration": 0.0, "cuts": 0, "slow": None}
 
-    def on_step(rec) -> None:
-        up, lo = probe.values()
-        table.append([rec.time, up, lo])
-        state["n"] += 1
+    def on_step(sim: Simulation, rec) -> None:
+        state["cuts"] += rec.cuts
+        if state["slow"] is None or rec.wall > state["slow"].wall:
+            state["slow"] = rec
         if contact:
-            state["penetration"] = max(state["penetration"], pr.support_penetration(0))
-        if state["n"] % s.write_every == 0 or rec.time >= s.t_end - 1e-12:
-            series.write(rec.time)
+            state["penetration"] = max(state["penetration"],
+                                       sim.problem.support_penetration(0))
 
-    control = StepControl(t_end=s.t_end, dt=s.dt, dt_max=s.dt, dt_min=s.dt / 64)
-    title = f"{setup.name} / {s.model}"
-    if s.show_progress:
-        with StepProgress(title, s.t_end) as bar:
-            summary = run_steps(pr, control, on_step=lambda r: (on_step(r), bar.step(r)))
-    else:
-        summary = run_steps(pr, control, on_step=on_step)
-    series.close()
-    final = np.array(table.rows[-1][1:])
-    slow = summary.slowest()
-    info = {
-        "face": setup.name, "model": s.model, "cells": setup.mesh.num_cells,
-        "dofs": pr.W.dofmap.index_map.size_global * pr.W.dofmap.index_map_bs,
-        "steps": len(summary.steps), "failed_attempts": summary.failed_attempts,
-        "newton_iterations": summary.newton_iterations,
-        "compile_s": compile_s, "wall_s": time.perf_counter() - wall0,
+    res = run_model(model, out, progress=s.show_progress, on_step=on_step)
+    pr = res.simulation.problem
+    rows = _write_protrusion_csv(out)
+    final = np.array(rows[-1][1:])
+    slow = state["slow"]
+    info = res.summary | {
+        "face": setup.name, "model": s.model, "model_file": str(model.file),
+        "steps": res.steps, "failed_attempts": state["cuts"],
+        "newton_iterations": res.summary["newton_iterations_this_run"],
+        "wall_s": time.perf_counter() - wall0,
         "slowest_step": {"time": slow.time, "wall_s": slow.wall, "iterations": slow.iterations}
         if slow else None,
         "final_upper_lip_dx_m": float(final[0]), "final_lower_lip_dx_m": float(final[1]),
         "teeth": teeth,
-        "settings": asdict(s) | {"newton": s.newton},
+        "settings": asdict(s),
     }
     if contact:
         info |= {"teeth_penalty_Pa_per_m": pr.support_info[0]["penalty"],
@@ -243,12 +280,15 @@ def run_protrusion(setup: FaceSetup, s: ProtrusionSettings, out: str | Path) -> 
                  "teeth_final_penetration_m": max(pr.support_penetration(0), 0.0),
                  "teeth_final_force_N": pr.support_force(0)}
     _final_shape(pr, setup, out)
-    (out / "summary.json").write_text(json.dumps(info, indent=2, default=str))
+    if pr.mesh.comm.rank == 0:
+        (out / "summary.json").write_text(json.dumps(info, indent=2, default=str))
+    if res.status != "finished":
+        raise ProtrusionFailedError(res.report_text)
+    title = f"{setup.name} / {s.model}"
     if pr.mesh.comm.rank == 0:
         print_summary(f"{title}: summary", {
             "steps": info["steps"], "Newton iterations": info["newton_iterations"],
             "cut-backs": info["failed_attempts"], "wall time (s)": f"{info['wall_s']:.1f}",
-            "form compilation (s)": f"{compile_s:.1f}",
             "slowest step": f"t = {slow.time:.3f} s, {slow.wall:.2f} s, {slow.iterations} it."
             if slow else "-",
             "final upper lip dx (mm)": f"{1e3 * final[0]:.3f}",
@@ -259,6 +299,20 @@ def run_protrusion(setup: FaceSetup, s: ProtrusionSettings, out: str | Path) -> 
                 f"{1e3 * info['teeth_final_force_N']:.2f} mN)" if contact else ""),
         })
     return info
+
+
+def _write_protrusion_csv(out: Path) -> list[list[float]]:
+    """protrusion.csv (time, upper_lip_dx, lower_lip_dx) from the run's results.csv."""
+    data = np.genfromtxt(out / "results.csv", delimiter=",", names=True)
+    data = np.atleast_1d(data)
+    rows = [[float(r["time"]), float(r["upper_lip_ux"]), float(r["lower_lip_ux"])]
+            for r in data]
+    if MPI.COMM_WORLD.rank == 0:
+        table = CsvTable(out / "protrusion.csv", ["time", "upper_lip_dx", "lower_lip_dx"])
+        for r in rows:
+            table.append(r, flush=False)
+        table.flush()
+    return rows
 
 
 def final_displacement(pr: SolidProblem) -> tuple[np.ndarray, np.ndarray]:
@@ -278,4 +332,4 @@ def _final_shape(pr: SolidProblem, setup: FaceSetup, out: Path) -> None:
         from lambdamuscle.io.render import render_face
         render_face(setup, x, u, out / "final.png", title=f"{setup.name}: final shape")
     except Exception as exc:  # rendering is a convenience: report, never lose the run
-        print(f"final.png not rendered: {exc}")
+        print(f"final.png not rendered: {exc}", file=sys.stderr)

@@ -35,7 +35,7 @@ MAX_CELLS = 2_000_000
 _REQUIRED = object()
 _LIPS_LENGTHS = {f.name: f.default for f in fields(LipsGeometry)}
 
-#: generator -> parameter -> (kind, default); kind: length, count, cell_type, vector
+#: generator -> parameter -> (kind, default); kind: length, count, cell_type, vector, name
 GENERATOR_PARAMETERS: dict[str, dict[str, tuple[str, object]]] = {
     "box": {"lx": ("length", _REQUIRED), "ly": ("length", _REQUIRED),
             "lz": ("length", _REQUIRED), "nx": ("count", 1), "ny": ("count", 1),
@@ -47,6 +47,7 @@ GENERATOR_PARAMETERS: dict[str, dict[str, tuple[str, object]]] = {
                  "cell_type": ("cell_type", "hexahedron"), "core": ("fraction", 0.5)},
     "lips": {"resolution": ("count", 2), "cell_type": ("cell_type", "hexahedron"),
              **{k: ("length", v) for k, v in _LIPS_LENGTHS.items()}},
+    "badin-face": {"ring": ("name", "7M")},
 }
 
 
@@ -76,6 +77,9 @@ def _generator_args(gen: str, params: dict) -> dict:
                 hint = suggest(v, CELL_TYPES) if isinstance(v, str) else ""
                 raise ModelFileError(f"not a cell type{hint}; allowed: {', '.join(CELL_TYPES)}",
                                      path=p, value=v)
+        elif kind == "name":
+            if not isinstance(v, str) or not v.strip():
+                raise ModelFileError("must be a name (a non-empty string)", path=p, value=v)
         elif kind == "vector":
             if not isinstance(v, list) or len(v) != 3:
                 raise ModelFileError("must be a point [x, y, z]", path=p, value=v)
@@ -95,9 +99,29 @@ def _length(v, path, dim: str = "length") -> float:
         raise ModelFileError(str(exc), path=path, value=v) from None
 
 
-def _generate(gen: str, params: dict) -> MeshData:
+def _badin_face(folder: Path, ring: str) -> MeshData:
+    """The Badin face data in ``folder`` (:mod:`lambdamuscle.models.badin_face`): its sets,
+    ring fibres on the orbicularis oris ring ``ring``, whose cells are also the set
+    ``muscle``."""
+    from lambdamuscle.models.badin_face import FaceDataError, load_badin_face
+
+    try:
+        face = load_badin_face(folder, ring)
+    except (FaceDataError, MeshReadError, MeshQualityError, FibreError) as exc:
+        msg = str(exc)
+        field = ("mesh", "parameters", "ring") if msg.startswith("ring ") else "data_folder"
+        raise ModelFileError(f"the badin-face generator: {msg}", path=field,
+                             value=ring if field != "data_folder" else str(folder)) from None
+    md = face.mesh
+    md.cell_sets["muscle"] = md.cell_sets[face.muscle_set]
+    return md
+
+
+def _generate(gen: str, params: dict, folder: Path = Path(".")) -> MeshData:
     a = _generator_args(gen, params)
     p = ("mesh", "parameters")
+    if gen == "badin-face":
+        return _badin_face(folder, a["ring"])
     if gen == "box":
         n = a["nx"] * a["ny"] * a["nz"] * (1 if a["cell_type"] == "hexahedron" else 6)
         if n > MAX_CELLS:
@@ -330,7 +354,7 @@ def _build_mesh(model: Model) -> MeshData:
     if m.file is not None:
         md = _read(model)
     else:
-        md = _generate(m.generator, m.parameters)
+        md = _generate(m.generator, m.parameters, model.data_folder)
         if m.scale != 1.0:
             md = md.copy(points=md.points * m.scale)
     if not np.all(np.isfinite(md.points)):

@@ -11,6 +11,7 @@ import json
 import shutil
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -51,6 +52,8 @@ class RunResult:
     report: dict | None = None
     report_text: str = ""
     summary: dict = field(default_factory=dict)
+    #: the simulation in its final state (the last converged one after a failure)
+    simulation: Simulation | None = None
 
 
 def output_folder(model: Model, out: str | Path | None = None) -> Path:
@@ -97,7 +100,11 @@ def _say(comm, text: str) -> None:
 
 
 def run_model(model: Model, out: str | Path | None = None, resume: str | Path | None = None,
-              progress: bool | None = None, comm=MPI.COMM_WORLD) -> RunResult:
+              progress: bool | None = None, comm=MPI.COMM_WORLD,
+              on_step: Callable[[Simulation, object], None] | None = None) -> RunResult:
+    """Run ``model`` into ``out``; ``on_step(simulation, record)`` is called after each
+    accepted step (after the outputs of that step)."""
+    user_hook = on_step
     spec_out = model.spec.output
     if resume is not None:
         out = Path(resume)
@@ -142,7 +149,7 @@ def run_model(model: Model, out: str | Path | None = None, resume: str | Path | 
         dt0 = float(np.clip(ck.meta["dt_next"], a.dt_min_value, a.dt_max_value))
         if t0 >= a.t_end * (1 - 1e-12):
             _say(comm, f"run: the checkpoint is at t = {t0:g} s >= t_end; nothing to do")
-            return RunResult("finished", out, step0, t0)
+            return RunResult("finished", out, step0, t0, simulation=sim)
     elif comm.rank == 0:
         shutil.rmtree(ck_dir, ignore_errors=True)
         for name in ("failure.json", "failure.txt", "summary.json"):
@@ -195,6 +202,8 @@ def run_model(model: Model, out: str | Path | None = None, resume: str | Path | 
             written["xdmf"] = step
         if spec_out.checkpoint_every and (step % spec_out.checkpoint_every == 0 or last):
             checkpoint(step, rec.time)
+        if user_hook is not None:
+            user_hook(sim, rec)
         if bar is not None:
             bar.step(rec)
 
@@ -233,4 +242,4 @@ def run_model(model: Model, out: str | Path | None = None, resume: str | Path | 
     }
     if comm.rank == 0:
         atomic_write_text(out / "summary.json", json.dumps(summary, indent=2))
-    return RunResult(status, out, state["step"], state["time"], rep, text, summary)
+    return RunResult(status, out, state["step"], state["time"], rep, text, summary, sim)

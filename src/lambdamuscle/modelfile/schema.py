@@ -19,13 +19,14 @@ from lambdamuscle.modelfile.errors import suggest
 from lambdamuscle.modelfile.units import UnitError, parse_quantity
 from lambdamuscle.solvers.linear import LINEAR_SYSTEMS
 from lambdamuscle.solvers.newton import TANGENT_POLICIES
+from lambdamuscle.solvers.stepping import StepControl
 
 __all__ = [
     "GENERATORS", "MUSCLE_LAWS", "AnalysisSpec", "BoundarySpec", "MaterialSpec", "MeshSpec",
     "ModelSpec", "MuscleSpec", "NewtonSpec", "OutputSpec", "ProbeSpec", "SetSpec",
 ]
 
-GENERATORS = ("box", "fusiform", "lips")
+GENERATORS = ("box", "fusiform", "lips", "badin-face")
 MUSCLE_LAWS = ("dfm", "hill")
 CELL_TYPES = ("hexahedron", "tetra", "tetra10")
 
@@ -284,13 +285,18 @@ class AnalysisSpec(Strict):
                          "at most 1e9 steps")
         return self
 
+    def _steps_rule(self) -> StepControl:
+        """The step sizes as the stepper fills them in (its rule for dt_min, dt_max)."""
+        return StepControl(t_end=self.t_end, dt=self.dt, dt_min=self.dt_min,
+                           dt_max=self.dt_max)
+
     @property
     def dt_min_value(self) -> float:
-        return self.dt_min if self.dt_min is not None else min(self.dt, 1e-6 * self.t_end)
+        return self._steps_rule().dt_min
 
     @property
     def dt_max_value(self) -> float:
-        return self.dt_max if self.dt_max is not None else self.dt
+        return self._steps_rule().dt_max
 
 
 # ------------------------------------------------------------------------------ output

@@ -7,11 +7,16 @@ frictionless, one-sided penalty support of that surface at its reference positio
 leave the teeth, not move into them; the Badin face's default), ``"hold-x"`` (that surface
 held in x, both ways) or ``"none"`` (free). The built-in lips model is a block on its bone
 with no teeth-side surface: ``"none"``.
+
+Each setup names its bundled model files (``model_name``: ``models/data/<model_name>_dfm.toml``
+and ``_hill.toml``) and the changes (``model_changes``: dotted key -> value) that make those
+files describe this very mesh (its data folder, its ring, its resolution): the runs of
+:mod:`lambdamuscle.experiments.protrusion` are those model files.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from lambdamuscle.mesh.meshdata import MeshData
@@ -34,6 +39,10 @@ class FaceSetup:
     teeth_facing: tuple[tuple[float, float, float], float] | None = None
     #: default stand-in for the teeth, one of TEETH
     teeth: str = "none"
+    #: bundled model files of its protrusion runs: models/data/<model_name>_<law>.toml
+    model_name: str = "lips"
+    #: dotted model-file key -> value making the bundled files describe this mesh
+    model_changes: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.teeth not in TEETH:
@@ -48,7 +57,9 @@ def badin_setup(folder: str | Path, ring: str = "7M") -> FaceSetup:
     f = load_badin_face(folder, ring)
     return FaceSetup("badin-face", f.mesh, f.muscle_set, "tissue", f.fixed_sets,
                      f.upper_lip_node, f.lower_lip_node, teeth_set="teeth_surface",
-                     teeth_facing=TEETH_FACING, teeth="contact")
+                     teeth_facing=TEETH_FACING, teeth="contact", model_name="badin_face",
+                     model_changes={"data_folder": str(Path(folder).resolve()),
+                                    "mesh.parameters.ring": ring})
 
 
 def lips_setup(resolution: int = 2, cell_type: str = "hexahedron") -> FaceSetup:
@@ -57,4 +68,6 @@ def lips_setup(resolution: int = 2, cell_type: str = "hexahedron") -> FaceSetup:
     md = lips_mesh(resolution=resolution, cell_type=cell_type)
     return FaceSetup("lips", md, "orbicularis_oris", "tissue", ("bone", "outer_edge"),
                      int(md.node_sets["upper_lip_point"][0]),
-                     int(md.node_sets["lower_lip_point"][0]))
+                     int(md.node_sets["lower_lip_point"][0]), model_name="lips",
+                     model_changes={"mesh.parameters.resolution": resolution,
+                                    "mesh.parameters.cell_type": cell_type})
