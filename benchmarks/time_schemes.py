@@ -16,7 +16,8 @@ Cases (model files built here, run by ``run_model`` as ``lambdamuscle run`` runs
 
 Damping ``none``: no Rayleigh damping; ``rayleigh``: C = 19 M + 0.055 K0 for the lips (their
 own values), C = 10 M + 0.005 K0 for the fusiform muscle. Each run prints: scheme, damping,
-status, the time reached, accepted steps, cut-backs, Newton iterations and wall time (s).
+status, the time reached, accepted steps, cut-backs, Newton iterations, wall time (s) and
+the reason of a failure.
 """
 
 from __future__ import annotations
@@ -78,16 +79,16 @@ def run_one(case: str, scheme: str, damping: str) -> dict:
     raw = CASES[case](scheme, damping == "rayleigh")
     with tempfile.TemporaryDirectory() as tmp:
         model = model_from_dict(raw, Path(tmp) / f"{case}.toml")
+        cuts = []
         t0 = time.perf_counter()
-        res = run_model(model, out=Path(tmp) / "out", progress=False)
+        res = run_model(model, out=Path(tmp) / "out", progress=False,
+                        on_step=lambda sim, rec: cuts.append(rec.cuts))
         wall = time.perf_counter() - t0
-        summary = res.summary
-    failed_attempts = None
+    reason = res.report["reason"] if res.report else ""
     return {"case": case, "scheme": scheme, "damping": damping, "status": res.status,
-            "time_reached": res.time, "t_end": raw["analysis"]["t_end"],
-            "steps": summary.get("steps"), "newton": summary.get("newton_iterations_this_run"),
-            "cutbacks": failed_attempts if failed_attempts is not None
-            else summary.get("failed_attempts"), "wall_s": wall}
+            "time_reached": res.time, "t_end": raw["analysis"]["t_end"], "steps": res.steps,
+            "cutbacks": sum(cuts), "newton": res.summary["newton_iterations_this_run"],
+            "wall_s": wall, "reason": reason}
 
 
 def main(argv=None) -> None:
@@ -100,15 +101,15 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     rows = []
     print(f"{'case':20s} {'scheme':18s} {'damping':8s} {'status':8s} {'t reached':>9s} "
-          f"{'steps':>5s} {'Newton':>6s} {'wall s':>7s}", flush=True)
+          f"{'steps':>5s} {'cuts':>4s} {'Newton':>6s} {'wall s':>7s}  reason", flush=True)
     for case in args.case:
         for damping in args.damping:
             for scheme in args.scheme:
                 r = run_one(case, scheme, damping)
                 rows.append(r)
                 print(f"{case:20s} {scheme:18s} {damping:8s} {r['status']:8s} "
-                      f"{r['time_reached']:9.3f} {r['steps']:5d} {r['newton']:6d} "
-                      f"{r['wall_s']:7.1f}", flush=True)
+                      f"{r['time_reached']:9.3f} {r['steps']:5d} {r['cutbacks']:4d} "
+                      f"{r['newton']:6d} {r['wall_s']:7.1f}  {r['reason'][:60]}", flush=True)
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=2))
 

@@ -59,11 +59,12 @@ def test_analysis_spec_defaults_are_those_of_the_objects_it_builds():
         for key in set(spec) & set(defaults):
             if key in ("dt_min", "dt_max", "newton"):  # the rule (below), NewtonSpec (above)
                 continue
-            assert spec[key] == defaults[key], f"analysis.{key} vs {name}.{key}"
+            want = list(defaults[key]) if isinstance(defaults[key], tuple) else defaults[key]
+            assert spec[key] == want, f"analysis.{key} vs {name}.{key}"
             checked.add(key)
     assert {"t_end", "dt", "grow", "cut", "easy_iterations", "scheme", "rho_inf",
             "rayleigh_alpha", "rayleigh_beta", "initial_acceleration", "predictor",
-            "formulation", "variations", "quadrature_degree"} <= checked
+            "formulation", "variations", "quadrature_degree", "point_masses"} <= checked
 
 
 def test_support_defaults_are_unilateral_support_defaults():

@@ -14,7 +14,8 @@ density rho (kg/m^3) per region. The displacement residual becomes
     sigma0(w) = 2 mu dev eps(w) + kappa tr eps(w) I,  eps(w) = sym grad w,
 
 i.e. M a_m + C v_{n+1} + f_int(u_{n+1}) = f_ext(t_{n+1}) with the consistent mass M and
-Rayleigh damping C = alpha_R M + beta_R K0. K0 is the small-strain (linearised isotropic)
+Rayleigh damping C = alpha_R M + beta_R K0 (M includes the point masses of
+:mod:`lambdamuscle.fem.point_mass`, if any). K0 is the small-strain (linearised isotropic)
 stiffness at the reference state with each region's ``material.shear_modulus()`` and
 ``material.kappa`` taken when the Dynamics is created: fibre stiffness and later parameter
 changes (activation) do not enter the damping.
@@ -87,6 +88,7 @@ import numpy as np
 
 from lambdamuscle._dolfinx import MPI, PETSc, dolfinx, ufl
 from lambdamuscle.fem.jit import compile_form
+from lambdamuscle.fem.point_mass import PointMass, PointMassTerms
 from lambdamuscle.fem.solid import SolidProblem, collapse
 from lambdamuscle.materials.base import volumetric_energy
 
@@ -205,7 +207,8 @@ class Dynamics:
                  rho_inf: float = 0.8, beta: float | None = None, gamma: float | None = None,
                  v0: Callable[[np.ndarray], np.ndarray] | np.ndarray | dolfinx.fem.Function
                  | None = None,
-                 initial_acceleration: str = "consistent", predictor: str = "velocity"):
+                 initial_acceleration: str = "consistent", predictor: str = "velocity",
+                 point_masses: Sequence[PointMass] = ()):
         if getattr(problem, "_solver", None) is not None:
             raise RuntimeError("Dynamics must be attached before the problem's first solve")
         if predictor not in PREDICTORS:
@@ -236,6 +239,9 @@ class Dynamics:
         self.rayleigh_beta = const(rayleigh_beta)
         self._mu0 = [const(r.material.shear_modulus()) for r in problem.regions]
         self._kappa0 = [const(r.material.kappa) for r in problem.regions]
+        #: point masses (fem/point_mass.py): part of M, so of the inertia, the alpha_R M
+        #: damping and the kinetic energy
+        self.point_masses = PointMassTerms(problem, point_masses)
         self._forms: dict[str, object] = {}
         self._a0_pending = False
         self._in_hook = False
@@ -261,6 +267,8 @@ class Dynamics:
             form = form + self.rayleigh_alpha * self.rho[tag] * ufl.inner(vel, v) * dx
             form = form + self.rayleigh_beta * ufl.inner(self._sigma0(tag, vel),
                                                          ufl.sym(ufl.grad(v))) * dx
+        if self.point_masses:
+            form = form + self.rayleigh_alpha * self.point_masses.inner(vel, v)
         return form
 
     def _residual(self, problem, u, v):
@@ -269,13 +277,18 @@ class Dynamics:
         form = 0
         for tag in range(len(problem.regions)):
             form = form + self.rho[tag] * ufl.inner(am, v) * problem._dx(tag)
+        if self.point_masses:
+            form = form + self.point_masses.inner(am, v)
         return self._on * (form + self._damping(v1, v))
 
     def mass_form(self):
         """Consistent mass bilinear form on V: int rho du . dv dX."""
         du, dv = ufl.TrialFunction(self.V), ufl.TestFunction(self.V)
-        return sum(self.rho[t] * ufl.inner(du, dv) * self.problem._dx(t)
+        form = sum(self.rho[t] * ufl.inner(du, dv) * self.problem._dx(t)
                    for t in range(len(self.problem.regions)))
+        if self.point_masses:
+            form = form + self.point_masses.inner(du, dv)
+        return form
 
     def stiffness0_form(self):
         """Small-strain reference stiffness K0 on V: int sigma0(du) : eps(dv) dX."""
@@ -462,11 +475,17 @@ class Dynamics:
         return float(self.problem.mesh.comm.allreduce(val, op=MPI.SUM))
 
     def kinetic_energy(self) -> float:
-        """1/2 int rho v_n . v_n dX (J), at the committed velocity."""
+        """1/2 v_n . M v_n (J), at the committed velocity (point masses included)."""
         v = self.v_n
-        return self._assemble("kinetic", lambda: sum(
-            0.5 * self.rho[t] * ufl.inner(v, v) * self.problem._dx(t)
-            for t in range(len(self.problem.regions))))
+
+        def build():
+            form = sum(0.5 * self.rho[t] * ufl.inner(v, v) * self.problem._dx(t)
+                       for t in range(len(self.problem.regions)))
+            if self.point_masses:
+                form = form + 0.5 * self.point_masses.inner(v, v)
+            return form
+
+        return self._assemble("kinetic", build)
 
     def strain_energy(self, volumetric: str = "hu-washizu") -> float:
         """int W_dev + U dX (J) at the current solution (see the module docstring)."""

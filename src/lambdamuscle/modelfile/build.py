@@ -15,6 +15,7 @@ from lambdamuscle.fem.boundary import (
 )
 from lambdamuscle.fem.dynamics import Dynamics
 from lambdamuscle.fem.fe_mesh import FEMesh, create_fe_mesh
+from lambdamuscle.fem.point_mass import PointMass
 from lambdamuscle.fem.solid import MaterialRegion, SolidProblem
 from lambdamuscle.mesh.meshdata import MeshData
 from lambdamuscle.modelfile.model import Model
@@ -91,5 +92,7 @@ def build_simulation(model: Model, md: MeshData, comm=MPI.COMM_WORLD) -> Simulat
     if dynamic:
         dyn = Dynamics(pr, a.density, scheme=a.scheme, rayleigh_alpha=a.rayleigh_alpha,
                        rayleigh_beta=a.rayleigh_beta, rho_inf=a.rho_inf,
-                       initial_acceleration=a.initial_acceleration, predictor=a.predictor)
+                       initial_acceleration=a.initial_acceleration, predictor=a.predictor,
+                       point_masses=[PointMass(p.node_set, p.mass, f"analysis.point_masses[{i}]")
+                                     for i, p in enumerate(a.point_masses)])
     return Simulation(model, md, fm, pr, muscles, dyn)

@@ -119,6 +119,8 @@ variations = "invariant"    # material tangents in closed form through the invar
 # rayleigh_beta = 0.0       # s (stiffness-proportional damping)
 # initial_acceleration = "consistent"   # "consistent" | "zero"
 # predictor = "velocity"    # Newton starts each step at u_n + dt v_n | "none": at u_n
+# point_masses = [{ node_set = "right", mass = "5 g" }]   # masses (kg) on node sets, each
+                            # shared equally by the set's nodes (a tip load, an attached body)
 
 [analysis.newton]
 rtol = 1e-9

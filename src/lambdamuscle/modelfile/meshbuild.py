@@ -399,6 +399,8 @@ def _build_mesh(model: Model) -> MeshData:
                 raise ModelFileError(f"a {b.type} acts on boundary faces whose nodes are all in "
                                      "the node set; this set holds no whole boundary face",
                                      path=path, value=b.node_set)
+    for i, pm in enumerate(model.spec.analysis.point_masses):
+        _need_set(md.node_sets, "node", pm.node_set, ("analysis", "point_masses", i, "node_set"))
     for i, pr in enumerate(model.spec.output.probes):
         _need_set(md.node_sets, "node", pr.node_set, ("output", "probes", i, "node_set"))
     _fibres(model, md)

@@ -189,7 +189,7 @@ def _resolve(raw: dict, spec: ModelSpec, file: Path) -> Model:
                                  path=("analysis", "density"))
     if not dynamic:
         for key in ("scheme", "rho_inf", "density", "rayleigh_alpha", "rayleigh_beta",
-                    "initial_acceleration", "predictor"):
+                    "initial_acceleration", "predictor", "point_masses"):
             if key in a.model_fields_set:
                 warn.add("applies to dynamic analyses only; ignored (analysis.type = "
                          "\"quasi-static\")", path=("analysis", key))

@@ -23,7 +23,8 @@ from lambdamuscle.solvers.stepping import StepControl
 
 __all__ = [
     "GENERATORS", "MUSCLE_LAWS", "AnalysisSpec", "BoundarySpec", "MaterialSpec", "MeshSpec",
-    "ModelSpec", "MuscleSpec", "NewtonSpec", "OutputSpec", "ProbeSpec", "SetSpec",
+    "ModelSpec", "MuscleSpec", "NewtonSpec", "OutputSpec", "PointMassSpec", "ProbeSpec",
+    "SetSpec",
 ]
 
 GENERATORS = ("box", "fusiform", "lips", "badin-face")
@@ -248,6 +249,12 @@ def _density(value):
     return one(value)
 
 
+class PointMassSpec(Strict):
+    """A mass on a node set, shared equally by its nodes (dynamic analyses)."""
+    node_set: str
+    mass: Q("mass", gt=0)
+
+
 class AnalysisSpec(Strict):
     type: Literal["quasi-static", "dynamic"] = "quasi-static"
     t_end: Q("time", gt=0) = 1.0
@@ -267,6 +274,7 @@ class AnalysisSpec(Strict):
     rayleigh_beta: Q("time", ge=0) = 0.0
     initial_acceleration: Literal["consistent", "zero"] = "consistent"
     predictor: Annotated[str, _choice(PREDICTORS, "Newton starting guess")] = "velocity"
+    point_masses: list[PointMassSpec] = []
     newton: NewtonSpec = NewtonSpec()
 
     @model_validator(mode="after")

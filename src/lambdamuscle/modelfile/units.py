@@ -25,6 +25,7 @@ DIMENSIONS: dict[str, tuple[str, dict[str, float]]] = {
                        {"1/m": 1.0, "/m": 1.0, "1/mm": 1e3, "/mm": 1e3, "1/cm": 1e2}),
     "density": ("a density in kg/m^3", {"kg/m^3": 1.0, "g/cm^3": 1e3, "kg/m3": 1.0}),
     "force": ("a force in N", {"N": 1.0, "mN": 1e-3, "kN": 1e3}),
+    "mass": ("a mass in kg", {"kg": 1.0, "g": 1e-3, "mg": 1e-6}),
     "stiffness_per_area": ("a penalty stiffness per area in Pa/m",
                            {"Pa/m": 1.0, "N/m^3": 1.0, "kPa/mm": 1e6, "Pa/mm": 1e3}),
     "dimensionless": ("a plain number", {}),
