@@ -9,7 +9,8 @@ Cases (model files built here, run by ``run_model`` as ``lambdamuscle run`` runs
 * ``fusiform-dfm-step``: a 3 cm fusiform muscle (radius 5 mm mid, 2 mm ends; neo-Hookean
   mu = 5 kPa, kappa = 1 MPa, rho = 1060 kg/m^3), one end fixed, the other free; DFM
   sigma_max = 100 kPa, k = c l0 (c = 112 /m, l0 = 3 cm), delay 10 ms; lambda* steps from 1.0
-  to 0.85 at t = 0.05 s (within 1 ms); 0.5 s in 5 ms steps;
+  to 0.85 at t = 0.05 s (within 1 ms); 0.3 s in 5 ms steps (cut-backs down to dt / 64,
+  then the run counts as failed);
 * ``fusiform-hill-step``: the same muscle with a Hill law (smax = 100 kPa), excitation 0 -> 1
   at t = 0.05 s;
 * ``lips-dfm``, ``lips-hill``: the bundled lips protrusion models, 0.3 s.
@@ -51,7 +52,8 @@ def fusiform(law: str, scheme: str, damping: bool) -> dict:
                        "parameters": {"mu": 5000.0, "kappa": 1e6}}],
         "muscles": [{"name": "muscle", "cell_set": "all", "fibres": "mesh", **muscle}],
         "boundary": [{"type": "fixed", "node_set": "xmin"}],
-        "analysis": {"type": "dynamic", "scheme": scheme, "t_end": 0.5, "dt": 0.005,
+        "analysis": {"type": "dynamic", "scheme": scheme, "t_end": 0.3, "dt": 0.005,
+                     "dt_min": 0.005 / 64,
                      "density": 1060.0,
                      "rayleigh_alpha": 10.0 if damping else 0.0,
                      "rayleigh_beta": 0.005 if damping else 0.0},

@@ -77,10 +77,30 @@ def _advice(cells: list[dict], reason: str, model) -> list[str]:
     tips.append(f"lower analysis.dt_min (now {a.dt_min_value:g} s) or analysis.dt "
                 f"(now {a.dt:g} s)")
     tips.append("check that the boundary conditions prevent rigid-body motion")
+    if a.type == "dynamic":
+        tips.append(_dynamic_advice(a))
     if model.spec.analysis.type == "quasi-static" and model.muscles:
         tips.append("with strong muscles a dynamic analysis (analysis.type = \"dynamic\") "
                     "often converges where a quasi-static one does not")
     return tips
+
+
+def _dynamic_advice(a) -> str:
+    """The time scheme and the damping, with what to change (benchmarks/time_schemes.py)."""
+    damped = a.rayleigh_alpha > 0 or a.rayleigh_beta > 0
+    now = (f"analysis.scheme = \"{a.scheme}\""
+           + (f" (rho_inf = {a.rho_inf:g})" if a.scheme == "generalized-alpha" else "")
+           + f", rayleigh_alpha = {a.rayleigh_alpha:g} 1/s, rayleigh_beta = "
+             f"{a.rayleigh_beta:g} s")
+    if a.scheme == "backward-euler":
+        change = "the scheme already damps every high-frequency mode"
+    else:
+        change = ("analysis.scheme = \"backward-euler\" damps the high-frequency modes a "
+                  "sudden command or load excites (\"newmark\" keeps them undamped"
+                  + (", generalized-alpha damps them less the closer rho_inf is to 1"
+                     if a.scheme == "generalized-alpha" else "") + ")")
+    damping = "" if damped else "; or add Rayleigh damping (e.g. analysis.rayleigh_beta, s)"
+    return f"time integration: {now}: {change}{damping}"
 
 
 def failure_report(exc, step: int, last_step: int, last_time: float, cells: list[dict],
