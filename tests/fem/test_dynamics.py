@@ -103,7 +103,7 @@ def test_newmark_conserves_energy_to_second_order(formulation):
     drift = []
     for dt in (T1 / 28, T1 / 56):
         pr = _bar(formulation)
-        dyn = Dynamics(pr, RHO, v0=0.3 * phi)
+        dyn = Dynamics(pr, RHO, "newmark", v0=0.3 * phi)
         rec = _integrate(pr, dyn, dt, 3 * T1,
                          lambda dyn=dyn: (dyn.total_energy(), np.abs(dyn.u_n.x.array).max()))
         E = np.array([e for e, _ in rec])
@@ -203,7 +203,7 @@ def test_rayleigh_damping_decay_rate(alpha, beta):
     w = modes.omega[0]
     dt = T1 / 40
     pr = _bar()
-    dyn = Dynamics(pr, RHO, rayleigh_alpha=alpha, rayleigh_beta=beta, v0=1e-4 * phi)
+    dyn = Dynamics(pr, RHO, "newmark", rayleigh_alpha=alpha, rayleigh_beta=beta, v0=1e-4 * phi)
     q = _integrate(pr, dyn, dt, 3 * T1, lambda: modes.coordinates(dyn.u_n.x.array)[0])
     _, decay = fit_oscillation(q, dt)
     rate = 0.5 * (alpha + beta * w**2)
@@ -236,7 +236,7 @@ def test_cutback_restores_state_exactly():
     # a failed step inside run_steps: the run equals one taken at the cut size throughout
     def run(fail_once):
         pr = _bar("mixed")
-        dyn = Dynamics(pr, RHO, v0=0.3 * phi)
+        dyn = Dynamics(pr, RHO, "newmark", v0=0.3 * phi)
         if fail_once:
             solve = pr.solve
             state = {"failed": False}
@@ -285,7 +285,7 @@ def test_predictor_whose_guess_is_not_finite_is_dropped():
     _, phi = _first_mode()
     _, x_ref = _oscillating_bar("none", phi, tangent="full")
     pr = _bar("mixed")  # full Newton
-    dyn = Dynamics(pr, RHO, v0=2.0 * phi)
+    dyn = Dynamics(pr, RHO, "newmark", v0=2.0 * phi)
     pr.set_predictor(lambda: (dyn.dofs, np.full(len(dyn.dofs), np.nan)))
     summary = run_steps(pr, StepControl(t_end=8e-3, dt=1e-3, grow=1.0))
     assert summary.failed_attempts == 0
@@ -298,7 +298,7 @@ def test_free_body_momentum_with_consistent_initial_acceleration():
     F t exactly (Newmark conserves momentum; the consistent a_0 carries the load at t_0)."""
     t0 = 100.0  # Pa on the xmax face
     pr = _bar(dirichlet=(), loads=[Traction("xmax", (t0, 0.0, 0.0))])
-    dyn = Dynamics(pr, RHO)
+    dyn = Dynamics(pr, RHO, "newmark")
     F = t0 * B * B
     mass = RHO * L * B * B
     pr.build()
@@ -329,7 +329,7 @@ def test_release_from_preload_conserves_energy(formulation):
     released: the total energy stays the pre-stretch strain energy."""
     load = Traction("xmax", (500.0, 0.0, 0.0))
     pr = _bar(formulation, loads=[load])
-    dyn = Dynamics(pr, RHO, initial_acceleration="zero")
+    dyn = Dynamics(pr, RHO, "newmark", initial_acceleration="zero")
     dyn.active = False
     run_steps(pr, StepControl(t_end=1.0, dt=0.5))
     assert np.abs(dyn.v_n.x.array).max() == 0.0
@@ -357,13 +357,13 @@ def test_attach_checks():
     with pytest.raises(ValueError):
         Dynamics(pr, {"nowhere": 1000.0})
     with pytest.raises(ValueError):
-        Dynamics(pr, RHO, rayleigh_alpha=-1.0)
+        Dynamics(pr, RHO, "newmark", rayleigh_alpha=-1.0)
     with pytest.raises(ValueError, match="predictor = 'linear': allowed velocity, none"):
-        Dynamics(pr, RHO, predictor="linear")
+        Dynamics(pr, RHO, "newmark", predictor="linear")
     pr.set_time(0.0)
     pr.solve()
     with pytest.raises(RuntimeError):
-        Dynamics(pr, RHO)
+        Dynamics(pr, RHO, "newmark")
 
 
 @pytest.mark.slow
@@ -376,7 +376,7 @@ def test_energy_conservation_on_every_element(cell_type):
     drift = []
     for steps in (40, 80):
         pr = _bar("mixed", n=(4, 2, 2), cell_type=cell_type)
-        dyn = Dynamics(pr, RHO, v0=0.3 * phi)
+        dyn = Dynamics(pr, RHO, "newmark", v0=0.3 * phi)
         E = np.array(_integrate(pr, dyn, T / steps, 2 * T, dyn.total_energy))
         drift.append(np.abs(E - E[0]).max() / E[0])
     assert drift[0] < 1e-3, drift
@@ -449,7 +449,7 @@ def test_kept_tangents_follow_the_full_newton_trajectory():
     for tangent in ("full", "lagged", "broyden"):
         pr = _bar("mixed", n=(4, 2, 2))
         pr.newton_options = NewtonOptions(rtol=1e-10, atol=1e-14, tangent=tangent)
-        dyn = Dynamics(pr, RHO, v0=0.3 * phi)
+        dyn = Dynamics(pr, RHO, "newmark", v0=0.3 * phi)
         counts = {"it": 0, "fact": 0}
         orig = pr.solve
 

@@ -148,3 +148,11 @@ def test_calibrated_lambda_lives_in_the_bundled_files():
     assert bundled_model_dict("badin_face_dfm")["muscles"][0]["command"][-1][1] == 0.65
     assert dfm_final_lambda(lips, ProtrusionSettings()) == 0.70
     assert dfm_final_lambda(lips, ProtrusionSettings(dfm_lambda_final=0.8)) == 0.8
+
+
+def test_run_takes_a_bundled_model_by_name(capsys, tmp_path, monkeypatch):
+    from lambdamuscle.cli.run_cmd import main
+
+    monkeypatch.chdir(tmp_path)  # no file of that name here
+    assert main(["lips_hill", "--check"]) == 0
+    assert "valid (400 hexahedron cells" in capsys.readouterr().err

@@ -21,7 +21,9 @@ EXIT_FAILED = 3
 
 
 def configure(p: argparse.ArgumentParser) -> None:
-    p.add_argument("model", nargs="?", metavar="MODEL.toml", help="the model file")
+    p.add_argument("model", nargs="?", metavar="MODEL.toml",
+                   help="the model file, or the name of a bundled one (lips_dfm, lips_hill, "
+                        "badin_face_dfm, badin_face_hill: lambdamuscle/models/data)")
     p.add_argument("--out", metavar="DIR", default=None,
                    help="output folder (default: output.folder, else out/<model name>)")
     p.add_argument("--resume", metavar="DIR", default=None,
@@ -77,10 +79,21 @@ def run_command(args: argparse.Namespace) -> int:
         return EXIT_INPUT
 
 
+def _model_path(name: str):
+    """The file ``name``, else the bundled model of that name."""
+    from pathlib import Path
+
+    from lambdamuscle.models import BUNDLED_MODELS, bundled_model_path
+
+    if not Path(name).exists() and name in BUNDLED_MODELS:
+        return bundled_model_path(name)
+    return Path(name)
+
+
 def _run(args: argparse.Namespace) -> int:
     from lambdamuscle.modelfile import build_mesh, load_model, run_model
 
-    model = load_model(args.model, args.overrides)
+    model = load_model(_model_path(args.model), args.overrides)
     for w in model.warnings:
         _print(f"lambdamuscle run: warning: {w}")
     if args.check:
