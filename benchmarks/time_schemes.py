@@ -6,6 +6,8 @@ Run: PYTHONPATH=src .venv/bin/python benchmarks/time_schemes.py [--case NAME ...
 
 Cases (model files built here, run by ``run_model`` as ``lambdamuscle run`` runs them):
 
+* ``defaults-dynamic``: ``lambdamuscle run --print-defaults`` (a 10 mm box, neo-Hookean
+  mu = 5 kPa, a DFM muscle whose lambda* ramps 1 -> 0.9 over 1 s, dt = 0.1 s) made dynamic;
 * ``fusiform-dfm-step``: a 3 cm fusiform muscle (radius 5 mm mid, 2 mm ends; neo-Hookean
   mu = 5 kPa, kappa = 1 MPa, rho = 1060 kg/m^3), one end fixed, the other free; DFM
   sigma_max = 100 kPa, k = c l0 (c = 112 /m, l0 = 3 cm), delay 10 ms; lambda* steps from 1.0
@@ -16,9 +18,9 @@ Cases (model files built here, run by ``run_model`` as ``lambdamuscle run`` runs
 * ``lips-dfm``, ``lips-hill``: the bundled lips protrusion models, 0.3 s.
 
 Damping ``none``: no Rayleigh damping; ``rayleigh``: C = 19 M + 0.055 K0 for the lips (their
-own values), C = 10 M + 0.005 K0 for the fusiform muscle. Each run prints: scheme, damping,
-status, the time reached, accepted steps, cut-backs, Newton iterations, wall time (s) and
-the reason of a failure.
+own values), C = 10 M + 0.005 K0 for the fusiform muscle and the defaults' box. Each run
+prints: scheme, damping, status, the time reached, accepted steps, cut-backs, Newton
+iterations, wall time (s) and the reason of a failure.
 """
 
 from __future__ import annotations
@@ -27,9 +29,10 @@ import argparse
 import json
 import tempfile
 import time
+import tomllib
 from pathlib import Path
 
-from lambdamuscle.modelfile import model_from_dict, run_model
+from lambdamuscle.modelfile import DEFAULTS_TOML, model_from_dict, run_model
 from lambdamuscle.models import bundled_model_dict
 
 SCHEMES = ("newmark", "generalized-alpha", "backward-euler")
@@ -71,7 +74,16 @@ def lips(law: str, scheme: str, damping: bool) -> dict:
     return raw
 
 
-CASES = {"fusiform-dfm-step": lambda s, d: fusiform("dfm", s, d),
+def defaults(scheme: str, damping: bool) -> dict:
+    raw = tomllib.loads(DEFAULTS_TOML)
+    raw["analysis"].update(type="dynamic", scheme=scheme)
+    if damping:
+        raw["analysis"].update(rayleigh_alpha=10.0, rayleigh_beta=0.005)
+    raw["output"] = {"xdmf_every": 0, "progress": False}
+    return raw
+
+
+CASES = {"defaults-dynamic": defaults,"fusiform-dfm-step": lambda s, d: fusiform("dfm", s, d),
          "fusiform-hill-step": lambda s, d: fusiform("hill", s, d),
          "lips-dfm": lambda s, d: lips("dfm", s, d),
          "lips-hill": lambda s, d: lips("hill", s, d)}

@@ -259,6 +259,7 @@ def run_protrusion(setup: FaceSetup, s: ProtrusionSettings, out: str | Path) -> 
 
     res = run_model(model, out, progress=s.show_progress, on_step=on_step)
     pr = res.simulation.problem
+    pr.mesh.comm.Barrier()  # results.csv is complete on every rank
     rows = _write_protrusion_csv(out)
     final = np.array(rows[-1][1:])
     slow = state["slow"]

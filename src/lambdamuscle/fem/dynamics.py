@@ -22,7 +22,12 @@ changes (activation) do not enter the damping.
 
 Schemes (a_{n+1}, v_{n+1} are UFL expressions of the unknown u_{n+1} and the old state):
 
-``newmark`` (default beta = 1/4, gamma = 1/2: average acceleration / trapezoidal rule)
+The default is ``backward-euler``: on the step commands and models of
+benchmarks/time_schemes.py it finished every run another scheme finished and went furthest
+in those none finished (benchmarks/README.md). Its numerical damping (below) costs accuracy
+in free vibration: name ``newmark`` or ``generalized-alpha`` for that.
+
+``newmark`` (beta = 1/4, gamma = 1/2 by default: average acceleration / trapezoidal rule)
     a_{n+1} = (u_{n+1} - u_n - dt v_n) / (beta dt^2) - (1/(2 beta) - 1) a_n
     v_{n+1} = v_n + dt ((1 - gamma) a_n + gamma a_{n+1}),   a_m = a_{n+1}
     Second order, unconditionally stable, no numerical dissipation (linear: energy exactly
@@ -69,7 +74,7 @@ energy here: the strain energy is complete for the isotropic laws only.
 Predictor (``predictor="velocity"``, the default): each step's Newton iteration starts from
 u_{n+1}^0 = u_n + dt v_n instead of u_n. Newton's tolerance stays relative to |R| at u_n, so
 the converged state meets the same test as without a predictor and the better guess saves
-iterations (Badin face, Hill, 0.5 s: 734 instead of 959). A guess whose residual is not
+iterations (benchmarks/README.md). A guess whose residual is not
 finite (it would invert elements) is dropped for that step. ``predictor="none"`` starts
 from u_n.
 
@@ -93,6 +98,8 @@ from lambdamuscle.fem.solid import SolidProblem, collapse
 from lambdamuscle.materials.base import volumetric_energy
 
 SCHEMES = ("newmark", "generalized-alpha", "backward-euler")
+#: the scheme of a Dynamics (and of a model file) that names none (see the module notes)
+DEFAULT_SCHEME = "backward-euler"
 PREDICTORS = ("velocity", "none")
 
 
@@ -107,7 +114,7 @@ class Scheme:
     alpha_m: float = 0.0
 
     @classmethod
-    def make(cls, scheme: str = "newmark", *, rho_inf: float = 0.8,
+    def make(cls, scheme: str = DEFAULT_SCHEME, *, rho_inf: float = 0.8,
              beta: float | None = None, gamma: float | None = None) -> Scheme:
         if scheme == "newmark":
             b = 0.25 if beta is None else float(beta)
@@ -202,7 +209,7 @@ class Dynamics:
     (``run_steps`` or set_time/solve/commit_step).
     """
 
-    def __init__(self, problem: SolidProblem, density, scheme: str = "newmark", *,
+    def __init__(self, problem: SolidProblem, density, scheme: str = DEFAULT_SCHEME, *,
                  rayleigh_alpha: float = 0.0, rayleigh_beta: float = 0.0,
                  rho_inf: float = 0.8, beta: float | None = None, gamma: float | None = None,
                  v0: Callable[[np.ndarray], np.ndarray] | np.ndarray | dolfinx.fem.Function

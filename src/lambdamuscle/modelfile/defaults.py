@@ -112,7 +112,9 @@ variations = "invariant"    # material tangents in closed form through the invar
                             # "automatic" (UFL differentiates everything; same tangent, slower)
 # quadrature_degree = 2     # default: the element's
 # dynamic analyses only (a warning if given for a quasi-static one):
-# scheme = "newmark"        # "newmark" | "generalized-alpha" | "backward-euler"
+# scheme = "backward-euler" # "backward-euler" (first order, damps high modes; the one that
+                            # went furthest on step commands) | "newmark" (no numerical
+                            # damping) | "generalized-alpha" (second order, rho_inf)
 # rho_inf = 0.8             # generalized-alpha spectral radius at infinity
 # density = 1000.0          # kg/m^3, or { cell_set = value, ... } for every material set
 # rayleigh_alpha = 0.0      # 1/s (mass-proportional damping)

@@ -12,7 +12,7 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
 from pydantic_core import PydanticCustomError
 
-from lambdamuscle.fem.dynamics import PREDICTORS, SCHEMES
+from lambdamuscle.fem.dynamics import DEFAULT_SCHEME, PREDICTORS, SCHEMES
 from lambdamuscle.fem.solid import VARIATIONS
 from lambdamuscle.materials.registry import MATERIALS
 from lambdamuscle.modelfile.errors import suggest
@@ -267,7 +267,7 @@ class AnalysisSpec(Strict):
     formulation: Literal["mixed", "displacement"] = "mixed"
     variations: Annotated[str, _choice(VARIATIONS, "tangent differentiation")] = "invariant"
     quadrature_degree: Annotated[int, Field(ge=1, le=12)] | None = None
-    scheme: Annotated[str, _choice(SCHEMES, "time integration scheme")] = "newmark"
+    scheme: Annotated[str, _choice(SCHEMES, "time integration scheme")] = DEFAULT_SCHEME
     rho_inf: Q("dimensionless", ge=0, le=1) = 0.8
     density: Annotated[float | dict[str, float], BeforeValidator(_density)] = 1000.0
     rayleigh_alpha: Q("rate", ge=0) = 0.0
