@@ -313,6 +313,7 @@ def _write_protrusion_csv(out: Path) -> list[list[float]]:
         for r in rows:
             table.append(r, flush=False)
         table.flush()
+    MPI.COMM_WORLD.Barrier()  # written before any rank reads it
     return rows
 
 
