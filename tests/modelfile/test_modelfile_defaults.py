@@ -156,3 +156,56 @@ def test_run_takes_a_bundled_model_by_name(capsys, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # no file of that name here
     assert main(["lips_hill", "--check"]) == 0
     assert "valid (400 hexahedron cells" in capsys.readouterr().err
+
+
+def _comment_block(start: str, stop: str) -> dict:
+    """``name = value`` pairs (numbers, booleans, the first of "a" | "b") of the comment lines
+    of --print-defaults from the one starting with ``start`` to the one before ``stop``."""
+    lines = DEFAULTS_TOML.splitlines()
+    i = next(k for k, ln in enumerate(lines) if ln.startswith(start))
+    j = next(k for k, ln in enumerate(lines) if k > i and ln.startswith(stop))
+    text = " ".join(ln.lstrip("# ") for ln in lines[i:j])
+    out = {}
+    for m in re.finditer(r"([a-z_0-9]+) = (\"[^\"]*\"|true|false|[0-9][0-9.e+-]*)", text):
+        out[m.group(1)] = tomllib.loads(f"v = {m.group(2)}")["v"]
+    return out
+
+
+def test_print_defaults_states_the_muscle_law_defaults():
+    from lambdamuscle.muscle.params import DFMParams, HillParams
+
+    for law, cls, start, stop in (("dfm", DFMParams, "# dfm:", "# hill:"),
+                                  ("hill", HillParams, "# hill:", "parameters =")):
+        stated = _comment_block(start, stop)
+        defaults = _dataclass_defaults(cls)
+        assert len(stated) >= 5, (law, stated)
+        for key, value in stated.items():
+            assert value == defaults[key], f"{law}.{key}: --print-defaults says {value!r}"
+
+
+def test_print_defaults_states_the_generator_defaults():
+    from lambdamuscle.modelfile.meshbuild import GENERATOR_PARAMETERS
+
+    for gen, start, stop in (("box", "# box:", "# fusiform:"),
+                             ("fusiform", "# fusiform:", "# lips:"),
+                             ("lips", "# lips:", "lx =")):
+        stated = _comment_block(start, stop)
+        table = {k: d for k, (_, d) in GENERATOR_PARAMETERS[gen].items()}
+        assert len(stated) >= 2, (gen, stated)
+        for key, value in stated.items():
+            assert value == table[key], f"{gen}.{key}: --print-defaults says {value!r}"
+
+
+def test_the_badin_face_setup_states_what_its_model_file_holds():
+    from lambdamuscle.models.face_setup import badin_setup
+    from shared_data import require_badin
+
+    setup = badin_setup(require_badin())
+    raw = bundled_model_dict("badin_face_hill")
+    supports = [b for b in raw["boundary"] if b["type"] == "support"]
+    assert setup.teeth == "contact" and len(supports) == 1
+    assert supports[0]["node_set"] == setup.teeth_set
+    assert (tuple(supports[0]["facing"]["direction"]), supports[0]["facing"]["min_cos"]) == \
+        setup.teeth_facing
+    fixed = tuple(b["node_set"] for b in raw["boundary"] if b["type"] == "fixed")
+    assert fixed == setup.fixed_sets
