@@ -15,35 +15,52 @@ from pathlib import Path
 from lambdamuscle.experiments.protrusion import ProtrusionFailedError, ProtrusionSettings
 
 
-def _common(p, t_end: float | None) -> None:
+def _file_values(name: str) -> dict:
+    """What the help texts quote of the bundled model file ``name``."""
+    from lambdamuscle.modelfile.units import parse_quantity
+    from lambdamuscle.models import bundled_model_dict
+
+    raw = bundled_model_dict(name)
+    a = raw["analysis"]
+    support = [b for b in raw["boundary"] if b["type"] == "support"]
+    return {"t_end": parse_quantity(a["t_end"], "time"), "dt": parse_quantity(a["dt"], "time"),
+            "xdmf_every": raw.get("output", {}).get("xdmf_every", 10),
+            "tangent": a.get("newton", {}).get("tangent", "full"),
+            "factor": support[0].get("factor", 100.0) if support else None}
+
+
+def _common(p, t_end: float | None, model: str) -> None:
+    f = _file_values(model)
     if t_end is None:
         p.add_argument("--t-end", type=float, default=None,
-                       help="end time (s; default: the model file's, 1 s)")
+                       help=f"end time (s; default: the model file's, {f['t_end']:g} s)")
     else:
         p.add_argument("--t-end", type=float, default=t_end, help=f"end time (s, default {t_end})")
     p.add_argument("--dt", type=float, default=None,
-                   help="time step (s; default: the model file's, 5 ms; dt_min and dt_max "
-                        "keep their ratios to it)")
+                   help=f"time step (s; default: the model file's, {f['dt']:g} s; dt_min and "
+                        "dt_max keep their ratios to it)")
     p.add_argument("--dfm-lambda-final", type=float, default=None,
                    help="final DFM threshold lambda* of the command ramp (default: the model "
                         "file's calibrated value)")
     p.add_argument("--write-every", type=int, default=None,
-                   help="XDMF output every N steps (default: the model file's, 10)")
+                   help=f"XDMF output every N steps (default: the model file's, "
+                        f"{f['xdmf_every']})")
     p.add_argument("--tangent", choices=("broyden", "lagged", "full"), default=None,
                    help="Newton tangent: keep the factorisation while it converges, with "
-                        "Broyden updates (broyden, the model file's) or without (lagged), or "
-                        "refresh it every iteration (full)")
+                        "Broyden updates (broyden) or without (lagged), or refresh it every "
+                        f"iteration (full); default: the model file's, {f['tangent']}")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def _teeth(p) -> None:
+def _teeth(p, model: str) -> None:
+    factor = _file_values(model)["factor"]
     p.add_argument("--teeth", choices=("contact", "hold-x", "none"), default=None,
                    help="stand-in for the teeth behind the lips: a one-sided frictionless "
                         "penalty support (contact, the face model's default), the teeth-side "
                         "lip surface held in x (hold-x), or nothing (none)")
     p.add_argument("--teeth-penalty-factor", type=float, default=None,
                    help="teeth contact penalty k = factor * 6 c10 / h (default: the model "
-                        "file's, 100)")
+                        f"file's, {factor:g})")
 
 
 def add_parsers(sub) -> None:
@@ -52,23 +69,23 @@ def add_parsers(sub) -> None:
     p.add_argument("--model", choices=("dfm", "hill"), required=True)
     p.add_argument("--ring", default="7M", help="orbicularis oris ring (default 7M)")
     p.add_argument("--out", required=True)
-    _common(p, None)
-    _teeth(p)
+    _common(p, None, "badin_face_hill")
+    _teeth(p, "badin_face_hill")
     p.set_defaults(func=run_face)
 
     p = sub.add_parser("fig3", help="Figure 3: DFM and Hill protrusion on the face model")
     p.add_argument("--mesh-dir", required=True)
     p.add_argument("--ring", default="7M")
     p.add_argument("--out", required=True)
-    _common(p, None)
-    _teeth(p)
+    _common(p, None, "badin_face_hill")
+    _teeth(p, "badin_face_hill")
     p.set_defaults(func=run_fig3_cmd)
 
     p = sub.add_parser("demo", help="quick demo: DFM vs Hill lip protrusion on the built-in "
                                     "lips model (no files needed)")
     p.add_argument("--out", default="out/demo")
     p.add_argument("--resolution", type=int, default=1, help="lips mesh resolution (1-4)")
-    _common(p, 0.6)
+    _common(p, 0.6, "lips_hill")
     p.set_defaults(func=run_demo)
 
 
