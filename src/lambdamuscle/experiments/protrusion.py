@@ -162,7 +162,7 @@ def protrusion_model_dict(setup: FaceSetup, s: ProtrusionSettings) -> dict:
     rows = [list(map(float, r)) for r in muscle["command"]]
     if s.ramp_time is not None:
         t_ramp = rows[-1][0]
-        rows = [[t * s.ramp_time / t_ramp, v] for t, v in rows]
+        rows = [[t / t_ramp * s.ramp_time, v] for t, v in rows]
     if s.model == "dfm" and s.dfm_lambda_final is not None:
         final = rows[-1][1]
         rows = [[t, 1.0 + (v - 1.0) * (s.dfm_lambda_final - 1.0) / (final - 1.0)]
