@@ -209,12 +209,6 @@ def protrusion_simulation(setup: FaceSetup, s: ProtrusionSettings,
     return build_simulation(model, build_mesh(model), comm), step_control(model)
 
 
-def build_problem(setup: FaceSetup, s: ProtrusionSettings, comm=MPI.COMM_WORLD):
-    """(problem, muscle, dynamics) of a protrusion run (see :func:`protrusion_simulation`)."""
-    sim, _ = protrusion_simulation(setup, s, comm)
-    return sim.problem, sim.muscles[0], sim.dynamics
-
-
 class LipProbe:
     """x-displacement of given mesh nodes (serial or parallel)."""
 
