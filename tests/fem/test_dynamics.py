@@ -103,7 +103,7 @@ def test_newmark_conserves_energy_to_second_order(formulation):
     _, phi = _first_mode(formulation)
     drift = []
     for dt in (T1 / 28, T1 / 56):
-        pr = _bar(formulation, dynamics=Dynamics(RHO, v0=0.3 * phi))
+        pr = _bar(formulation, dynamics=Dynamics(RHO, "newmark", v0=0.3 * phi))
         dyn = pr.dynamics
         rec = _integrate(pr, dyn, dt, 3 * T1,
                          lambda dyn=dyn: (dyn.total_energy(), np.abs(dyn.u_n.x.array).max()))
@@ -203,7 +203,8 @@ def test_rayleigh_damping_decay_rate(alpha, beta):
     modes, phi = _first_mode()
     w = modes.omega[0]
     dt = T1 / 40
-    pr = _bar(dynamics=Dynamics(RHO, rayleigh_alpha=alpha, rayleigh_beta=beta, v0=1e-4 * phi))
+    pr = _bar(dynamics=Dynamics(RHO, "newmark", rayleigh_alpha=alpha, rayleigh_beta=beta,
+                                v0=1e-4 * phi))
     dyn = pr.dynamics
     q = _integrate(pr, dyn, dt, 3 * T1, lambda: modes.coordinates(dyn.u_n.x.array)[0])
     _, decay = fit_oscillation(q, dt)
@@ -236,7 +237,7 @@ def test_cutback_restores_state_exactly():
 
     # a failed step inside run_steps: the run equals one taken at the cut size throughout
     def run(fail_once):
-        pr = _bar("mixed", dynamics=Dynamics(RHO, v0=0.3 * phi))
+        pr = _bar("mixed", dynamics=Dynamics(RHO, "newmark", v0=0.3 * phi))
         dyn = pr.dynamics
         if fail_once:
             solve = pr.solve
@@ -285,7 +286,7 @@ def test_velocity_predictor_saves_iterations_and_keeps_the_answer(scheme):
 def test_predictor_whose_guess_is_not_finite_is_dropped():
     _, phi = _first_mode()
     _, x_ref = _oscillating_bar("none", phi, tangent="full")
-    pr = _bar("mixed", dynamics=Dynamics(RHO, v0=2.0 * phi))  # full Newton
+    pr = _bar("mixed", dynamics=Dynamics(RHO, "newmark", v0=2.0 * phi))  # full Newton
     dyn = pr.dynamics
     pr.set_predictor(lambda: (dyn.dofs, np.full(len(dyn.dofs), np.nan)))
     summary = run_steps(pr, StepControl(t_end=8e-3, dt=1e-3, grow=1.0))
@@ -298,7 +299,8 @@ def test_free_body_momentum_with_consistent_initial_acceleration():
     """An unconstrained bar pulled by a dead traction: the momentum int rho v dX grows as
     F t exactly (Newmark conserves momentum; the consistent a_0 carries the load at t_0)."""
     t0 = 100.0  # Pa on the xmax face
-    pr = _bar(dirichlet=(), loads=[Traction("xmax", (t0, 0.0, 0.0))], dynamics=Dynamics(RHO))
+    pr = _bar(dirichlet=(), loads=[Traction("xmax", (t0, 0.0, 0.0))],
+              dynamics=Dynamics(RHO, "newmark"))
     dyn = pr.dynamics
     F = t0 * B * B
     mass = RHO * L * B * B
@@ -329,7 +331,8 @@ def test_release_from_preload_conserves_energy(formulation):
     """Quasi-static pre-stretch (inertia off), then the load is removed and the body is
     released: the total energy stays the pre-stretch strain energy."""
     load = Traction("xmax", (500.0, 0.0, 0.0))
-    pr = _bar(formulation, loads=[load], dynamics=Dynamics(RHO, initial_acceleration="zero"))
+    pr = _bar(formulation, loads=[load],
+              dynamics=Dynamics(RHO, "newmark", initial_acceleration="zero"))
     dyn = pr.dynamics
     dyn.active = False
     run_steps(pr, StepControl(t_end=1.0, dt=0.5))
@@ -382,7 +385,8 @@ def test_energy_conservation_on_every_element(cell_type):
     T = 2 * math.pi / modes.omega[0]
     drift = []
     for steps in (40, 80):
-        pr = _bar("mixed", n=(4, 2, 2), cell_type=cell_type, dynamics=Dynamics(RHO, v0=0.3 * phi))
+        pr = _bar("mixed", n=(4, 2, 2), cell_type=cell_type,
+                  dynamics=Dynamics(RHO, "newmark", v0=0.3 * phi))
         dyn = pr.dynamics
         E = np.array(_integrate(pr, dyn, T / steps, 2 * T, dyn.total_energy))
         drift.append(np.abs(E - E[0]).max() / E[0])
@@ -457,7 +461,7 @@ def test_kept_tangents_follow_the_full_newton_trajectory():
     T = 2 * math.pi / modes.omega[0]
     runs = {}
     for tangent in ("full", "lagged", "broyden"):
-        pr = _bar("mixed", n=(4, 2, 2), dynamics=Dynamics(RHO, v0=0.3 * phi))
+        pr = _bar("mixed", n=(4, 2, 2), dynamics=Dynamics(RHO, "newmark", v0=0.3 * phi))
         pr.newton_options = NewtonOptions(rtol=1e-10, atol=1e-14, tangent=tangent)
         dyn = pr.dynamics
         counts = {"it": 0, "fact": 0}

@@ -99,7 +99,7 @@ def test_badin_teeth_contact_upper_lip_protrudes(tmp_path):
                            show_progress=False, teeth="contact")
     info = run_protrusion(setup, s, tmp_path)
     assert info["failed_attempts"] == 0
-    assert info["final_upper_lip_dx_m"] < -2e-4
+    assert info["final_upper_lip_protrusion_m"] > 2e-4
     assert 0 <= info["teeth_max_penetration_m"] < 3e-4
-    assert info["teeth_max_penetration_m"] < 0.25 * abs(info["final_upper_lip_dx_m"])
+    assert info["teeth_max_penetration_m"] < 0.25 * info["final_upper_lip_protrusion_m"]
     assert info["teeth_final_force_N"] > 0

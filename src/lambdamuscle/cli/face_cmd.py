@@ -1,35 +1,66 @@
-"""``lambdamuscle face``, ``fig3`` and ``demo``: lip protrusion by the orbicularis oris."""
+"""``lambdamuscle face``, ``fig3`` and ``demo``: lip protrusion by the orbicularis oris.
+
+Each runs the bundled model files of its face model (``lambdamuscle/models/data``:
+``badin_face_<law>.toml`` for ``face`` and ``fig3``, ``lips_<law>.toml`` for ``demo``);
+an option left out keeps the file's value (see :mod:`lambdamuscle.experiments.protrusion`).
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
-from dataclasses import replace
+import sys
 from pathlib import Path
 
-from lambdamuscle.experiments.protrusion import ProtrusionSettings, run_protrusion
+from lambdamuscle.experiments.protrusion import ProtrusionFailedError, ProtrusionSettings
 
 
-def _common(p, t_end: float, dt: float) -> None:
-    p.add_argument("--t-end", type=float, default=t_end, help=f"end time (s, default {t_end})")
-    p.add_argument("--dt", type=float, default=dt, help=f"time step (s, default {dt})")
+def _file_values(name: str) -> dict:
+    """What the help texts quote of the bundled model file ``name``."""
+    from lambdamuscle.modelfile.units import parse_quantity
+    from lambdamuscle.models import bundled_model_dict
+
+    raw = bundled_model_dict(name)
+    a = raw["analysis"]
+    support = [b for b in raw["boundary"] if b["type"] == "support"]
+    return {"t_end": parse_quantity(a["t_end"], "time"), "dt": parse_quantity(a["dt"], "time"),
+            "xdmf_every": raw.get("output", {}).get("xdmf_every", 10),
+            "tangent": a.get("newton", {}).get("tangent", "full"),
+            "factor": support[0].get("factor", 100.0) if support else None}
+
+
+def _common(p, t_end: float | None, model: str) -> None:
+    f = _file_values(model)
+    if t_end is None:
+        p.add_argument("--t-end", type=float, default=None,
+                       help=f"end time (s; default: the model file's, {f['t_end']:g} s)")
+    else:
+        p.add_argument("--t-end", type=float, default=t_end, help=f"end time (s, default {t_end})")
+    p.add_argument("--dt", type=float, default=None,
+                   help=f"time step (s; default: the model file's, {f['dt']:g} s; dt_min and "
+                        "dt_max keep their ratios to it)")
     p.add_argument("--dfm-lambda-final", type=float, default=None,
-                   help="final DFM threshold lambda* of the command ramp")
-    p.add_argument("--write-every", type=int, default=10, help="XDMF output every N steps")
-    p.add_argument("--tangent", choices=("broyden", "lagged", "full"), default="broyden",
+                   help="final DFM threshold lambda* of the command ramp (default: the model "
+                        "file's calibrated value)")
+    p.add_argument("--write-every", type=int, default=None,
+                   help=f"XDMF output every N steps (default: the model file's, "
+                        f"{f['xdmf_every']})")
+    p.add_argument("--tangent", choices=("broyden", "lagged", "full"), default=None,
                    help="Newton tangent: keep the factorisation while it converges, with "
-                        "Broyden updates (broyden, default) or without (lagged), or refresh "
-                        "it every iteration (full)")
-    p.add_argument("--no-progress", action="store_true")
+                        "Broyden updates (broyden) or without (lagged), or refresh it every "
+                        f"iteration (full); default: the model file's, {f['tangent']}")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
-def _teeth(p) -> None:
+def _teeth(p, model: str) -> None:
+    factor = _file_values(model)["factor"]
     p.add_argument("--teeth", choices=("contact", "hold-x", "none"), default=None,
                    help="stand-in for the teeth behind the lips: a one-sided frictionless "
                         "penalty support (contact, the face model's default), the teeth-side "
                         "lip surface held in x (hold-x), or nothing (none)")
     p.add_argument("--teeth-penalty-factor", type=float, default=None,
-                   help="teeth contact penalty k = factor * 6 c10 / h (default 100)")
+                   help="teeth contact penalty k = factor * 6 c10 / h (default: the model "
+                        f"file's, {factor:g})")
 
 
 def add_parsers(sub) -> None:
@@ -38,42 +69,49 @@ def add_parsers(sub) -> None:
     p.add_argument("--model", choices=("dfm", "hill"), required=True)
     p.add_argument("--ring", default="7M", help="orbicularis oris ring (default 7M)")
     p.add_argument("--out", required=True)
-    _common(p, 1.0, 0.005)
-    _teeth(p)
+    _common(p, None, "badin_face_hill")
+    _teeth(p, "badin_face_hill")
     p.set_defaults(func=run_face)
 
     p = sub.add_parser("fig3", help="Figure 3: DFM and Hill protrusion on the face model")
     p.add_argument("--mesh-dir", required=True)
     p.add_argument("--ring", default="7M")
     p.add_argument("--out", required=True)
-    _common(p, 1.0, 0.005)
-    _teeth(p)
+    _common(p, None, "badin_face_hill")
+    _teeth(p, "badin_face_hill")
     p.set_defaults(func=run_fig3_cmd)
 
     p = sub.add_parser("demo", help="quick demo: DFM vs Hill lip protrusion on the built-in "
                                     "lips model (no files needed)")
     p.add_argument("--out", default="out/demo")
     p.add_argument("--resolution", type=int, default=1, help="lips mesh resolution (1-4)")
-    _common(p, 0.6, 0.005)
+    _common(p, 0.6, "lips_hill")
     p.set_defaults(func=run_demo)
 
 
 def _settings(args, model: str = "hill") -> ProtrusionSettings:
-    s = ProtrusionSettings(model=model, t_end=args.t_end, dt=args.dt,
-                           write_every=args.write_every, show_progress=not args.no_progress,
-                           newton={"tangent": args.tangent})
-    if args.dfm_lambda_final is not None:
-        s.dfm_lambda_final = args.dfm_lambda_final
-    teeth = {k: getattr(args, k, None) for k in ("teeth", "teeth_penalty_factor")}
-    teeth = {k: v for k, v in teeth.items() if v is not None}
-    return replace(s, **teeth) if teeth else s
+    return ProtrusionSettings(
+        model=model, t_end=args.t_end, dt=args.dt, dfm_lambda_final=args.dfm_lambda_final,
+        write_every=args.write_every, show_progress=not args.no_progress,
+        newton={} if args.tangent is None else {"tangent": args.tangent},
+        teeth=getattr(args, "teeth", None),
+        teeth_penalty_factor=getattr(args, "teeth_penalty_factor", None))
+
+
+def _failed(exc: ProtrusionFailedError) -> int:
+    print(str(exc), file=sys.stderr)
+    return 3
 
 
 def run_face(args: argparse.Namespace) -> int:
+    from lambdamuscle.experiments.protrusion import run_protrusion
     from lambdamuscle.models.face_setup import badin_setup
 
     setup = badin_setup(args.mesh_dir, args.ring)
-    run_protrusion(setup, _settings(args, args.model), Path(args.out))
+    try:
+        run_protrusion(setup, _settings(args, args.model), Path(args.out))
+    except ProtrusionFailedError as exc:
+        return _failed(exc)
     print(f"face: wrote {args.out}/protrusion.csv, displacement.xdmf, final.png")
     return 0
 
@@ -83,7 +121,10 @@ def run_fig3_cmd(args: argparse.Namespace) -> int:
     from lambdamuscle.models.face_setup import badin_setup
 
     setup = badin_setup(args.mesh_dir, args.ring)
-    summary = run_fig3(setup, _settings(args), Path(args.out), args.dfm_lambda_final)
+    try:
+        summary = run_fig3(setup, _settings(args), Path(args.out))
+    except ProtrusionFailedError as exc:
+        return _failed(exc)
     print(json.dumps(summary, indent=2))
     return 0
 
@@ -94,10 +135,10 @@ def run_demo(args: argparse.Namespace) -> int:
     from lambdamuscle.models.face_setup import lips_setup
 
     setup = lips_setup(args.resolution)
-    base = _settings(args)
-    if args.dfm_lambda_final is None:
-        base.dfm_lambda_final = LIPS_DFM_LAMBDA_FINAL
-    summary = run_fig3(setup, base, Path(args.out))
+    try:
+        summary = run_fig3(setup, _settings(args), Path(args.out))
+    except ProtrusionFailedError as exc:
+        return _failed(exc)
     print_summary("demo: orbicularis oris on the built-in lips model", {
         "cells": setup.mesh.num_cells,
         "DFM final protrusion (mm)": f"{1e3 * summary['dfm_final_protrusion_m']:.3f}",
@@ -110,7 +151,3 @@ def run_demo(args: argparse.Namespace) -> int:
         "outputs": f"{args.out}/fig3.png, fig3_shapes.png, fig3.json, dfm/, hill/",
     })
     return 0
-
-
-#: DFM threshold at the end of the ramp for the built-in lips model (see the issue note)
-LIPS_DFM_LAMBDA_FINAL = 0.70

@@ -21,7 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
-from lambdamuscle.experiments.protrusion import ProtrusionSettings, run_protrusion
+from lambdamuscle.experiments.protrusion import (
+    ProtrusionSettings,
+    command_ramp_time,
+    dfm_final_lambda,
+    run_protrusion,
+)
 from lambdamuscle.io.csv_table import CsvTable, clean_json
 from lambdamuscle.models.face_setup import FaceSetup
 
@@ -76,9 +81,9 @@ def run_fig3(setup: FaceSetup, base: ProtrusionSettings, out: str | Path,
         "max_shape_distance_m": float(dist.max()),
         "dfm_t90_s": t90(*hist["dfm"][:2]),
         "hill_t90_s": t90(*hist["hill"][:2]),
-        "dfm_lambda_final": replace(base, model="dfm").dfm_lambda_final
+        "dfm_lambda_final": dfm_final_lambda(setup, replace(base, model="dfm"))
         if dfm_lambda_final is None else dfm_lambda_final,
-        "ramp_time_s": base.ramp_time,
+        "ramp_time_s": command_ramp_time(setup, base),
         "wall_s": {m: r["wall_s"] for m, r in results.items()},
     }
     (out / "fig3.json").write_text(json.dumps(clean_json(summary), indent=2))
@@ -88,7 +93,7 @@ def run_fig3(setup: FaceSetup, base: ProtrusionSettings, out: str | Path,
         for a, b, c in zip(t, up, lo, strict=True):
             table.append([m, float(a), float(b), float(c)], flush=False)
     table.flush()
-    _plot(hist, summary, base, out / "fig3.png")
+    _plot(hist, summary, out / "fig3.png")
     shapes = [(MODEL_LABEL[m], states[m]["points"], states[m]["displacement"])
               for m in results]
     try:
@@ -102,13 +107,14 @@ def run_fig3(setup: FaceSetup, base: ProtrusionSettings, out: str | Path,
     return summary
 
 
-def commands(base: ProtrusionSettings, lambda_final: float, t: np.ndarray):
-    """The two commands of the runs over t: DFM lambda*(t) and Hill excitation u(t)."""
-    ramp = np.clip(t / base.ramp_time, 0.0, 1.0)
+def commands(ramp_time: float, lambda_final: float, t: np.ndarray):
+    """The two commands of the runs over t (ramps to ``ramp_time``, then held): DFM
+    lambda*(t) from 1 to ``lambda_final`` and Hill excitation u(t) from 0 to 1."""
+    ramp = np.clip(t / ramp_time, 0.0, 1.0)
     return 1.0 + (lambda_final - 1.0) * ramp, ramp
 
 
-def _plot(hist, summary, base: ProtrusionSettings, path: Path) -> None:
+def _plot(hist, summary, path: Path) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -117,7 +123,8 @@ def _plot(hist, summary, base: ProtrusionSettings, path: Path) -> None:
                                   gridspec_kw={"height_ratios": [1, 2.4]})
     t_end = max(float(h[0][-1]) for h in hist.values())
     t = np.linspace(0.0, t_end, 400)
-    lam, u = commands(base, summary["dfm_lambda_final"], t)
+    ramp_time = summary["ramp_time_s"]
+    lam, u = commands(ramp_time, summary["dfm_lambda_final"], t)
     axc.plot(t, lam, color=MODEL_COLOUR["dfm"], label="DFM threshold λ*")
     axc.set_ylabel("λ*")
     axc.set_ylim(min(lam.min(), 1.0) - 0.05, 1.05)
@@ -137,12 +144,12 @@ def _plot(hist, summary, base: ProtrusionSettings, path: Path) -> None:
         if np.isfinite(t9):
             ax.plot([t9], [1e3 * np.interp(t9, tm, up)], "o", color=MODEL_COLOUR[m], ms=5,
                     label=f"{lab} upper lip t90 = {t9:.3f} s")
-    ramp_end = min(base.ramp_time, t_end)
+    ramp_end = min(ramp_time, t_end)
     for a in (axc, ax):
         a.axvspan(0.0, ramp_end, color="0.94", zorder=0)
-        if base.ramp_time <= t_end:
-            a.axvline(base.ramp_time, color="0.5", lw=0.8, ls=":")
-    ax.text(0.5 * ramp_end, 0.97, f"commands ramp (0 to {base.ramp_time:g} s)",
+        if ramp_time <= t_end:
+            a.axvline(ramp_time, color="0.5", lw=0.8, ls=":")
+    ax.text(0.5 * ramp_end, 0.97, f"commands ramp (0 to {ramp_time:g} s)",
             transform=ax.get_xaxis_transform(), ha="center", va="top", fontsize=8,
             color="0.35")
     ax.axhline(0, color="0.7", lw=0.6)

@@ -14,14 +14,20 @@ density rho (kg/m^3) per region. The displacement residual becomes
     sigma0(w) = 2 mu dev eps(w) + kappa tr eps(w) I,  eps(w) = sym grad w,
 
 i.e. M a_m + C v_{n+1} + f_int(u_{n+1}) = f_ext(t_{n+1}) with the consistent mass M and
-Rayleigh damping C = alpha_R M + beta_R K0. K0 is the small-strain (linearised isotropic)
+Rayleigh damping C = alpha_R M + beta_R K0 (M includes the point masses of
+:mod:`lambdamuscle.fem.point_mass`, if any). K0 is the small-strain (linearised isotropic)
 stiffness at the reference state with each region's ``material.shear_modulus()`` and
 ``material.kappa`` taken when the Dynamics is created: fibre stiffness and later parameter
 changes (activation) do not enter the damping.
 
 Schemes (a_{n+1}, v_{n+1} are UFL expressions of the unknown u_{n+1} and the old state):
 
-``newmark`` (default beta = 1/4, gamma = 1/2: average acceleration / trapezoidal rule)
+The default is ``backward-euler``: on the step commands and models of
+benchmarks/time_schemes.py it finished every run another scheme finished and went furthest
+in those none finished (benchmarks/README.md). Its numerical damping (below) costs accuracy
+in free vibration: name ``newmark`` or ``generalized-alpha`` for that.
+
+``newmark`` (beta = 1/4, gamma = 1/2 by default: average acceleration / trapezoidal rule)
     a_{n+1} = (u_{n+1} - u_n - dt v_n) / (beta dt^2) - (1/(2 beta) - 1) a_n
     v_{n+1} = v_n + dt ((1 - gamma) a_n + gamma a_{n+1}),   a_m = a_{n+1}
     Second order, unconditionally stable, no numerical dissipation (linear: energy exactly
@@ -68,7 +74,7 @@ energy here: the strain energy is complete for the isotropic laws only.
 Predictor (``predictor="velocity"``, the default): each step's Newton iteration starts from
 u_{n+1}^0 = u_n + dt v_n instead of u_n. Newton's tolerance stays relative to |R| at u_n, so
 the converged state meets the same test as without a predictor and the better guess saves
-iterations. A guess whose residual is not
+iterations (benchmarks/README.md). A guess whose residual is not
 finite (it would invert elements) is dropped for that step. ``predictor="none"`` starts
 from u_n.
 
@@ -87,10 +93,13 @@ import numpy as np
 
 from lambdamuscle._dolfinx import MPI, PETSc, dolfinx, ufl
 from lambdamuscle.fem.jit import compile_form
+from lambdamuscle.fem.point_mass import PointMass, PointMassTerms
 from lambdamuscle.fem.solid import SolidProblem
 from lambdamuscle.materials.base import volumetric_energy
 
 SCHEMES = ("newmark", "generalized-alpha", "backward-euler")
+#: the scheme of a Dynamics (and of a model file) that names none (see the module notes)
+DEFAULT_SCHEME = "backward-euler"
 PREDICTORS = ("velocity", "none")
 
 
@@ -105,7 +114,7 @@ class Scheme:
     alpha_m: float = 0.0
 
     @classmethod
-    def make(cls, scheme: str = "newmark", *, rho_inf: float = 0.8,
+    def make(cls, scheme: str = DEFAULT_SCHEME, *, rho_inf: float = 0.8,
              beta: float | None = None, gamma: float | None = None) -> Scheme:
         if scheme == "newmark":
             b = 0.25 if beta is None else float(beta)
@@ -202,12 +211,13 @@ class Dynamics:
     usual (``run_steps`` or set_time/solve/commit_step) and read ``problem.dynamics``.
     """
 
-    def __init__(self, density, scheme: str = "newmark", *,
+    def __init__(self, density, scheme: str = DEFAULT_SCHEME, *,
                  rayleigh_alpha: float = 0.0, rayleigh_beta: float = 0.0,
                  rho_inf: float = 0.8, beta: float | None = None, gamma: float | None = None,
                  v0: Callable[[np.ndarray], np.ndarray] | np.ndarray | dolfinx.fem.Function
                  | None = None,
-                 initial_acceleration: str = "consistent", predictor: str = "velocity"):
+                 initial_acceleration: str = "consistent", predictor: str = "velocity",
+                 point_masses: Sequence[PointMass] = ()):
         if isinstance(density, SolidProblem):
             raise TypeError("Dynamics(problem, ...) is gone: pass the dynamics to the problem, "
                             "SolidProblem(..., dynamics=Dynamics(density, ...))")
@@ -223,6 +233,7 @@ class Dynamics:
         self.density = density
         self.predictor = predictor
         self._settings = (float(rayleigh_alpha), float(rayleigh_beta), v0, initial_acceleration)
+        self._point_masses = list(point_masses)
         self.problem: SolidProblem | None = None
 
     def bind(self, problem: SolidProblem) -> None:
@@ -250,6 +261,9 @@ class Dynamics:
         self.rayleigh_beta = const(rayleigh_beta)
         self._mu0 = [const(r.material.shear_modulus()) for r in problem.regions]
         self._kappa0 = [const(r.material.kappa) for r in problem.regions]
+        #: point masses (fem/point_mass.py): part of M, so of the inertia, the alpha_R M
+        #: damping and the kinetic energy
+        self.point_masses = PointMassTerms(problem, self._point_masses)
         self._forms: dict[str, object] = {}
         self._a0_pending = False
         self._in_hook = False
@@ -275,6 +289,8 @@ class Dynamics:
             form = form + self.rayleigh_alpha * self.rho[tag] * ufl.inner(vel, v) * dx
             form = form + self.rayleigh_beta * ufl.inner(self._sigma0(tag, vel),
                                                          ufl.sym(ufl.grad(v))) * dx
+        if self.point_masses:
+            form = form + self.rayleigh_alpha * self.point_masses.inner(vel, v)
         return form
 
     def _residual(self, problem, u, v):
@@ -283,13 +299,18 @@ class Dynamics:
         form = 0
         for tag in range(len(problem.regions)):
             form = form + self.rho[tag] * ufl.inner(am, v) * problem._dx(tag)
+        if self.point_masses:
+            form = form + self.point_masses.inner(am, v)
         return self._on * (form + self._damping(v1, v))
 
     def mass_form(self):
         """Consistent mass bilinear form on V: int rho du . dv dX."""
         du, dv = ufl.TrialFunction(self.V), ufl.TestFunction(self.V)
-        return sum(self.rho[t] * ufl.inner(du, dv) * self.problem._dx(t)
+        form = sum(self.rho[t] * ufl.inner(du, dv) * self.problem._dx(t)
                    for t in range(len(self.problem.regions)))
+        if self.point_masses:
+            form = form + self.point_masses.inner(du, dv)
+        return form
 
     def stiffness0_form(self):
         """Small-strain reference stiffness K0 on V: int sigma0(du) : eps(dv) dX."""
@@ -476,11 +497,17 @@ class Dynamics:
         return float(self.problem.mesh.comm.allreduce(val, op=MPI.SUM))
 
     def kinetic_energy(self) -> float:
-        """1/2 int rho v_n . v_n dX (J), at the committed velocity."""
+        """1/2 v_n . M v_n (J), at the committed velocity (point masses included)."""
         v = self.v_n
-        return self._assemble("kinetic", lambda: sum(
-            0.5 * self.rho[t] * ufl.inner(v, v) * self.problem._dx(t)
-            for t in range(len(self.problem.regions))))
+
+        def build():
+            form = sum(0.5 * self.rho[t] * ufl.inner(v, v) * self.problem._dx(t)
+                       for t in range(len(self.problem.regions)))
+            if self.point_masses:
+                form = form + 0.5 * self.point_masses.inner(v, v)
+            return form
+
+        return self._assemble("kinetic", build)
 
     def strain_energy(self, volumetric: str = "hu-washizu") -> float:
         """int W_dev + U dX (J) at the current solution (see the module docstring)."""

@@ -102,7 +102,7 @@ components = "xyz"          # fixed: "xyz", "x", [0, 2], ["x", "z"]
 type = "quasi-static"       # "quasi-static" | "dynamic"
 t_end = 1.0                 # s (pseudo-time when quasi-static)
 dt = 0.1                    # first step size (s)
-# dt_min = 1e-6 t_end       # smallest step after cut-backs (default min(dt, 1e-6 t_end))
+# dt_min = 1e-6 t_end       # smallest step after cut-backs
 # dt_max = dt               # largest step after growth
 grow = 1.5                  # step growth after easy steps
 cut = 0.5                   # step cut after a failed solve
@@ -112,13 +112,17 @@ variations = "invariant"    # material tangents in closed form through the invar
                             # "automatic" (UFL differentiates everything; same tangent, slower)
 # quadrature_degree = 2     # default: the element's
 # dynamic analyses only (a warning if given for a quasi-static one):
-# scheme = "newmark"        # "newmark" | "generalized-alpha" | "backward-euler"
+# scheme = "backward-euler" # "backward-euler" (first order, damps high modes; the one that
+                            # went furthest on step commands) | "newmark" (no numerical
+                            # damping) | "generalized-alpha" (second order, rho_inf)
 # rho_inf = 0.8             # generalized-alpha spectral radius at infinity
 # density = 1000.0          # kg/m^3, or { cell_set = value, ... } for every material set
 # rayleigh_alpha = 0.0      # 1/s (mass-proportional damping)
 # rayleigh_beta = 0.0       # s (stiffness-proportional damping)
 # initial_acceleration = "consistent"   # "consistent" | "zero"
 # predictor = "velocity"    # Newton starts each step at u_n + dt v_n | "none": at u_n
+# point_masses = [{ node_set = "right", mass = "5 g" }]   # masses (kg) on node sets, each
+                            # shared equally by the set's nodes (a tip load, an attached body)
 
 [analysis.newton]
 rtol = 1e-9

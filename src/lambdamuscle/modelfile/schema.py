@@ -12,20 +12,22 @@ from typing import Annotated, Any, Literal
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
 from pydantic_core import PydanticCustomError
 
-from lambdamuscle.fem.dynamics import PREDICTORS, SCHEMES
+from lambdamuscle.fem.dynamics import DEFAULT_SCHEME, PREDICTORS, SCHEMES
 from lambdamuscle.fem.solid import VARIATIONS
 from lambdamuscle.materials.registry import MATERIALS
 from lambdamuscle.modelfile.errors import suggest
 from lambdamuscle.modelfile.units import UnitError, parse_quantity
 from lambdamuscle.solvers.linear import LINEAR_SYSTEMS
 from lambdamuscle.solvers.newton import TANGENT_POLICIES
+from lambdamuscle.solvers.stepping import StepControl
 
 __all__ = [
     "GENERATORS", "MUSCLE_LAWS", "AnalysisSpec", "BoundarySpec", "MaterialSpec", "MeshSpec",
-    "ModelSpec", "MuscleSpec", "NewtonSpec", "OutputSpec", "ProbeSpec", "SetSpec",
+    "ModelSpec", "MuscleSpec", "NewtonSpec", "OutputSpec", "PointMassSpec", "ProbeSpec",
+    "SetSpec",
 ]
 
-GENERATORS = ("box", "fusiform", "lips")
+GENERATORS = ("box", "fusiform", "lips", "badin-face")
 MUSCLE_LAWS = ("dfm", "hill")
 CELL_TYPES = ("hexahedron", "tetra", "tetra10")
 
@@ -247,6 +249,12 @@ def _density(value):
     return one(value)
 
 
+class PointMassSpec(Strict):
+    """A mass on a node set, shared equally by its nodes (dynamic analyses)."""
+    node_set: str
+    mass: Q("mass", gt=0)
+
+
 class AnalysisSpec(Strict):
     type: Literal["quasi-static", "dynamic"] = "quasi-static"
     t_end: Q("time", gt=0) = 1.0
@@ -259,13 +267,14 @@ class AnalysisSpec(Strict):
     formulation: Literal["mixed", "displacement"] = "mixed"
     variations: Annotated[str, _choice(VARIATIONS, "tangent differentiation")] = "invariant"
     quadrature_degree: Annotated[int, Field(ge=1, le=12)] | None = None
-    scheme: Annotated[str, _choice(SCHEMES, "time integration scheme")] = "newmark"
+    scheme: Annotated[str, _choice(SCHEMES, "time integration scheme")] = DEFAULT_SCHEME
     rho_inf: Q("dimensionless", ge=0, le=1) = 0.8
     density: Annotated[float | dict[str, float], BeforeValidator(_density)] = 1000.0
     rayleigh_alpha: Q("rate", ge=0) = 0.0
     rayleigh_beta: Q("time", ge=0) = 0.0
     initial_acceleration: Literal["consistent", "zero"] = "consistent"
     predictor: Annotated[str, _choice(PREDICTORS, "Newton starting guess")] = "velocity"
+    point_masses: list[PointMassSpec] = []
     newton: NewtonSpec = NewtonSpec()
 
     @model_validator(mode="after")
@@ -284,13 +293,18 @@ class AnalysisSpec(Strict):
                          "at most 1e9 steps")
         return self
 
+    def _steps_rule(self) -> StepControl:
+        """The step sizes as the stepper fills them in (its rule for dt_min, dt_max)."""
+        return StepControl(t_end=self.t_end, dt=self.dt, dt_min=self.dt_min,
+                           dt_max=self.dt_max)
+
     @property
     def dt_min_value(self) -> float:
-        return self.dt_min if self.dt_min is not None else min(self.dt, 1e-6 * self.t_end)
+        return self._steps_rule().dt_min
 
     @property
     def dt_max_value(self) -> float:
-        return self.dt_max if self.dt_max is not None else self.dt
+        return self._steps_rule().dt_max
 
 
 # ------------------------------------------------------------------------------ output
