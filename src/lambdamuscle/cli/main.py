@@ -12,6 +12,7 @@ from lambdamuscle.cli import (
     bench_cmd,
     face_cmd,
     figures_cmd,
+    inverse_cmd,
     material_test_cmd,
     run_cmd,
 )
@@ -33,6 +34,7 @@ def build_parser() -> argparse.ArgumentParser:
     antagonist_cmd.add_parser(sub)
     run_cmd.add_parser(sub)
     bench_cmd.add_parser(sub)
+    inverse_cmd.add_parser(sub)
     return parser
 
 

@@ -215,12 +215,22 @@ class InverseProblem:
                       * t.residual_scale)
             reached &= ok
             targets[t.name] = {"wanted": t.wanted, "achieved": float(v), "reached": ok}
+        # a bound is active where the optimiser says so, or where the control lies within
+        # 1 % of its range from the bound and the misfit's gradient J^T r points out
+        grad = np.zeros(len(x))
+        if np.all(np.isfinite(vals)):
+            grad = self.jacobian(x).T @ self.residuals(x)
         active = {}
-        for c, a, v in zip(self.controls, active_mask, x, strict=True):
-            if a < 0 or np.isclose(v, c.lower, rtol=0, atol=1e-12 * max(1, abs(c.lower))):
+        for c, a, v, g in zip(self.controls, active_mask, x, grad, strict=True):
+            near = 1e-2 * (c.upper - c.lower)
+            if a < 0 or (v - c.lower <= near and g > 0):
                 active[c.name] = f"lower ({c.lower:g})"
-            elif a > 0 or np.isclose(v, c.upper, rtol=0, atol=1e-12 * max(1, abs(c.upper))):
+            elif a > 0 or (c.upper - v <= near and g < 0):
                 active[c.name] = f"upper ({c.upper:g})"
+        if not reached and not active:
+            message = (f"target(s) not reached and no bound active: the closest the controls "
+                       f"get (a stationary point of the misfit; e.g. a muscle at its maximum "
+                       f"force) ({message})")
         if not reached and active:
             message = (f"target(s) out of reach within the bounds: closest reachable values, "
                        f"active bound(s) {', '.join(f'{k} at {v}' for k, v in active.items())}"

@@ -319,6 +319,8 @@ class ModelSpec(Strict):
     boundary: list[BoundarySpec] = []
     analysis: AnalysisSpec = AnalysisSpec()
     output: OutputSpec = OutputSpec()
+    #: ``lambdamuscle inverse``'s table, checked by modelfile.inverse_spec
+    inverse: dict[str, Any] | None = None
 
     @model_validator(mode="after")
     def _unique_names(self):
