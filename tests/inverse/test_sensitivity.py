@@ -54,6 +54,7 @@ def test_sensitivities_match_finite_differences(law):
     np.testing.assert_allclose(J, fd, rtol=2e-6, atol=0)
 
 
+@pytest.mark.slow
 def test_two_ranks_match_one(tmp_path):
     from mpi_script import run_on_ranks
 
