@@ -26,7 +26,7 @@ from lambdamuscle.modelfile.runner import prepare
 from lambdamuscle.muscle.signals import PiecewiseLinear
 from lambdamuscle.solvers.stepping import StepFailedError, run_steps
 
-__all__ = ["run_inverse"]
+__all__ = ["forward_check", "prepare_inverse", "run_inverse"]
 
 
 def _pair_roles(model: Model) -> dict[str, str]:
@@ -145,10 +145,8 @@ def forward_check(model: Model, commands: dict[str, float], targets: list[Target
             "wall_s": time.perf_counter() - t0}
 
 
-def run_inverse(model: Model, spec: InverseSpec, comm=MPI.COMM_WORLD, check: bool = True
-                ) -> dict:
-    """The inverse of ``model`` for ``spec``'s targets and controls, as the JSON of
-    ``lambdamuscle inverse`` (commands, targets, iterations, converged, forward_check)."""
+def prepare_inverse(model: Model, spec: InverseSpec, comm=MPI.COMM_WORLD):
+    """(inverse problem, targets, start info): the model's own run to t_end is the start."""
     _quasi_static(model)
     if not spec.targets:
         raise ModelFileError("give at least one target (--target NAME=VALUE or "
@@ -159,7 +157,8 @@ def run_inverse(model: Model, spec: InverseSpec, comm=MPI.COMM_WORLD, check: boo
                              path=("inverse", "controls"))
     wall0 = time.perf_counter()
     sim, summary = _initial_run(model, comm)
-    start_wall = time.perf_counter() - wall0
+    start = {"steps": len(summary.steps), "newton_iterations": summary.newton_iterations,
+             "wall_s": time.perf_counter() - wall0}
     fe = {m.muscle.name: m for m in sim.muscles}
     controls = _controls(model, spec, fe)
     targets = _targets(model, spec, sim.problem)
@@ -169,13 +168,20 @@ def run_inverse(model: Model, spec: InverseSpec, comm=MPI.COMM_WORLD, check: boo
                           tolerance=spec.tolerance, max_evaluations=spec.max_evaluations)
     try:
         inv = InverseProblem(sim.problem, fe, controls, targets, opts)
-    except (ControlError, TargetError) as exc:
+    except (ControlError, TargetError, ValueError) as exc:
         raise ModelFileError(str(exc), file=model.file, path=("inverse",)) from None
+    return inv, targets, start
+
+
+def run_inverse(model: Model, spec: InverseSpec, comm=MPI.COMM_WORLD, check: bool = True
+                ) -> dict:
+    """The inverse of ``model`` for ``spec``'s targets and controls, as the JSON of
+    ``lambdamuscle inverse`` (commands, targets, iterations, converged, forward_check)."""
+    inv, targets, start = prepare_inverse(model, spec, comm)
     res = inv.solve()
     out = res.as_dict()
     out["model"] = str(model.file)
-    out["start"] = {"steps": len(summary.steps), "newton_iterations": summary.newton_iterations,
-                    "wall_s": start_wall}
+    out["start"] = start
     if check:
         out["forward_check"] = forward_check(model, res.commands, targets, comm)
     return out

@@ -199,11 +199,24 @@ class InverseProblem:
         if not np.all(np.isfinite(self.residuals(x0))):
             return self._result(x0, False, "no equilibrium at the starting commands", 1, t0,
                                 np.zeros(len(x0), int))
-        sol = least_squares(self.residuals, x0, jac=self.jacobian, bounds=(lo, hi),
-                            method="trf", x_scale="jac", ftol=o.ftol, xtol=o.xtol, gtol=o.gtol,
-                            max_nfev=o.max_evaluations)
-        self._evaluate(sol.x)  # the state of the answer (least_squares may end elsewhere)
-        return self._result(sol.x, bool(sol.status > 0), sol.message, int(sol.nfev), t0,
+        # in z = (theta - lower) / (upper - lower) in [0, 1]: trf's first trust radius is
+        # |z0| (|theta0| would be ~0 for a control starting at 0 + round-off) and its xtol
+        # test is relative to |z|
+        span = hi - lo
+        z0 = (x0 - lo) / span
+        z0[z0 < 1e-9] = 0.0
+
+        def fun(z):
+            return self.residuals(lo + span * z)
+
+        def jac(z):
+            return self.jacobian(lo + span * z) * span[None, :]
+
+        sol = least_squares(fun, z0, jac=jac, bounds=(0.0, 1.0), method="trf", x_scale=1.0,
+                            ftol=o.ftol, xtol=o.xtol, gtol=o.gtol, max_nfev=o.max_evaluations)
+        x = lo + span * sol.x
+        self._evaluate(x)  # the state of the answer (least_squares may end elsewhere)
+        return self._result(x, bool(sol.status > 0), sol.message, int(sol.nfev), t0,
                             sol.active_mask)
 
     def _result(self, x, converged, message, nfev, t0, active_mask) -> InverseResult:
