@@ -52,8 +52,15 @@ class InverseOptions:
     ftol: float = 1e-12
     xtol: float = 1e-12
     gtol: float = 1e-12
+    #: sensitivities: "forward" (one tangent solve per commanded muscle), "adjoint" (one
+    #: transposed solve per target; displacement targets only) or "auto" (adjoint where
+    #: there are fewer targets than commanded muscles and all are displacements)
+    sensitivities: str = "auto"
 
     def __post_init__(self) -> None:
+        if self.sensitivities not in ("auto", "forward", "adjoint"):
+            raise InverseError(f"sensitivities = {self.sensitivities!r}; allowed auto, "
+                               "forward, adjoint")
         if self.regularisation not in REGULARISATIONS:
             raise InverseError(f"regularisation = {self.regularisation!r}; allowed "
                                f"{', '.join(REGULARISATIONS)}")
@@ -114,6 +121,12 @@ class InverseProblem:
         self.sens = EquilibriumSensitivity(problem, self.map.constants())
         for t in self.targets:
             t.bind(self.sens)
+        displacements = all(t.kind == "displacement" for t in self.targets)
+        mode = self.options.sensitivities
+        if mode == "adjoint" and not displacements:
+            raise InverseError("adjoint sensitivities take displacement targets only")
+        self.adjoint = mode == "adjoint" or (mode == "auto" and displacements and len(
+            self.targets) < len(self.map.muscles))
         self._at: np.ndarray | None = None
         self._values: np.ndarray | None = None
         self._ok = True
@@ -141,6 +154,10 @@ class InverseProblem:
         """dJ_i/dtheta_j (n_targets x n_controls) at the equilibrium of theta."""
         if not self._evaluate(theta):
             return np.full((len(self.targets), len(self.controls)), np.nan)
+        if self.adjoint:
+            dJdm = np.array([t.factor * self.sens.adjoint(t._e) for t in self.targets])
+            self.jacobians += 1
+            return dJdm @ self.map.A
         dRs = [self.sens.residual_derivative(k) for k in range(len(self.map.muscles))]
         dws = []
         for dR in dRs:
