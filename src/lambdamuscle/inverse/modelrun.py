@@ -128,6 +128,7 @@ def forward_check(model: Model, commands: dict[str, float], targets: list[Target
             law.activation_signal = PiecewiseLinear((0.0, t_end), (v0, v),
                                                     name=f"{name} activation")
     sim.problem.set_time(0.0)
+    t_run = time.perf_counter()
     try:
         summary = run_steps(sim.problem, step_control(model))
     except StepFailedError as exc:
@@ -142,7 +143,7 @@ def forward_check(model: Model, commands: dict[str, float], targets: list[Target
     sens.destroy()
     return {"converged": True, "targets": out, "steps": len(summary.steps),
             "newton_iterations": summary.newton_iterations,
-            "wall_s": time.perf_counter() - t0}
+            "run_wall_s": time.perf_counter() - t_run, "wall_s": time.perf_counter() - t0}
 
 
 def prepare_inverse(model: Model, spec: InverseSpec, comm=MPI.COMM_WORLD):
