@@ -19,8 +19,8 @@ from lambdamuscle.solvers.newton import NewtonOptions
 
 
 def pair_problem(s: AntagonistSettings, law: str = "dfm", comm=MPI.COMM_WORLD,
-                 cells: int = 4):
-    """(problem, {name: FEMuscle}) at r = c = 0 (DFM) or a = 0 (Hill), w = 0."""
+                 cells: int = 4, cap: str = "hill"):
+    """(problem, {name: FEMuscle}) at r = c = 0 (DFM, ``cap``) or a = 0 (Hill), w = 0."""
     L0, w = s.L0, s.width
     md = box_mesh(2 * L0, w, w, 2 * cells, 1, 1)
     ag_cells = cell_set_where(md, lambda x: x[:, 0] < L0, name="agonist")
@@ -37,7 +37,7 @@ def pair_problem(s: AntagonistSettings, law: str = "dfm", comm=MPI.COMM_WORLD,
     for name in ("agonist", "antagonist"):
         sm = s.sigma_max * (s.strength_ratio if name == "agonist" else 1.0)
         if law == "dfm":
-            p = DFMParams(sigma_max=sm, k=s.k_value, cap="hill", lambda_star=1.0, name=name)
+            p = DFMParams(sigma_max=sm, k=s.k_value, cap=cap, lambda_star=1.0, name=name)
         else:
             p = HillParams(smax=sm, activation=0.0, force_velocity=False, name=name)
         fe[name] = FEMuscle(pr, Muscle(name, name, p))

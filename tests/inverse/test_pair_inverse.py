@@ -78,20 +78,28 @@ def test_inverse_recovers_r_and_c_of_a_3d_equilibrium(pair):
     assert res.cost["forward_solves"] >= 2 and res.cost["factorisations"] >= 2
 
 
-def test_inverse_against_the_twin_closed_form(pair):
-    """The 3D pair is not homogeneous near the junction (the stretched agonist is thinner
-    than the shortened antagonist, and the junction nodes are shared), so its x differs from
-    the 1D twin's by a discretisation error (x_3d - x_1d ~ -1e-3 at 4 cells per muscle,
-    as ``lambdamuscle antagonist`` reports). The inverse reaches the twin's targets in
-    3D with r and c within that error of the closed form."""
-    s, pr, fe = pair
+def test_inverse_against_the_twin_closed_form():
+    """Uncapped DFM, no tissue, started at rest (r = c = 0: no force and a zero Jacobian,
+    from which the inverse moves into the muscles' active range). The 3D pair is not
+    homogeneous near the junction (the stretched agonist is thinner than the shortened
+    antagonist and the junction nodes are shared: a 3D effect over about a cross-section's
+    width), so its equilibrium differs from the 1D twin's by ~1 % (the x_3d - x_1d that
+    ``lambdamuscle antagonist`` reports). The inverse reaches the twin's targets in 3D to
+    1e-9 with r, c within that gap of the closed form: measured r - r_1d = 1.0e-3 /
+    6.2e-4 / 4.7e-4 / 3.8e-4 and c - c_1d = -5.4e-3 / -1.8e-3 / -3.8e-3 / -3.2e-3 with
+    4 / 8 / 16 / 32 cells per muscle."""
+    s = AntagonistSettings(passive=False)
+    pr, fe = pair_problem(s, cap="none")
     x1, k1 = _twin(s, R0, C0)
     r, c = pair_commands_closed_form(x1, k1, k=s.k_value, sigma_max=s.sigma_max,
                                      area=s.width**2, L0=s.L0)
+    assert abs(r - R0) < 1e-12 and abs(c - C0) < 1e-9
     inv = _inverse(pr, fe, x1 * s.L0, k1)
     res = inv.solve()
     assert res.reached
-    assert abs(res.controls["r"] - r) < 3e-3 and abs(res.controls["c"] - c) < 1e-2
+    for name, want in (("junction.x", x1 * s.L0), ("junction.kx", k1)):
+        assert abs(res.targets[name]["achieved"] - want) < 1e-9 * abs(want)
+    assert abs(res.controls["r"] - r) < 1.5e-3 and abs(res.controls["c"] - c) < 7e-3
 
 
 def test_unreachable_target_names_the_active_bound(pair):

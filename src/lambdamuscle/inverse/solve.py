@@ -216,6 +216,23 @@ class InverseProblem:
         if not np.all(np.isfinite(self.residuals(x0))):
             return self._result(x0, False, "no equilibrium at the starting commands", 1, t0,
                                 np.zeros(len(x0), int))
+        # a muscle at its threshold (lam = lam*: no force, [lam - lam*]^+ has zero slope)
+        # or at zero activation gives a zero Jacobian column: the optimiser would stop
+        # there. Such controls start 2 % of their range further into the interior, in the
+        # direction that recruits the muscle (lower lambda*, higher a), where the bounds
+        # allow
+        J0 = self.jacobian(x0)[: len(self.targets)]
+        dead = ~np.any(np.abs(J0) > 0, axis=0)
+        if np.any(dead):
+            for j in np.flatnonzero(dead):
+                eff = self.controls[j].effect
+                recruit = -sum(v if command_kind(self.map.fe[m]) == "lambda_star" else -v
+                               for m, v in eff.items())
+                step = 0.02 * (hi[j] - lo[j]) * (1.0 if recruit >= 0 else -1.0)
+                x0[j] = np.clip(x0[j] + step, lo[j], hi[j])
+            if not np.all(np.isfinite(self.residuals(x0))):
+                x0 = np.clip(self.map.theta0 if theta0 is None else np.asarray(theta0, float),
+                             lo, hi)
         # in z = (theta - lower) / (upper - lower) in [0, 1]: trf's first trust radius is
         # |z0| (|theta0| would be ~0 for a control starting at 0 + round-off) and its xtol
         # test is relative to |z|
