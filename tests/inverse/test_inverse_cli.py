@@ -40,6 +40,9 @@ def test_bad_control_and_target_are_named(tmp_path, capsys):
     rc = main(["inverse", str(EXAMPLE), "--target", "junction.q=1"])
     err = capsys.readouterr().err
     assert rc == 1 and "junction.q" in err and "protrusion" in err
+    rc = main(["inverse", str(EXAMPLE), "--set", 'inverse.regularisaton="x"'])
+    err = capsys.readouterr().err
+    assert rc == 1 and EXAMPLE.name in err and "did you mean 'regularisation'" in err
 
 
 def test_inverse_table_parsing():

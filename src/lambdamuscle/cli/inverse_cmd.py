@@ -55,7 +55,10 @@ def _spec(model, args):
     from lambdamuscle.modelfile.errors import ModelFileError
     from lambdamuscle.modelfile.inverse_spec import parse_control, parse_inverse, parse_target
 
-    spec = parse_inverse(model.raw.get("inverse"))
+    try:
+        spec = parse_inverse(model.raw.get("inverse"))
+    except ModelFileError as exc:
+        raise exc.with_context(model.file) from None
     if args.target:
         targets = []
         for text in args.target:
