@@ -110,3 +110,18 @@ def test_unreachable_target_names_the_active_bound(pair):
     assert res.active_bounds.get("r", "").startswith("upper")
     assert "out of reach" in res.message and "r at upper" in res.message
     assert np.isfinite(res.targets["junction.x"]["achieved"])
+
+
+def test_failed_tangent_solve_ends_with_a_result(pair, monkeypatch):
+    """A tangent that cannot be factorised (MUMPS, a singular K) ends the search as a
+    result naming the controls, not a traceback."""
+    s, pr, fe = pair
+    inv = _inverse(pr, fe, 1e-3, 200.0)
+
+    def broken(b, transpose=False):
+        raise FloatingPointError("sensitivity: the linear solve with the tangent failed")
+
+    monkeypatch.setattr(inv.sens, "solve", broken)
+    res = inv.solve([0.0, 0.02])
+    assert not res.converged and not res.reached
+    assert "sensitivities failed" in res.message

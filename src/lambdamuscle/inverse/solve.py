@@ -20,11 +20,13 @@ closest reachable values with the active bounds named (``InverseResult.active_bo
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from lambdamuscle._dolfinx import PETSc
 from lambdamuscle.fem.sensitivity import EquilibriumSensitivity
 from lambdamuscle.inverse.controls import CommandMap, Control, command_kind
 from lambdamuscle.inverse.equilibrium import EquilibriumSolver
@@ -128,6 +130,7 @@ class InverseProblem:
         self.adjoint = mode == "adjoint" or (mode == "auto" and displacements and len(
             self.targets) < len(self.map.muscles))
         self._at: np.ndarray | None = None
+        self._last: np.ndarray | None = None
         self._values: np.ndarray | None = None
         self._ok = True
         self.jacobians = 0
@@ -139,9 +142,10 @@ class InverseProblem:
             return self._ok
         ok = self.forward.solve(self.map.commands_at(theta))
         self.sens.invalidate()
-        self._at = theta.copy()
-        self._ok = ok
-        self._values = np.array([t.value() for t in self.targets]) if ok else None
+        self._at = None
+        self._last = theta.copy()
+        values = np.array([t.value() for t in self.targets]) if ok else None
+        self._at, self._ok, self._values = theta.copy(), ok, values
         return ok
 
     def values(self, theta) -> np.ndarray:
@@ -191,6 +195,12 @@ class InverseProblem:
         s = np.sqrt(o.regularisation_weight)
         return s * g, s * G
 
+    def _safe_values(self, x) -> np.ndarray:
+        try:
+            return self.values(x)
+        except (FloatingPointError, PETSc.Error):
+            return np.full(len(self.targets), np.nan)
+
     def _weights(self) -> np.ndarray:
         return np.array([np.sqrt(t.weight) / t.residual_scale for t in self.targets])
 
@@ -206,13 +216,24 @@ class InverseProblem:
 
     # ---------------------------------------------------------------- solve
     def solve(self, theta0=None) -> InverseResult:
-        from scipy.optimize import least_squares
-
         o = self.options
         t0 = time.perf_counter()
         lo, hi = self.map.lower, self.map.upper
         x0 = self.map.theta0 if theta0 is None else np.asarray(theta0, float)
         x0 = np.clip(x0, lo, hi)
+        try:
+            return self._solve(x0, lo, hi, o, t0, theta0)
+        except (FloatingPointError, PETSc.Error) as exc:
+            # a tangent that cannot be factorised (singular: a body without stiffness in a
+            # target's direction) ends the search at the last equilibrium, as a result
+            x = self._last if self._last is not None else x0
+            return self._result(x, False, f"the sensitivities failed at controls "
+                                f"{np.round(x, 12).tolist()}: {exc}", 0, t0,
+                                np.zeros(len(x), int))
+
+    def _solve(self, x0, lo, hi, o, t0, theta0) -> InverseResult:
+        from scipy.optimize import least_squares
+
         if not np.all(np.isfinite(self.residuals(x0))):
             return self._result(x0, False, "no equilibrium at the starting commands", 1, t0,
                                 np.zeros(len(x0), int))
@@ -254,7 +275,7 @@ class InverseProblem:
                             sol.active_mask)
 
     def _result(self, x, converged, message, nfev, t0, active_mask) -> InverseResult:
-        vals = self.values(x)
+        vals = self._safe_values(x)
         targets = {}
         reached = True
         for t, v in zip(self.targets, vals, strict=True):
@@ -266,7 +287,8 @@ class InverseProblem:
         # 1 % of its range from the bound and the misfit's gradient J^T r points out
         grad = np.zeros(len(x))
         if np.all(np.isfinite(vals)):
-            grad = self.jacobian(x).T @ self.residuals(x)
+            with contextlib.suppress(FloatingPointError, PETSc.Error):
+                grad = self.jacobian(x).T @ self.residuals(x)
         active = {}
         for c, a, v, g in zip(self.controls, active_mask, x, grad, strict=True):
             near = 1e-2 * (c.upper - c.lower)
