@@ -61,3 +61,13 @@ def test_inverse_table_parsing():
         parse_target("lip.x", "2 kPa")
     with pytest.raises(ModelFileError, match="unknown key"):
         parse_inverse({"target": {}})
+
+
+def test_defaults_inverse_table_parses():
+    import tomllib
+
+    from lambdamuscle.modelfile.defaults import DEFAULTS_TOML
+
+    spec = parse_inverse(tomllib.loads(DEFAULTS_TOML)["inverse"])
+    assert spec.targets[0].name == "tip.x" and spec.targets[0].value == pytest.approx(1e-3)
+    assert spec.max_evaluations == 60 and spec.regularisation == "none"

@@ -151,4 +151,13 @@ node_set = "right"
 name = "wall"
 type = "reaction"
 node_set = "left"
+
+[inverse]                   # lambdamuscle inverse (the commands for target values)
+targets = { "tip.x" = "1 mm" }  # PROBE.x|y|z|kx|ky|kz|protrusion = value (or a table)
+controls = []               # "MUSCLE[:lo:hi]", or "r" / "c" of an agonist-antagonist pair
+regularisation = "none"     # "activation" (least total) | "coactivation" (preferred c)
+regularisation_weight = 1e-3
+preferred_coactivation = 0.0
+tolerance = 1e-6            # a target is reached within tolerance * its scale
+max_evaluations = 60
 '''
