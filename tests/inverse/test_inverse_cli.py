@@ -33,6 +33,20 @@ def test_inverse_command_json(tmp_path):
     assert d["iterations"] >= 1 and d["cost"]["factorisations"] >= 1
 
 
+def test_difference_target(tmp_path):
+    """junction-middle.x: the junction's displacement relative to the agonist's midpoint
+    (as a lip aperture is the upper lip's relative to the lower)."""
+    out = tmp_path / "d.json"
+    rc = main(["inverse", str(EXAMPLE), "--target", "junction-middle.x=0.5 mm", "--control",
+               "r", "--json", str(out)])
+    d = json.loads(out.read_text())
+    assert rc == 0 and d["reached"]
+    assert abs(d["forward_check"]["targets"]["junction-middle.x"]["achieved"] - 5e-4) < 1e-9
+    assert parse_target("a-b.z", 1.0).minus == "b"
+    with pytest.raises(ModelFileError, match="x, y, z"):
+        parse_target("a-b.kx", 1.0)
+
+
 def test_bad_control_and_target_are_named(tmp_path, capsys):
     rc = main(["inverse", str(EXAMPLE), "--control", "agonst", "--no-check"])
     err = capsys.readouterr().err

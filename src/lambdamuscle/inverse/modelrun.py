@@ -70,25 +70,37 @@ def _targets(model: Model, spec: InverseSpec, pr) -> list[Target]:
     out = []
     for t in spec.targets:
         path = ("inverse", "targets", t.name)
-        probe = probes.get(t.where)
-        node_set = probe.node_set if probe is not None else t.where
-        if probe is None and t.where not in sets:
-            raise ModelFileError(f"no probe or node set of that name"
-                                 f"{suggest(t.where, [*probes, *sets])}; probes: "
-                                 f"{', '.join(probes) or 'none'}", file=model.file, path=path,
-                                 value=t.where)
+
+        def resolve(where, path=path):
+            probe = probes.get(where)
+            if probe is None and where not in sets:
+                raise ModelFileError(f"no probe or node set of that name"
+                                     f"{suggest(where, [*probes, *sets])}; probes: "
+                                     f"{', '.join(probes) or 'none'}", file=model.file,
+                                     path=path, value=where)
+            return probe, probe.node_set if probe is not None else where
+
+        probe, node_set = resolve(t.where)
+        minus = None
+        if t.minus is not None:
+            other, minus = resolve(t.minus)
+            if any(p is not None and p.type == "reaction" for p in (probe, other)):
+                raise ModelFileError("a difference A-B is of displacements; a reaction probe "
+                                     "is not one", file=model.file, path=path)
         comp = t.component
         if comp.startswith("k"):
             kind, i, factor = "stiffness", "xyz".index(comp[1]), 1.0
         elif comp == "protrusion":
+            if probe is not None and probe.type == "reaction":
+                raise ModelFileError("protrusion is a displacement; the probe is a reaction",
+                                     file=model.file, path=path)
             kind, i, factor = "displacement", 0, -1.0
         else:
             kind = "reaction" if probe is not None and probe.type == "reaction" else \
                 "displacement"
             i, factor = "xyz".index(comp), 1.0
-        if kind == "reaction" and comp == "protrusion":
-            raise ModelFileError("protrusion is a displacement", file=model.file, path=path)
-        out.append(Target(t.name, kind, node_set, i, t.value, t.weight, t.scale, factor))
+        out.append(Target(t.name, kind, node_set, i, t.value, t.weight, t.scale, factor,
+                          minus))
     return out
 
 
@@ -137,7 +149,7 @@ def forward_check(model: Model, commands: dict[str, float], targets: list[Target
     out = {}
     for t in targets:
         tt = Target(t.name, t.kind, t.node_set, t.component, t.wanted, t.weight, t.scale,
-                    t.factor)
+                    t.factor, t.minus)
         tt.bind(sens)
         out[t.name] = {"wanted": t.wanted, "achieved": tt.value()}
     sens.destroy()

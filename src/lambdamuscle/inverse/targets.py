@@ -3,8 +3,8 @@ value and derivative with respect to the muscle commands m (from
 :class:`~lambdamuscle.fem.sensitivity.EquilibriumSensitivity`).
 
 - displacement: f * mean over a node set of u_i (f = 1; f = -1 for ``protrusion``, the
-  forward displacement of the face models, whose anterior is -x): J = e^T w,
-  dJ/dm_k = e^T dw/dm_k;
+  forward displacement of the face models, whose anterior is -x), less the mean over a
+  second set ``minus`` if given (an aperture): J = e^T w, dJ/dm_k = e^T dw/dm_k;
 - reaction: the reaction force R_i summed over a node set (its Dirichlet rows of the
   unmodified residual): dJ/dm_k = e_D^T (K dw/dm_k + dR/dm_k);
 - stiffness: dF/dx of the node set along i, F a force spread evenly over its nodes and x
@@ -43,6 +43,8 @@ class Target:
     weight: float = 1.0
     scale: float | None = None
     factor: float = 1.0
+    #: displacement only: the mean over this node set is subtracted
+    minus: str | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -57,6 +59,9 @@ class Target:
                 raise TargetError(f"target {self.name!r}: {nm} = {v!r} must be a finite number")
         if self.weight <= 0:
             raise TargetError(f"target {self.name!r}: weight = {self.weight:g} must be > 0")
+        if self.minus is not None and self.kind != "displacement":
+            raise TargetError(f"target {self.name!r}: a difference of node sets is a "
+                              "displacement target")
         if self.scale is not None and not self.scale > 0:
             raise TargetError(f"target {self.name!r}: scale = {self.scale!r} must be > 0")
         self.wanted = float(self.wanted)
@@ -73,24 +78,27 @@ class Target:
     def bind(self, sens) -> None:
         """Build the weight vector e on the problem's space (needs the node set's dofs)."""
         pr = sens.problem
-        wd, _, _, _ = pr.locate_component_dofs(self.node_set, self.component)
-        owned = wd[wd < sens.n_owned]
-        n = pr.mesh.comm.allreduce(len(owned), op=MPI.SUM)
-        if n == 0:
-            raise TargetError(f"target {self.name!r}: node set {self.node_set!r} has no node")
-        fixed = pr.mesh.comm.allreduce(int(np.isin(owned, sens.fixed_owned).sum()),
-                                       op=MPI.SUM)
-        if self.kind == "reaction":
-            if fixed == 0:
-                raise TargetError(f"target {self.name!r}: node set {self.node_set!r} has no "
-                                  f"fixed dof in {'xyz'[self.component]} (a reaction needs "
-                                  "one)")
-        elif fixed:
-            raise TargetError(f"target {self.name!r}: node set {self.node_set!r} has {fixed} "
-                              f"fixed dof(s) in {'xyz'[self.component]}; a {self.kind} target "
-                              "needs free nodes")
         e = sens.new_vector()
-        e.array_w[owned] = 1.0 if self.kind == "reaction" else 1.0 / n
+        for node_set, sign in ((self.node_set, 1.0), (self.minus, -1.0)):
+            if node_set is None:
+                continue
+            wd, _, _, _ = pr.locate_component_dofs(node_set, self.component)
+            owned = wd[wd < sens.n_owned]
+            n = pr.mesh.comm.allreduce(len(owned), op=MPI.SUM)
+            if n == 0:
+                raise TargetError(f"target {self.name!r}: node set {node_set!r} has no node")
+            fixed = pr.mesh.comm.allreduce(int(np.isin(owned, sens.fixed_owned).sum()),
+                                           op=MPI.SUM)
+            if self.kind == "reaction":
+                if fixed == 0:
+                    raise TargetError(f"target {self.name!r}: node set {node_set!r} has no "
+                                      f"fixed dof in {'xyz'[self.component]} (a reaction "
+                                      "needs one)")
+            elif fixed:
+                raise TargetError(f"target {self.name!r}: node set {node_set!r} has {fixed} "
+                                  f"fixed dof(s) in {'xyz'[self.component]}; a {self.kind} "
+                                  "target needs free nodes")
+            e.array_w[owned] += sign * (1.0 if self.kind == "reaction" else 1.0 / n)
         self._e = e
         self._sens = sens
 

@@ -94,7 +94,8 @@ def drive_dynamic(model: Model, times: Sequence[float], commands: dict[str, Sequ
     for t in targets:
         if t.kind == "stiffness":
             continue
-        tt = Target(t.name, t.kind, t.node_set, t.component, 0.0, factor=t.factor)
+        tt = Target(t.name, t.kind, t.node_set, t.component, 0.0, factor=t.factor,
+                    minus=t.minus)
         tt.bind(sens)
         probes.append(tt)
     rec = {"time": [0.0], "values": {p.name: [p.value()] for p in probes}}

@@ -12,7 +12,9 @@
 Target names are ``PROBE.COMPONENT`` (or ``NODE_SET.COMPONENT``): ``x``, ``y``, ``z`` (the
 mean displacement of a displacement probe or node set, m; the reaction force of a reaction
 probe, N), ``kx``, ``ky``, ``kz`` (the stiffness dF/dx of the node set, N/m) or
-``protrusion`` (-u_x: forward on the face models, whose anterior is -x).
+``protrusion`` (-u_x: forward on the face models, whose anterior is -x); ``A-B.x|y|z`` is the
+mean displacement of A minus that of B (``upper_lip-lower_lip.z``: the change of the lips'
+vertical distance, the aperture).
 """
 
 from __future__ import annotations
@@ -29,7 +31,7 @@ __all__ = ["COMPONENTS", "ControlSpec", "InverseSpec", "TargetSpec", "parse_cont
 COMPONENTS = ("x", "y", "z", "kx", "ky", "kz", "protrusion")
 KEYS = ("targets", "controls", "regularisation", "regularisation_weight",
         "preferred_coactivation", "tolerance", "max_evaluations")
-_NAME = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)\.([A-Za-z]+)$")
+_NAME = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?:-([A-Za-z_][A-Za-z0-9_]*))?\.([A-Za-z]+)$")
 
 
 @dataclass
@@ -40,6 +42,8 @@ class TargetSpec:
     value: float
     weight: float = 1.0
     scale: float | None = None
+    #: ``A-B.z``: the mean displacement of A minus that of B (a lip aperture's change)
+    minus: str | None = None
 
 
 @dataclass
@@ -60,13 +64,18 @@ class InverseSpec:
     max_evaluations: int = 60
 
 
-def parse_target_name(name: str, path=("inverse", "targets")) -> tuple[str, str]:
+def parse_target_name(name: str, path=("inverse", "targets")) -> tuple[str, str, str | None]:
+    """'junction.x' -> ('junction', 'x', None); 'upper_lip-lower_lip.z' -> ('upper_lip',
+    'z', 'lower_lip') (a difference of mean displacements)."""
     m = _NAME.match(name) if isinstance(name, str) else None
-    if m is None or m.group(2) not in COMPONENTS:
+    if m is None or m.group(3) not in COMPONENTS:
         raise ModelFileError(f"a target is named PROBE.COMPONENT with COMPONENT one of "
-                             f"{', '.join(COMPONENTS)} (e.g. junction.x)", path=path,
+                             f"{', '.join(COMPONENTS)} (e.g. junction.x), or A-B.x|y|z (the "
+                             "displacement of A relative to B)", path=path, value=name)
+    if m.group(2) is not None and m.group(3) not in ("x", "y", "z"):
+        raise ModelFileError("a difference A-B takes the components x, y, z", path=path,
                              value=name)
-    return m.group(1), m.group(2)
+    return m.group(1), m.group(3), m.group(2)
 
 
 def _dimension(component: str) -> str:
@@ -83,7 +92,7 @@ def _target_value(value, component: str, path) -> float:
 def parse_target(name: str, value, path=("inverse", "targets")) -> TargetSpec:
     """``NAME = value`` or ``NAME = { value, weight, scale }`` (value: a number in SI, or a
     length such as "2 mm"; the unit of a reaction probe's x, y, z is N, of kx.. N/m)."""
-    where, comp = parse_target_name(name, (*path, name))
+    where, comp, minus = parse_target_name(name, (*path, name))
     p = (*path, name)
     weight, scale = 1.0, None
     if isinstance(value, dict):
@@ -95,7 +104,7 @@ def parse_target(name: str, value, path=("inverse", "targets")) -> TargetSpec:
         if "scale" in value:
             scale = _positive(_target_value(value["scale"], comp, (*p, "scale")), (*p, "scale"))
         value = value["value"]
-    return TargetSpec(name, where, comp, _target_value(value, comp, p), weight, scale)
+    return TargetSpec(name, where, comp, _target_value(value, comp, p), weight, scale, minus)
 
 
 def _positive(v, path) -> float:
