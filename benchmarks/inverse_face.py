@@ -8,7 +8,7 @@ inverse starts from the model's own run (lambda* = 0.85) and is timed alone: its
 solves (Newton from the last equilibrium), the sensitivity factorisations and solves. Forms
 are compiled before anything is timed.
 
-    .venv/bin/python benchmarks/inverse_face.py [BADIN_DIR] [--json OUT.json]
+    .venv/bin/python benchmarks/inverse_face.py [BADIN_DIR] [--json OUT.json] [--fd-check]
 """
 
 from __future__ import annotations
@@ -30,6 +30,9 @@ def main() -> None:
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("data", nargs="?", default=str(ROOT.parent / "shared/data/badin-face"))
     p.add_argument("--json", default=None)
+    p.add_argument("--fd-check", action="store_true",
+                   help="also compare d protrusion / d lambda* with a central difference "
+                        "(h = 1e-5) at the answer")
     a = p.parse_args()
     model = load_model(ROOT / "examples/inverse_badin_face_dfm.toml",
                        [f'data_folder="{Path(a.data).resolve()}"'])
@@ -67,6 +70,15 @@ def main() -> None:
         "factorisations": c["factorisations"] / fc["newton_iterations"],
         "newton_iterations": c["newton_iterations"] / fc["newton_iterations"],
     }
+    if a.fd_check:
+        import numpy as np
+
+        th = np.array([res.controls["orbicularis_oris"]])
+        exact = float(inv.value_jacobian(th)[0, 0])
+        h = 1e-5
+        fd = float((inv.values(th + h)[0] - inv.values(th - h)[0]) / (2 * h))
+        out["derivative_check"] = {"exact": exact, "central_difference": fd,
+                                   "relative_difference": abs(exact - fd) / abs(fd)}
     text = json.dumps(out, indent=2)
     print(text)
     if a.json:

@@ -1,7 +1,7 @@
 """A command trajectory from wanted junction positions over time, for both muscle laws: the
 quasi-static inverse at each time (the DFM pair's Feldman r with c held; the Hill pair's
 agonist activation with the antagonist's held), then a dynamic run of the pair (backward
-Euler, 5 ms steps, tissue density 1040 kg/m^3) driven by the command ramps. Writes
+Euler, 10 ms steps, tissue density 1040 kg/m^3) driven by the command ramps. Writes
 OUT/{dfm,hill}/trajectory.png (target, quasi-static and dynamic achieved over time, and the
 commands), trajectory.csv, trajectory_dynamic.csv and trajectory.json.
 
@@ -19,7 +19,7 @@ from lambdamuscle.modelfile.inverse_spec import ControlSpec, parse_inverse
 
 EXAMPLES = Path(__file__).parents[1]
 OUT = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("out/inverse_trajectory")
-DYNAMIC = ['analysis.type="dynamic"', "analysis.t_end=0.5", "analysis.dt=0.005",
+DYNAMIC = ['analysis.type="dynamic"', "analysis.t_end=0.5", "analysis.dt=0.01",
            'analysis.scheme="backward-euler"', "analysis.density=1040.0",
            'analysis.initial_acceleration="zero"']
 TIMES = np.linspace(0.0, 0.5, 11)

@@ -118,7 +118,7 @@ class InverseProblem:
         if self.options.regularisation == "coactivation" and not any(
                 len(c.effect) == 2 for c in self.controls):
             raise InverseError("regularisation 'coactivation' needs the pair controls "
-                                   "r and/or c")
+                               "r and/or c")
         self.forward = EquilibriumSolver(problem, self.map)
         self.sens = EquilibriumSensitivity(problem, self.map.constants())
         for t in self.targets:
@@ -286,7 +286,7 @@ class InverseProblem:
         # a bound is active where the optimiser says so, or where the control lies within
         # 1 % of its range from the bound and the misfit's gradient J^T r points out
         grad = np.zeros(len(x))
-        if np.all(np.isfinite(vals)):
+        if not reached and np.all(np.isfinite(vals)):
             with contextlib.suppress(FloatingPointError, PETSc.Error):
                 grad = self.jacobian(x).T @ self.residuals(x)
         active = {}
