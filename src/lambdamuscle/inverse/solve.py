@@ -234,6 +234,18 @@ class InverseProblem:
     def _solve(self, x0, lo, hi, o, t0, theta0) -> InverseResult:
         from scipy.optimize import least_squares
 
+        # the optimiser works in z = (theta - lower) / (upper - lower) in [0, 1]: trf's
+        # first trust radius is |z0| (|theta0| would be ~0 for a control starting at
+        # 0 + round-off) and its xtol test is relative to |z|. x0 goes through z and back
+        # so that the optimiser's first evaluation is the cached one
+        span = hi - lo
+
+        def through_z(x):
+            z = (x - lo) / span
+            z[z < 1e-9] = 0.0
+            return z, lo + span * z
+
+        z0, x0 = through_z(x0)
         if not np.all(np.isfinite(self.residuals(x0))):
             return self._result(x0, False, "no equilibrium at the starting commands", 1, t0,
                                 np.zeros(len(x0), int))
@@ -251,15 +263,10 @@ class InverseProblem:
                                for m, v in eff.items())
                 step = 0.02 * (hi[j] - lo[j]) * (1.0 if recruit >= 0 else -1.0)
                 x0[j] = np.clip(x0[j] + step, lo[j], hi[j])
+            z0, x0 = through_z(x0)
             if not np.all(np.isfinite(self.residuals(x0))):
-                x0 = np.clip(self.map.theta0 if theta0 is None else np.asarray(theta0, float),
-                             lo, hi)
-        # in z = (theta - lower) / (upper - lower) in [0, 1]: trf's first trust radius is
-        # |z0| (|theta0| would be ~0 for a control starting at 0 + round-off) and its xtol
-        # test is relative to |z|
-        span = hi - lo
-        z0 = (x0 - lo) / span
-        z0[z0 < 1e-9] = 0.0
+                z0, x0 = through_z(np.clip(self.map.theta0 if theta0 is None
+                                           else np.asarray(theta0, float), lo, hi))
 
         def fun(z):
             return self.residuals(lo + span * z)
