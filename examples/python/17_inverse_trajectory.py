@@ -5,6 +5,12 @@ Euler, 10 ms steps, tissue density 1040 kg/m^3) driven by the command ramps. Wri
 OUT/{dfm,hill}/trajectory.png (target, quasi-static and dynamic achieved over time, and the
 commands), trajectory.csv, trajectory_dynamic.csv and trajectory.json.
 
+The DFM pair's reflex stiffness (~250 N/m) follows the ramps within a micrometre; the Hill
+pair, with no reflex, is held only by f_L's slope and the tissue (~10 N/m for these
+activations) against f_V's damping (~15 N s/m at a = 0.2, from Thelen's slope at v = 0), a
+time constant of the order of a second: its dynamic run lags far behind the quasi-static
+commands.
+
     .venv/bin/python examples/python/17_inverse_trajectory.py [OUT]
 """
 
