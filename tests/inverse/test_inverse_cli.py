@@ -5,6 +5,7 @@ with one line naming the field."""
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import pytest
@@ -85,3 +86,21 @@ def test_defaults_inverse_table_parses():
     spec = parse_inverse(tomllib.loads(DEFAULTS_TOML)["inverse"])
     assert spec.targets[0].name == "tip.x" and spec.targets[0].value == pytest.approx(1e-3)
     assert spec.max_evaluations == 60 and spec.regularisation == "none"
+
+
+@pytest.mark.slow
+def test_two_ranks_give_the_same_commands(tmp_path):
+    sys.path.insert(0, str(Path(__file__).parents[1]))
+    from mpi_script import run_on_ranks
+
+    one = tmp_path / "one.json"
+    assert main(["inverse", str(EXAMPLE), "--json", str(one), "--no-check"]) == 0
+    a = json.loads(one.read_text())
+    b = run_on_ranks(__file__, 2, tmp_path / "two.json")
+    assert b["reached"]
+    for k in ("r", "c"):
+        assert abs(a["controls"][k] - b["controls"][k]) < 1e-9
+
+
+if __name__ == "__main__":
+    sys.exit(main(["inverse", str(EXAMPLE), "--json", sys.argv[1], "--no-check"]))
