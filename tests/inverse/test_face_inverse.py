@@ -1,4 +1,4 @@
-"""The Badin face at quasi-static equilibrium (DFM orbicularis oris, teeth contact): the
+"""The Badin face at quasi-static equilibrium (orbicularis oris, teeth contact): the DFM
 threshold lambda* of the 7M ring that protrudes the upper lip by 2 mm, reached to 0.02 mm
 and confirmed by the forward check (``examples/inverse_badin_face_dfm.toml``)."""
 
@@ -29,3 +29,18 @@ def test_face_protrusion_of_2_mm(tmp_path):
     assert abs(t["achieved"] - 2e-3) <= 2e-5
     fc = d["forward_check"]["targets"]["upper_lip.protrusion"]["achieved"]
     assert abs(fc - 2e-3) <= 2e-5
+
+
+@pytest.mark.slow
+def test_face_hill_protrusion_of_1_mm(tmp_path):
+    """The same with a Hill ring (prescribed activation; quasi-static, so no f_V):
+    examples/inverse_badin_face_hill.toml."""
+    folder = require_badin()
+    out = tmp_path / "face_hill.json"
+    rc = main(["inverse", str(EXAMPLE.with_name("inverse_badin_face_hill.toml")), "--set",
+               f'data_folder="{folder}"', "--json", str(out)])
+    d = json.loads(out.read_text())
+    assert rc == 0 and d["reached"]
+    assert 0.0 < d["commands"]["orbicularis_oris"] < 1.0
+    fc = d["forward_check"]["targets"]["upper_lip.protrusion"]["achieved"]
+    assert abs(fc - 1e-3) <= 1e-5
