@@ -58,7 +58,8 @@ def main(data: str) -> None:
 
         best = min(_timed(step) for _ in range(REPEATS))
         f.close()
-        print(f"DOLFINx XDMFFile: first write (sampler, mesh) {first:.3f} s, a step {best:.3f} s, files "
+        print(f"DOLFINx XDMFFile: first write (sampler, mesh) {first:.3f} s, "
+              f"a step {best:.3f} s, files "
               f"{_size(b):.1f} MB after {REPEATS + 1} steps")
 
 

@@ -15,6 +15,8 @@ REPO = Path(__file__).resolve().parents[1]
 EXAMPLES = sorted((REPO / "examples" / "python").glob("[0-9][0-9]_*.py"))
 #: extra command-line arguments (short runs of the long demos)
 ARGS = {"04_lips_protrusion.py": ["0.05"]}
+#: scripts that write files take an output folder (a temporary one here)
+OUT_ARG = {"07_inverse_trajectory.py"}
 #: what each script must print (a number where a number is computed)
 EXPECT = {
     "01_box_muscle_dfm.py": r"tip displacement at t = 0\.30 s: -\d\.\d+ mm",
@@ -22,12 +24,16 @@ EXPECT = {
     "03_antagonist_pair.py": r"junction x / L0: 3D 0\.04\d+, 1D twin 0\.050000",
     "04_lips_protrusion.py": r"hill: finished",
     "05_parallel.py": r"2 rank\(s\): \d+ Newton iterations, end force \d\.\d+ N",
+    "06_inverse.py": r"6 mm: reached False, r = 0\.0500",
+    "07_inverse_trajectory.py": r"hill: quasi-static inverse within",
 }
 MPI = {"05_parallel.py": 2}
 
 
-def _run(script: Path) -> subprocess.CompletedProcess:
+def _run(script: Path, tmp: Path) -> subprocess.CompletedProcess:
     cmd = [sys.executable, str(script), *ARGS.get(script.name, [])]
+    if script.name in OUT_ARG:
+        cmd.append(str(tmp))
     ranks = MPI.get(script.name)
     if ranks:
         cmd = [str(Path(sys.executable).with_name("mpiexec")), "-n", str(ranks), *cmd]
@@ -40,8 +46,8 @@ def test_every_example_is_listed():
 
 
 @pytest.mark.parametrize("script", EXAMPLES, ids=[p.name for p in EXAMPLES])
-def test_example_runs(script):
-    proc = _run(script)
+def test_example_runs(script, tmp_path):
+    proc = _run(script, tmp_path)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert re.search(EXPECT[script.name], proc.stdout), proc.stdout
 

@@ -12,6 +12,7 @@ from lambdamuscle.cli import (
     bench_cmd,
     face_cmd,
     figures_cmd,
+    inverse_cmd,
     material_test_cmd,
     motor_tasks_cmd,
     run_cmd,
@@ -37,6 +38,7 @@ def build_parser() -> argparse.ArgumentParser:
     motor_tasks_cmd.add_parser(sub)
     run_cmd.add_parser(sub)
     bench_cmd.add_parser(sub)
+    inverse_cmd.add_parser(sub)
     return parser
 
 

@@ -350,6 +350,8 @@ class SolidProblem:
         self.conditions = Conditions(self, self.dirichlet, self.loads)
         self.bcs = self.conditions.bcs
         R, K = self._forms()
+        #: the UFL residual and tangent (for derivatives: sensitivities, inverse problems)
+        self.residual_ufl, self.jacobian_ufl = R, K
         self.residual_form = compile_form(R)
         self.jacobian_form = compile_form(K)
         self._solver = NewtonSolver(self.residual_form, self.jacobian_form, self.w, self.bcs,

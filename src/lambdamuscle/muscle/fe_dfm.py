@@ -41,6 +41,7 @@ class DFMStress(ActiveStress):
         self.theta = points.constant(1.0)      # weight of the current stretch in lam(t - d)
         self.implicit_rate = points.constant(1.0)
         self.lambda_star = points.constant(1.0)
+        self.command_constant = self.lambda_star
         self.history = HistoryBuffer(points.lam_n.x.array.size)
         self.history.push(0.0, points.lam_n.x.array.copy())
         self._s_expr = None

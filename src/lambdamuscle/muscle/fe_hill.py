@@ -25,6 +25,7 @@ class HillStress(ActiveStress):
         self.params = points.parameters(law)
         self.p = symbolic_copy(law, self.params)
         self.activation = points.constant(0.0)
+        self.command_constant = self.activation
         self.a_n = 0.0
 
     def stress(self, lam):

@@ -66,6 +66,12 @@ class FEMuscle:
     def name(self) -> str:
         return self.muscle.name
 
+    @property
+    def command(self):
+        """The UFL constant of the law's command (lambda* of the DFM, Hill's activation), or
+        None (see :class:`~lambdamuscle.muscle.protocol.ActiveStress`)."""
+        return self.stress_law.command_constant
+
     def fibre_stress(self, kin):
         """s(lam_bar) of the law, in UFL."""
         return self.stress_law.stress(kin.lam_bar)

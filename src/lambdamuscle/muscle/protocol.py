@@ -28,6 +28,11 @@ class ActiveStress(ABC):
         """The step to t converged; ``points.lam_n`` still holds the stretch at t_n and
         ``points.current_stretch()`` the one at t."""
 
+    #: the UFL constant of the law's command (the DFM's lambda*, Hill's activation), set
+    #: from the command signal at each time; None for a law without one. The inverse
+    #: problems differentiate the residual with respect to it.
+    command_constant = None
+
     def save(self) -> dict:
         """The law's state (NumPy arrays and numbers), for checkpoints and cut-back."""
         return {}
