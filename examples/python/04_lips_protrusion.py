@@ -14,10 +14,10 @@ t_end = float(sys.argv[1]) if len(sys.argv) > 1 else 0.3   # s of simulated time
 here = Path(__file__).resolve().parents[1]
 with tempfile.TemporaryDirectory() as tmp:
     for law in ("dfm", "hill"):
-        model = lm.load_model(here / f"lips_protrusion_{law}.toml",
+        model = lm.load_model(here / f"lips_protrusion_{law}.toml",  # the bundled files
                               overrides=[f"analysis.t_end={t_end}", "output.xdmf_every=0"])
         result = lm.run_model(model, out=Path(tmp) / law, progress=False)
         with open(result.out / "results.csv") as f:
             last = list(csv.DictReader(f))[-1]
-        print(f"{law}: {result.status} at t = {float(last['time']):.3f} s, upper lip moved "
-              f"{1e3 * float(last['upper_lip_ux']):+.3f} mm in x (protrusion is -x)")
+        print(f"{law}: {result.status} at t = {float(last['time_s']):.3f} s, upper lip "
+              f"protrudes {-1e3 * float(last['upper_lip_ux_m']):.3f} mm (forward, -x)")

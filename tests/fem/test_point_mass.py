@@ -29,11 +29,11 @@ SYMMETRY = (("xmin", 0), ("ymin", 1), ("zmin", 2))
 pytestmark = pytest.mark.filterwarnings("ignore:neo-hookean. kappa:UserWarning")
 
 
-def _bar(formulation: str, cell_type: str = "hexahedron"):
+def _bar(formulation: str, cell_type: str = "hexahedron", dynamics=None):
     fm = create_fe_mesh(box_mesh(L, B, B, 1, 1, 1, cell_type=cell_type))
     mat = make_material("neo-hookean", mu=MU, kappa=KAPPA)
     return SolidProblem(fm, [MaterialRegion("all", mat)], formulation=formulation,
-                        dirichlet=[Dirichlet(w, c) for w, c in SYMMETRY],
+                        dirichlet=[Dirichlet(w, c) for w, c in SYMMETRY], dynamics=dynamics,
                         newton=NewtonOptions(rtol=1e-10, atol=1e-14))
 
 
@@ -43,14 +43,15 @@ def test_tip_mass_on_a_bar_oscillates_with_the_mass_spring_period(formulation):
     and a third of the bar's own mass (the consistent mass of the linear mode):
     w = sqrt(k / (M + m_bar / 3)). Newmark's average acceleration rule advances the linear
     oscillator exactly by the angle W dt = 2 atan(w dt / 2), at any dt."""
-    pr = _bar(formulation)
     k = 2.0 * MU * B * B / L
     m_eff = M_TIP + RHO * L * B * B / 3.0
     w = math.sqrt(k / m_eff)
     dt = 2.0 * math.pi / w / 40.0
     V = 1e-5  # m/s at the tip: strain amplitude ~1e-5, the linear regime
-    dyn = Dynamics(pr, RHO, scheme="newmark", point_masses=[PointMass("xmax", M_TIP)],
-                   v0=lambda x: np.vstack([V * x[0] / L, 0 * x[0], 0 * x[0]]))
+    pr = _bar(formulation, dynamics=Dynamics(
+        RHO, scheme="newmark", point_masses=[PointMass("xmax", M_TIP)],
+        v0=lambda x: np.vstack([V * x[0] / L, 0 * x[0], 0 * x[0]])))
+    dyn = pr.dynamics
     assert dyn.point_masses.nodes == [4]
     pr.build()
     assert dyn.kinetic_energy() == pytest.approx(0.5 * m_eff * V * V, rel=1e-12)
@@ -67,8 +68,8 @@ def test_tip_mass_on_a_bar_oscillates_with_the_mass_spring_period(formulation):
 
 
 def test_point_mass_adds_to_the_mass_matrix():
-    pr = _bar("displacement")
-    dyn = Dynamics(pr, RHO, point_masses=[PointMass("xmax", M_TIP)])
+    pr = _bar("displacement", dynamics=Dynamics(RHO, point_masses=[PointMass("xmax", M_TIP)]))
+    dyn = pr.dynamics
     M = dyn.assemble_matrix("mass", bcs=False)
     ones = M.createVecRight()
     ux = ones.duplicate()
@@ -86,9 +87,7 @@ def test_bad_point_masses_are_refused():
         PointMass("xmax", 0.0)
     with pytest.raises(ValueError, match="mass = nan"):
         PointMass("xmax", float("nan"))
-    pr = _bar("displacement", "tetra10")
     with pytest.raises(BoundaryError, match="not mesh vertices"):
-        Dynamics(pr, RHO, point_masses=[PointMass("xmax", 1.0)])
-    pr = _bar("displacement")
+        _bar("displacement", "tetra10", Dynamics(RHO, point_masses=[PointMass("xmax", 1.0)]))
     with pytest.raises(BoundaryError, match="unknown node set"):
-        Dynamics(pr, RHO, point_masses=[PointMass("tip", 1.0)])
+        _bar("displacement", dynamics=Dynamics(RHO, point_masses=[PointMass("tip", 1.0)]))

@@ -23,22 +23,21 @@ from lambdamuscle.fem.solid import collapse
 
 
 def muscle_cells(problem) -> dict[str, np.ndarray]:
-    """Name -> local cells (owned and ghost) of each active muscle of the problem: the laws
-    attached to a region's fibre-stress slot (a :class:`~lambdamuscle.muscle.fe_muscle.FEMuscle`
-    gives its muscle's name, any other term the region's cell set). Read from the problem's
-    fibre-stress terms (``SolidProblem`` keeps no public list of its muscles)."""
-    out: dict[str, np.ndarray] = {}
-    for region, terms in sorted(getattr(problem, "_fibre_terms", {}).items()):
-        for term in terms:
-            muscle = getattr(getattr(term, "__self__", None), "muscle", None)
-            name = getattr(muscle, "name", None) or problem.regions[region].cell_set
-            out[name] = np.asarray(problem.region_cells[region], dtype=np.int32)
+    """Name -> local cells (owned and ghost) of each active muscle of the problem
+    (``problem.muscles``), and of any other fibre stress added to a region (named by the
+    region's cell set)."""
+    out: dict[str, np.ndarray] = {m.name: np.asarray(m.cells, dtype=np.int32)
+                                  for m in problem.muscles}
+    owned_by_muscles = {m.region for m in problem.muscles}
+    for region in sorted(set(problem.fibre_terms) - owned_by_muscles):
+        out[problem.regions[region].cell_set] = np.asarray(problem.region_cells[region],
+                                                           dtype=np.int32)
     return out
 
 
 def fibre_regions(problem) -> list[int]:
     """Regions with fibres: an anisotropic material or an active muscle."""
-    active = set(getattr(problem, "_fibre_terms", {}))
+    active = set(problem.fibre_terms)
     return [t for t, r in enumerate(problem.regions)
             if r.material.has_fibres or t in active]
 
