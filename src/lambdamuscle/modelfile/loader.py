@@ -15,21 +15,24 @@ from typing import Any
 from pydantic import BaseModel, ValidationError
 
 from lambdamuscle.modelfile.errors import ModelFileError, fmt_path, suggest
+from lambdamuscle.modelfile.paths import LIMITS, input_file_problem
 from lambdamuscle.modelfile.schema import ModelSpec
 
 __all__ = ["apply_override", "parse_override", "read_toml", "validate_spec"]
 
-MAX_FILE_BYTES = 16 * 1024 * 1024
+MAX_FILE_BYTES = LIMITS["model file"]
 
 
 def read_toml(path: str | Path) -> dict:
     path = Path(path)
+    problem = input_file_problem(path, "model file")
+    if problem == "no such file":
+        raise ModelFileError("no such model file", file=path)
+    if problem is not None:
+        raise ModelFileError(problem, file=path)
     try:
-        data = path.read_bytes()
-    except IsADirectoryError:
-        raise ModelFileError("is a folder, not a model file (.toml)", file=path) from None
-    except FileNotFoundError:
-        raise ModelFileError("no such model file", file=path) from None
+        with open(path, "rb") as f:
+            data = f.read(MAX_FILE_BYTES + 1)  # bounded even if the file grew meanwhile
     except OSError as exc:
         raise ModelFileError(f"cannot read the model file ({exc.strerror})", file=path) from None
     if len(data) > MAX_FILE_BYTES:

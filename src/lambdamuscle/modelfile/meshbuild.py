@@ -25,7 +25,9 @@ from lambdamuscle.mesh.sets import boundary_face_nodes, boundary_faces
 from lambdamuscle.modelfile.errors import ModelFileError, suggest
 from lambdamuscle.modelfile.expressions import ExpressionError, parse_predicate
 from lambdamuscle.modelfile.model import Model
-from lambdamuscle.modelfile.paths import is_file, resolve
+from lambdamuscle.modelfile.constraints import check_conflicts, check_rigid_modes
+from lambdamuscle.modelfile.plausible import check_mesh_size
+from lambdamuscle.modelfile.paths import check_input_file, is_file, resolve
 from lambdamuscle.modelfile.schema import CELL_TYPES, SetSpec
 from lambdamuscle.modelfile.units import UnitError, parse_quantity
 
@@ -138,12 +140,14 @@ def _read(model: Model) -> MeshData:
                     raise ModelFileError(f"an ANSYS mesh needs {node.name} and {elem.name} in "
                                          f"{full.parent}; {f.name} is missing", path=path,
                                          value=m.file)
+                check_input_file(f, "mesh file", path, m.file)
             if m.cell_type not in (None, "hexahedron"):
                 raise ModelFileError("ANSYS .node/.elem meshes hold hexahedra",
                                      path=("mesh", "cell_type"), value=m.cell_type)
             return read_ansys(node, elem, scale=m.scale, orient=False)
         if not is_file(full):
             raise ModelFileError(f"no such mesh file {str(full)!r}", path=path, value=m.file)
+        check_input_file(full, "mesh file", path, m.file)
         return read_meshio(full, scale=m.scale, cell_type=m.cell_type, orient=False)
     except ModelFileError:
         raise
@@ -205,6 +209,7 @@ def _make_set(md: MeshData, kind: str, name: str, s: SetSpec, folder: Path) -> n
 
     if src == "file":
         full = resolve(folder, s.file, sp, "an id-list file name")
+        check_input_file(full, "set file", sp, s.file)
         try:
             ids = read_id_list(full, base=s.base)
         except MeshReadError as exc:
@@ -375,6 +380,9 @@ def _build_mesh(model: Model) -> MeshData:
                 raise ModelFileError(f"a {b.type} acts on boundary faces whose nodes are all in "
                                      "the node set; this set holds no whole boundary face",
                                      path=path, value=b.node_set)
+    check_conflicts(model, md)
+    check_rigid_modes(model, md)
+    check_mesh_size(model, md.points)
     for i, pr in enumerate(model.spec.output.probes):
         _need_set(md.node_sets, "node", pr.node_set, ("output", "probes", i, "node_set"))
     _fibres(model, md)

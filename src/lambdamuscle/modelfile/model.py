@@ -16,6 +16,8 @@ from lambdamuscle.modelfile.loader import apply_override, parse_override, read_t
 from lambdamuscle.modelfile.params import check_material, muscle_parameters
 from lambdamuscle.modelfile.paths import is_dir, resolve
 from lambdamuscle.modelfile.schema import ModelSpec
+from lambdamuscle.solvers.petsc_options import ALLOWED_KEYS, PetscOptionError, check_petsc_options
+from lambdamuscle.modelfile.plausible import check_plausible
 from lambdamuscle.modelfile.signals import (
     FibreSpec,
     is_rc,
@@ -194,7 +196,22 @@ def _resolve(raw: dict, spec: ModelSpec, file: Path) -> Model:
                 warn.add("applies to dynamic analyses only; ignored (analysis.type = "
                          "\"quasi-static\")", path=("analysis", key))
     boundary = [_boundary(i, b, folder) for i, b in enumerate(spec.boundary)]
-    return Model(file, raw, spec, folder, materials, muscles, boundary, warn)
+    _petsc_options(spec)
+    model = Model(file, raw, spec, folder, materials, muscles, boundary, warn)
+    check_plausible(model)
+    return model
+
+
+def _petsc_options(spec: ModelSpec) -> None:
+    """analysis.newton.petsc_options through the allow-list (solvers/petsc_options.py)."""
+    opts = spec.analysis.newton.petsc_options
+    try:
+        spec.analysis.newton.petsc_options = check_petsc_options(opts)
+    except PetscOptionError as exc:
+        hint = suggest(exc.key, ALLOWED_KEYS) if exc.key not in ALLOWED_KEYS else ""
+        raise ModelFileError(f"not allowed{hint}: {exc.problem}",
+                             path=("analysis", "newton", "petsc_options", exc.key),
+                             value=exc.value) from None
 
 
 def _boundary(i: int, b, folder: Path) -> BoundaryItem:

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from lambdamuscle.modelfile.errors import ModelFileError, suggest
-from lambdamuscle.modelfile.paths import is_file, resolve
+from lambdamuscle.modelfile.paths import check_input_file, is_file, resolve
 from lambdamuscle.modelfile.units import UnitError, parse_quantity
 from lambdamuscle.muscle.signals import (
     Constant,
@@ -77,6 +77,7 @@ def _file(value: str, base: Path, path, tcol=0, vcol=1) -> PiecewiseLinear:
         raise ModelFileError(f"no such file {str(full)!r} (relative paths are relative to "
                              "data_folder, itself relative to the model file)", path=path,
                              value=value)
+    check_input_file(full, "table file", path, value)
     try:
         return read_table(full, tcol, vcol, name=str(full))
     except SignalError as exc:
@@ -184,6 +185,7 @@ def _bool(d: dict, key: str, default: bool, path) -> bool:
 
 def _read_polyline(value, base: Path, path) -> np.ndarray:
     full = resolve(base, value, path, "a file of x y z rows")
+    check_input_file(full, "polyline file", path, value)
     try:
         text = full.read_text()
     except (OSError, UnicodeDecodeError) as exc:

@@ -97,6 +97,14 @@ class Delayed:
         return f"{inner}, delayed by {self.delay:g} s"
 
 
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def read_table(path: str | Path, time_column: str | int = 0, value_column: str | int = 1,
                name: str | None = None) -> PiecewiseLinear:
     """A CSV file (header optional) or whitespace table as a piecewise-linear signal.
@@ -109,17 +117,25 @@ def read_table(path: str | Path, time_column: str | int = 0, value_column: str |
         text = path.read_text()
     except OSError as exc:
         raise SignalError(f"{label}: cannot read ({exc.strerror})") from None
-    lines = [ln.strip() for ln in text.splitlines() if ln.strip() and not ln.startswith("#")]
+    lines = [(n, ln.strip()) for n, ln in enumerate(text.splitlines(), start=1)
+             if ln.strip() and not ln.startswith("#")]
     rows: list[list[str]] = []
     header: list[str] | None = None
-    for ln in lines:
+    for k, (n, ln) in enumerate(lines):
         cells = next(csv.reader([ln])) if "," in ln else ln.split()
         try:
             rows.append([str(float(c)) for c in cells])
         except ValueError:
-            if not rows and header is None and len(rows) == 0:
+            # a header (the first line), or the interpolation line of an ArtiSynth probe
+            # (after its three-number first line); any other text is an error, not dropped
+            if k == 0:
                 header = [c.strip() for c in cells]
-            continue
+                continue
+            if k == 1 and len(rows) == 1 and len(rows[0]) == 3:
+                continue
+            bad = next(c for c in cells if not _is_number(c))
+            raise SignalError(f"{label}, line {n}: {bad.strip()!r} is not a number (a row "
+                              "holds numbers only; a header may be the first line)") from None
     # ArtiSynth probes: first numeric line has 3 fields (start stop scale): skip it
     if rows and len(rows[0]) == 3 and all(len(r) == 2 for r in rows[1:]) and len(rows) > 1:
         rows = rows[1:]
