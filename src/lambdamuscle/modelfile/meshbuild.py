@@ -22,12 +22,12 @@ from lambdamuscle.mesh.meshdata import MeshData
 from lambdamuscle.mesh.quality import MeshQualityError, check_and_fix_orientation
 from lambdamuscle.mesh.readers import MeshReadError, read_ansys, read_id_list, read_meshio
 from lambdamuscle.mesh.sets import boundary_face_nodes, boundary_faces
+from lambdamuscle.modelfile.constraints import check_conflicts, check_rigid_modes
 from lambdamuscle.modelfile.errors import ModelFileError, suggest
 from lambdamuscle.modelfile.expressions import ExpressionError, parse_predicate
 from lambdamuscle.modelfile.model import Model
-from lambdamuscle.modelfile.constraints import check_conflicts, check_rigid_modes
-from lambdamuscle.modelfile.plausible import check_mesh_size
 from lambdamuscle.modelfile.paths import check_input_file, is_file, resolve
+from lambdamuscle.modelfile.plausible import check_mesh_size
 from lambdamuscle.modelfile.schema import CELL_TYPES, SetSpec
 from lambdamuscle.modelfile.units import UnitError, parse_quantity
 

@@ -15,9 +15,8 @@ from lambdamuscle.modelfile.errors import ModelFileError, ModelWarnings, suggest
 from lambdamuscle.modelfile.loader import apply_override, parse_override, read_toml, validate_spec
 from lambdamuscle.modelfile.params import check_material, muscle_parameters
 from lambdamuscle.modelfile.paths import is_dir, resolve
-from lambdamuscle.modelfile.schema import ModelSpec
-from lambdamuscle.solvers.petsc_options import ALLOWED_KEYS, PetscOptionError, check_petsc_options
 from lambdamuscle.modelfile.plausible import check_plausible
+from lambdamuscle.modelfile.schema import ModelSpec
 from lambdamuscle.modelfile.signals import (
     FibreSpec,
     is_rc,
@@ -26,6 +25,7 @@ from lambdamuscle.modelfile.signals import (
     parse_rc,
     parse_signal,
 )
+from lambdamuscle.solvers.petsc_options import ALLOWED_KEYS, PetscOptionError, check_petsc_options
 
 __all__ = ["BoundaryItem", "MaterialItem", "Model", "MuscleItem", "load_model",
            "model_from_dict"]
