@@ -135,6 +135,9 @@ class FakeComm:
     def Barrier(self):  # noqa: N802
         pass
 
+    def allreduce(self, value, op=None):
+        return value
+
 
 def test_one_file_per_rank(tmp_path):
     for r in (1, 0):  # rank 0 last: it writes latest.json

@@ -188,11 +188,12 @@ def test_resume_extends_the_end_time(runner):
 
 
 def test_fresh_run_clears_old_checkpoints(tmp_path):
+    """--overwrite: the earlier run's checkpoints go (they were in its manifest)."""
     (tmp_path / "m.toml").write_text(BASE)
     model = load_model(tmp_path / "m.toml", ["output.checkpoint_every=1"])
     run_model(model, out=tmp_path / "o", progress=False)
     model = load_model(tmp_path / "m.toml", ["analysis.t_end=0.005"])
-    res = run_model(model, out=tmp_path / "o", progress=False)
+    res = run_model(model, out=tmp_path / "o", progress=False, overwrite=True)
     assert res.steps == 1 and not (tmp_path / "o" / "checkpoints").exists()
     assert len(check_outputs(tmp_path / "o")) == 3
 

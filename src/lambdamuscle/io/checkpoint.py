@@ -14,8 +14,15 @@ Layout of a checkpoint folder::
 Each file is written to a temporary name in the same folder, flushed to disk and renamed
 (``os.replace``: atomic on POSIX), so that a checkpoint file is either complete or absent;
 ``latest.json`` is replaced (atomically) only after every rank has written its file, so it
-always names a complete checkpoint. Older checkpoints beyond ``keep`` are removed after that.
+always names a complete checkpoint. Older checkpoints beyond ``keep`` are removed after that,
+with the temporaries a killed writer left (``.ckpt_*.tmp``, ``.latest.json.*.tmp``).
 Files hold no pickles (``allow_pickle=False``).
+
+Reading checks every file before it is opened (a regular file under ``MAX_BYTES``; a
+``.npz`` whose members unpack to at most ``MAX_BYTES``) and every header field (format,
+step, time, ranks, tree, meta), naming the file in each message. When the latest checkpoint
+is damaged, :func:`read_checkpoint` falls back to the newest intact one and says so in
+``Checkpoint.note``.
 """
 
 from __future__ import annotations
@@ -31,11 +38,14 @@ import numpy as np
 
 from lambdamuscle.io.atomic import atomic_write, atomic_write_text
 
-__all__ = ["Checkpoint", "CheckpointError", "flatten_state", "latest_checkpoint",
-           "read_checkpoint", "unflatten_state", "write_checkpoint"]
+__all__ = ["Checkpoint", "CheckpointError", "clean_temporaries", "file_name", "flatten_state",
+           "latest_checkpoint", "read_checkpoint", "unflatten_state", "write_checkpoint"]
 
 LATEST = "latest.json"
 FORMAT = 1
+#: the largest checkpoint file (and unpacked .npz) read; latest.json at most 1 MiB
+MAX_BYTES = 64 * 2**30
+MAX_LATEST_BYTES = 2**20
 _NAME = re.compile(r"^ckpt_(\d+)(?:\.rank(\d+)of(\d+))?\.npz$")
 
 
@@ -50,6 +60,8 @@ class Checkpoint:
     state: object
     meta: dict
     path: Path
+    #: set when the latest checkpoint was damaged and an older one was read: what happened
+    note: str = ""
 
 
 class _Serial:
@@ -135,6 +147,11 @@ def unflatten_state(tree, arrays) -> object:
 
 
 # ------------------------------------------------------------------------------ files
+def file_name(step: int, rank: int, size: int) -> str:
+    """The file of ``rank`` (of ``size``) in the checkpoint of ``step``."""
+    return _file_name(step, rank, size)
+
+
 def _file_name(step: int, rank: int, size: int) -> str:
     return f"ckpt_{step:06d}.npz" if size == 1 else f"ckpt_{step:06d}.rank{rank}of{size}.npz"
 
@@ -191,51 +208,173 @@ def _prune(folder: Path, keep: int) -> None:
     for s in steps[: max(len(steps) - keep, 0)]:
         for f in folder.glob(f"ckpt_{s:06d}*.npz"):
             f.unlink(missing_ok=True)
-    for f in folder.glob(".ckpt_*.tmp"):  # left by a run killed while writing
-        f.unlink(missing_ok=True)
+    clean_temporaries(folder)
+
+
+def clean_temporaries(folder: str | Path) -> list[Path]:
+    """Remove the temporaries of checkpoint writes a killed run left (rank 0, while no rank
+    writes); returns them."""
+    gone = []
+    folder = Path(folder)
+    if not folder.is_dir():
+        return gone
+    for pattern in (".ckpt_*.tmp", f".{LATEST}.*.tmp"):
+        for f in folder.glob(pattern):
+            f.unlink(missing_ok=True)
+            gone.append(f)
+    return gone
+
+
+def _file_problem(path: Path, limit: int) -> str | None:
+    import stat
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return "missing"
+    except OSError as exc:
+        return f"unreadable ({exc.strerror})"
+    if not stat.S_ISREG(st.st_mode):
+        return "not a regular file"
+    if st.st_size > limit:
+        return f"{st.st_size} bytes, more than the {limit} allowed"
+    return None
 
 
 def latest_checkpoint(folder: str | Path) -> dict | None:
-    """The contents of ``latest.json`` (None when there is no checkpoint)."""
+    """The contents of ``latest.json`` (None when there is no checkpoint), checked."""
     p = Path(folder) / LATEST
-    if not p.is_file():
+    if not p.exists() and not p.is_symlink():
         return None
+    problem = _file_problem(p, MAX_LATEST_BYTES)
+    if problem is not None:
+        raise CheckpointError(f"{p}: {problem}")
     try:
         info = json.loads(p.read_text())
-        int(info["step"])
-        return info
-    except (OSError, ValueError, KeyError, TypeError) as exc:
+    except (OSError, ValueError) as exc:
         raise CheckpointError(f"{p}: unreadable ({exc})") from None
+    if not isinstance(info, dict):
+        raise CheckpointError(f"{p}: unreadable (not a JSON object)")
+    for key, kind in (("step", int), ("ranks", int), ("files", list)):
+        if key in info and not (isinstance(info[key], kind) and not isinstance(info[key], bool)):
+            raise CheckpointError(f"{p}: unreadable ({key} = {info[key]!r} is not "
+                                  f"{'an integer' if kind is int else 'a list'})")
+    if "step" not in info:
+        raise CheckpointError(f"{p}: unreadable (no step)")
+    if info["step"] < 0 or info.get("ranks", 1) < 1:
+        raise CheckpointError(f"{p}: unreadable (step {info['step']}, ranks "
+                              f"{info.get('ranks')})")
+    if not isinstance(info.get("meta", {}), dict):
+        raise CheckpointError(f"{p}: unreadable (meta is not a table)")
+    return info
 
 
-def read_checkpoint(folder: str | Path, step: int | None = None, comm=None) -> Checkpoint:
-    """This rank's part of the latest (or the given) checkpoint in ``folder``."""
-    comm = _comm(comm)
-    folder = Path(folder)
-    if step is None:
-        info = latest_checkpoint(folder)
-        if info is None:
-            raise CheckpointError(f"{folder}: no checkpoint ({LATEST} is missing)")
-        step = int(info["step"])
-        if int(info.get("ranks", 1)) != comm.size:
-            raise CheckpointError(f"{folder}: the checkpoint was written by {info['ranks']} "
-                                  f"MPI rank(s); resume it with as many (now {comm.size})")
-    path = folder / _file_name(step, comm.rank, comm.size)
-    if not path.is_file():
-        raise CheckpointError(f"{path}: missing (checkpoint of step {step} for rank "
-                              f"{comm.rank} of {comm.size})")
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files}
-        header = json.loads(str(arrays.pop("__header__")))
-    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
-        raise CheckpointError(f"{path}: unreadable ({exc})") from None
+def _check_header(path: Path, header, comm) -> None:
+    """Every field of a checkpoint file's header, the file named in each message."""
+    if not isinstance(header, dict):
+        raise CheckpointError(f"{path}: damaged (the header is not a table)")
     if header.get("format") != FORMAT:
-        raise CheckpointError(f"{path}: format {header.get('format')} (this version reads "
+        raise CheckpointError(f"{path}: format {header.get('format')!r} (this version reads "
                               f"{FORMAT})")
+    for key in ("step", "rank", "ranks"):
+        v = header.get(key)
+        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+            raise CheckpointError(f"{path}: damaged (header {key} = {v!r}; allowed: an "
+                                  "integer >= 0)")
     if header["ranks"] != comm.size or header["rank"] != comm.rank:
         raise CheckpointError(f"{path}: written by rank {header['rank']} of "
                               f"{header['ranks']}; this is rank {comm.rank} of {comm.size}")
-    state = unflatten_state(header["tree"], arrays)
+    try:
+        t = float.fromhex(header.get("time"))
+    except (TypeError, ValueError):
+        raise CheckpointError(f"{path}: damaged (header time = {header.get('time')!r}; "
+                              "allowed: a float in hex)") from None
+    if not np.isfinite(t):
+        raise CheckpointError(f"{path}: damaged (header time = {t})")
+    if not isinstance(header.get("meta", {}), dict):
+        raise CheckpointError(f"{path}: damaged (header meta is not a table)")
+    if "tree" not in header:
+        raise CheckpointError(f"{path}: damaged (no state tree in the header)")
+
+
+def _read_file(path: Path, comm) -> Checkpoint:
+    problem = _file_problem(path, MAX_BYTES)
+    if problem is not None:
+        raise CheckpointError(f"{path}: {problem}")
+    try:
+        with zipfile.ZipFile(path) as z:
+            unpacked = sum(i.file_size for i in z.infolist())
+        if unpacked > MAX_BYTES:
+            raise CheckpointError(f"{path}: unpacks to {unpacked} bytes, more than the "
+                                  f"{MAX_BYTES} allowed")
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+        header = json.loads(str(arrays.pop("__header__")))
+    except CheckpointError:
+        raise
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, RecursionError) as exc:
+        raise CheckpointError(f"{path}: unreadable ({exc})") from None
+    _check_header(path, header, comm)
+    try:
+        state = unflatten_state(header["tree"], arrays)
+    except CheckpointError as exc:
+        raise CheckpointError(f"{path}: {exc}") from None
+    except (TypeError, ValueError, AttributeError, RecursionError) as exc:
+        raise CheckpointError(f"{path}: damaged state tree ({exc})") from None
     return Checkpoint(int(header["step"]), float.fromhex(header["time"]), state,
                       header.get("meta", {}), path)
+
+
+def _steps_on_disk(folder: Path, size: int) -> list[int]:
+    steps = set()
+    if folder.is_dir():
+        for f in folder.iterdir():
+            m = _NAME.match(f.name)
+            if m and int(m.group(3) or 1) == size:
+                steps.add(int(m.group(1)))
+    return sorted(steps, reverse=True)
+
+
+def read_checkpoint(folder: str | Path, step: int | None = None, comm=None) -> Checkpoint:
+    """This rank's part of the latest (or the given) checkpoint in ``folder``. With no
+    ``step``, a damaged latest checkpoint (latest.json or a rank's file) falls back to the
+    newest intact one on every rank, and ``note`` says so; an error names every file tried
+    when none is intact."""
+    comm = _comm(comm)
+    folder = Path(folder)
+    if step is not None:
+        return _read_file(folder / _file_name(step, comm.rank, comm.size), comm)
+    problems = []
+    latest = None
+    try:
+        info = latest_checkpoint(folder)
+        if info is None:
+            problems.append(f"{folder / LATEST}: missing")
+        else:
+            latest = int(info["step"])
+            if int(info.get("ranks", 1)) != comm.size:
+                raise CheckpointError(f"{folder}: the checkpoint was written by "
+                                      f"{info['ranks']} MPI rank(s); resume it with as many "
+                                      f"(now {comm.size})")
+    except CheckpointError as exc:
+        if "MPI rank" in str(exc):
+            raise
+        problems.append(str(exc))
+    candidates = ([latest] if latest is not None else []) + \
+        [s for s in _steps_on_disk(folder, comm.size) if latest is None or s < latest]
+    if not candidates and latest is None and problems == [f"{folder / LATEST}: missing"]:
+        raise CheckpointError(f"{folder}: no checkpoint ({LATEST} is missing)")
+    for s in candidates:
+        path = folder / _file_name(s, comm.rank, comm.size)
+        try:
+            ck, err = _read_file(path, comm), None
+        except CheckpointError as exc:
+            ck, err = None, str(exc)
+        errors = comm.allreduce([err] if err else [])  # every rank's (lists add up)
+        if not errors:
+            if s != latest or problems:
+                ck.note = (f"the latest checkpoint is damaged ({'; '.join(problems)}); "
+                           f"resuming from step {ck.step} (t = {ck.time:g} s), the newest "
+                           "intact one")
+            return ck
+        problems.extend(errors)
+    raise CheckpointError(f"{folder}: no intact checkpoint ({'; '.join(problems)})")

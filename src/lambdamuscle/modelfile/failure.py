@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lambdamuscle._dolfinx import basix
+from lambdamuscle._dolfinx import MPI, basix
 from lambdamuscle.fem.jit import compile_expression
 from lambdamuscle.io.atomic import atomic_write_text
 
@@ -33,12 +33,24 @@ class WorstCells:
             region[cells] = tag
         self._region = region[:n_owned]
         self.last: list[dict] = []
+        #: (min, max) of det F over every quadrature point at the failed iterate; None where
+        #: a value is NaN
+        self.j_range: tuple[float | None, float | None] = (None, None)
 
     def __call__(self) -> str:
         pr = self.sim.problem
         with np.errstate(all="ignore"):
             J = np.asarray(self._expr.eval(pr.mesh, self._cells)).reshape(len(self._cells), -1)
             jmin = np.where(np.isnan(J).any(axis=1), -np.inf, J.min(axis=1))
+        finite = J[np.isfinite(J)]
+        lo = float(finite.min()) if finite.size else math.inf
+        hi = float(finite.max()) if finite.size else -math.inf
+        nan_cells = int(np.isnan(J).any(axis=1).sum())
+        comm = pr.mesh.comm
+        lo, hi = comm.allreduce(lo, op=MPI.MIN), comm.allreduce(hi, op=MPI.MAX)
+        nan_cells = comm.allreduce(nan_cells, op=MPI.SUM)
+        self.j_range = (lo if math.isfinite(lo) else None, hi if math.isfinite(hi) else None)
+        self.nan_cells = nan_cells
         order = np.argsort(jmin, kind="stable")[: self.count]
         orig = self.sim.fe_mesh.original_cell_index
         ids = self.sim.mesh.original_cell_ids
@@ -52,7 +64,14 @@ class WorstCells:
                       key=lambda r: (-math.inf if r["min_J"] is None else r["min_J"],
                                      r["cell_index"]))[: self.count]
         self.last = rows
-        return "worst cells: " + "; ".join(_cell_text(r) for r in rows)
+        span = f"det F over all cells in [{_num(self.j_range[0])}, {_num(self.j_range[1])}]"
+        if nan_cells:
+            span += f", NaN in {nan_cells} cell(s)"
+        return span + "; worst cells: " + "; ".join(_cell_text(r) for r in rows)
+
+
+def _num(v) -> str:
+    return "NaN" if v is None else f"{v:.4g}"
 
 
 def _cell_text(r: dict) -> str:
@@ -60,7 +79,7 @@ def _cell_text(r: dict) -> str:
     return f"cell index {r['cell_index']} (id {r['cell_id']}, {r['cell_set']}): min J = {j}"
 
 
-def _advice(cells: list[dict], reason: str, model) -> list[str]:
+def _advice(cells: list[dict], reason: str, model, j_range=(None, None)) -> list[str]:
     a = model.spec.analysis
     tips = []
     inverted = [c for c in cells if c["min_J"] is None or c["min_J"] <= 0.0]
@@ -71,12 +90,21 @@ def _advice(cells: list[dict], reason: str, model) -> list[str]:
     elif cells and cells[0]["min_J"] is not None and cells[0]["min_J"] < 0.2:
         tips.append("some cells are strongly compressed (min J < 0.2): refine the mesh there or "
                     "slow the loading")
+    if "not finite" in reason and not inverted:
+        tips.append(f"the residual is not finite although no cell inverts (det F in "
+                    f"[{_num(j_range[0])}, {_num(j_range[1])}]): a parameter too large for "
+                    "floating point (check the material and muscle parameters) gives inf")
+    if "rank deficiency" in reason or "singular" in reason:
+        tips.append("the tangent is singular: a part of the mesh may be free to move rigidly "
+                    "(check the boundary conditions), or a material parameter is zero")
+    if "MUMPS" in reason and "icntl_14" in reason:
+        tips.append("give MUMPS more work space: analysis.newton.petsc_options."
+                    "mat_mumps_icntl_14 = 100")
     if "maximum" in reason or "iterations" in reason:
         tips.append(f"raise analysis.newton.max_iterations (now {a.newton.max_iterations}) or "
                     f"loosen analysis.newton.rtol (now {a.newton.rtol:g})")
     tips.append(f"lower analysis.dt_min (now {a.dt_min_value:g} s) or analysis.dt "
                 f"(now {a.dt:g} s)")
-    tips.append("check that the boundary conditions prevent rigid-body motion")
     if model.spec.analysis.type == "quasi-static" and model.muscles:
         tips.append("with strong muscles a dynamic analysis (analysis.type = \"dynamic\") "
                     "often converges where a quasi-static one does not")
@@ -84,16 +112,17 @@ def _advice(cells: list[dict], reason: str, model) -> list[str]:
 
 
 def failure_report(exc, step: int, last_step: int, last_time: float, cells: list[dict],
-                   model, out: Path) -> dict:
+                   model, out: Path, j_range=(None, None)) -> dict:
     result = exc.result
     return {
         "status": "failed",
         "time": exc.time, "failed_step": step, "dt": exc.dt,
         "reason": result.reason, "residual_history": list(result.residual_norms),
         "worst_cells": cells,
+        "det_F_range": list(j_range),
         "last_converged": {"step": last_step, "time": last_time},
         "outputs": str(out),
-        "what_to_try": _advice(cells, result.reason, model),
+        "what_to_try": _advice(cells, result.reason, model, j_range),
     }
 
 
@@ -106,6 +135,8 @@ def report_text(rep: dict) -> str:
         "  cells with the worst Jacobian (original mesh cell index, id, cell set: min det F "
         "at the quadrature points):",
         *[f"    {_cell_text(c)}" for c in rep["worst_cells"]],
+        *([f"  det F over all cells at the failed iterate: [{_num(rep['det_F_range'][0])}, "
+           f"{_num(rep['det_F_range'][1])}]"] if "det_F_range" in rep else []),
         f"  results up to the last converged step (step {rep['last_converged']['step']}, "
         f"t = {rep['last_converged']['time']:.6g} s) are in {rep['outputs']}",
         "  what to try:",

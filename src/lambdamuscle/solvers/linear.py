@@ -50,6 +50,75 @@ from lambdamuscle._dolfinx import MPI, PETSc, dolfinx
 
 LINEAR_SYSTEMS = ("condensed", "free", "full")
 
+#: MUMPS's INFOG(1) error codes (MUMPS 5 user's guide, sec. 8)
+MUMPS_ERRORS = {
+    -5: "out of memory in the analysis", -6: "the matrix is structurally singular",
+    -7: "out of memory", -8: "the work array is too small (raise mat_mumps_icntl_14)",
+    -9: "the work array is too small (raise mat_mumps_icntl_14)",
+    -10: "the matrix is numerically singular", -13: "a memory allocation failed",
+    -14: "the work array is too small (raise mat_mumps_icntl_14)",
+    -16: "the order N is out of range", -17: "the send buffer is too small (raise "
+    "mat_mumps_icntl_14)", -20: "the receive buffer is too small (raise mat_mumps_icntl_14)",
+    -40: "the matrix is not positive definite (a Cholesky factorisation)",
+}
+
+
+def ksp_reason_name(reason: int) -> str:
+    """KSP converged reason as PETSc names it (e.g. -11: DIVERGED_PC_FAILED)."""
+    names = {v: k for k, v in vars(PETSc.KSP.ConvergedReason).items()
+             if not k.startswith("_") and isinstance(v, int)}
+    return names.get(int(reason), str(reason))
+
+
+def null_pivots(A: PETSc.Mat) -> int | None:
+    """The rank deficiency of A as MUMPS sees it: the null pivots of an LU factorisation
+    with null-pivot detection (ICNTL(24) = 1; INFOG(28)). None when MUMPS cannot tell.
+    Collective; costs one factorisation (run only to explain a failure)."""
+    ksp = PETSc.KSP().create(A.getComm())
+    try:
+        ksp.setOperators(A)
+        ksp.setType("preonly")
+        pc = ksp.getPC()
+        pc.setType("lu")
+        pc.setFactorSolverType("mumps")
+        pc.setFactorSetUpSolverType()
+        F = pc.getFactorMatrix()
+        F.setMumpsIcntl(24, 1)
+        ksp.setUp()
+        pc.setUp()
+        if F.getMumpsInfog(1) < 0:
+            return None
+        return int(F.getMumpsInfog(28))
+    except PETSc.Error:
+        return None
+    finally:
+        ksp.destroy()
+
+
+def diagnose_failure(ksp: PETSc.KSP) -> str:
+    """What the factorisation of ``ksp``'s operator reports (MUMPS's error code and, for a
+    numerically singular matrix, its rank deficiency), or '' when it reports nothing."""
+    try:
+        pc = ksp.getPC()
+        if pc.getType() not in ("lu", "cholesky") or pc.getFactorSolverType() != "mumps":
+            failed = pc.getFailedReason()
+            return f"preconditioner failure reason {failed}" if failed else ""
+        F = pc.getFactorMatrix()
+        info = int(F.getMumpsInfog(1))
+        info2 = int(F.getMumpsInfog(2))
+        A = ksp.getOperators()[0]
+    except PETSc.Error:
+        return ""
+    if info >= 0:
+        return ""
+    text = f"MUMPS INFOG(1) = {info}, INFOG(2) = {info2}: " + \
+        MUMPS_ERRORS.get(info, "see the MUMPS user's guide")
+    if info in (-6, -10):
+        n = null_pivots(A)
+        if n is not None:
+            text += f"; rank deficiency {n} of {A.getSize()[0]} (null pivots)"
+    return text
+
 
 def _new_ksp(comm, prefix: str, operator: PETSc.Mat | None = None) -> PETSc.KSP:
     """A KSP with the options under ``prefix`` (read now, so none is left unused)."""

@@ -59,7 +59,17 @@ import numpy as np
 
 from lambdamuscle._dolfinx import MPI, PETSc, dolfinx
 from lambdamuscle.fem.matrix_assembly import CSRMatrixAssembler
-from lambdamuscle.solvers.linear import LINEAR_SYSTEMS, FullSolve, ReducedSolve, cellwise_pairs
+from lambdamuscle.solvers.linear import (
+    LINEAR_SYSTEMS,
+    FullSolve,
+    ReducedSolve,
+    cellwise_pairs,
+    diagnose_failure,
+    ksp_reason_name,
+)
+
+#: the reason _linear_solve returns when PETSc raised an error in the solve
+SOLVE_RAISED = -1000
 
 TANGENT_POLICIES = ("full", "lagged", "broyden")
 
@@ -176,6 +186,7 @@ class NewtonSolver:
         self._n_owned = V.dofmap.index_map.size_local * V.dofmap.index_map_bs
         self._fields = self._field_dofs()
         self.factorisations = 0
+        self._linear_error = ""  # what PETSc raised in the last factorisation or solve
         self._update_bc_mask()
         pairs = self._condensable_pairs() if self.options.linear_system == "condensed" else None
         n_fixed = len(self._bc_dofs)
@@ -276,8 +287,9 @@ class NewtonSolver:
         t0 = time.perf_counter()
         try:
             self.linear.factorise()  # a direct solver's factorisation
-        except PETSc.Error:
+        except PETSc.Error as exc:
             self._have_factor = False
+            self._linear_error = f"PETSc error {exc.ierr} in the factorisation"
             return False
         finally:
             self.timings["factor"] += time.perf_counter() - t0
@@ -320,11 +332,21 @@ class NewtonSolver:
 
     def _new_direction(self, refresh: bool) -> str | None:
         """Refresh K first if asked, then self.dw; the failure's reason, or None."""
+        self._linear_error = ""
         if refresh and not self._refresh_tangent():
-            return ("the tangent could not be factorised (singular: check that the boundary "
-                    "conditions restrain rigid motion)")
+            return self._failure_text("the tangent could not be factorised")
         reason = self._direction()
-        return f"linear solver failed (PETSc reason {reason})" if reason < 0 else None
+        if reason >= 0:
+            return None
+        what = self._linear_error if reason == SOLVE_RAISED else \
+            f"KSP reason {reason}, {ksp_reason_name(reason)}"
+        return self._failure_text(f"linear solver failed ({what})")
+
+    def _failure_text(self, head: str) -> str:
+        """``head`` with what PETSc / MUMPS saw (error code, rank deficiency)."""
+        seen = [t for t in (self._linear_error if "factorised" in head else "",
+                            diagnose_failure(self.ksp)) if t]
+        return head + (f" ({'; '.join(seen)})" if seen else "")
 
     def _reset_secant(self) -> None:
         for v, _ in self._secant:
@@ -365,8 +387,16 @@ class NewtonSolver:
         self._secant.append((v, self._dot(v, v)))
 
     def _linear_solve(self) -> int:
+        """self.dw = K^-1 R; the KSP reason (SOLVE_RAISED when PETSc raised an error, e.g.
+        MUMPS failing in the back-substitution: a failed iteration like any other)."""
         t0 = time.perf_counter()
-        reason = self.linear.solve(self.b, self.dw)
+        try:
+            reason = self.linear.solve(self.b, self.dw)
+        except PETSc.Error as exc:
+            self._linear_error = f"PETSc error {exc.ierr} in the solve"
+            self._have_factor = False
+            self.timings["solve"] += time.perf_counter() - t0
+            return SOLVE_RAISED
         self.dw.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
         self.timings["solve"] += time.perf_counter() - t0
         return reason
@@ -422,8 +452,8 @@ class NewtonSolver:
             free, fixed = self.assemble_residual()
         if not (math.isfinite(free) and math.isfinite(fixed)):
             norms.append(free)
-            return result(False, 0, "residual is NaN at the start of the step "
-                          "(inverted elements in the initial state?)")
+            return result(False, 0, f"residual is not finite at the start of the step "
+                          f"(|R| = {free:g})")
         ref = free if prediction is None else max(free, prediction.reference)
         norms.append(free)
         self._factor_fresh = False  # w (or the time) changed since the last factorisation
@@ -487,8 +517,8 @@ class NewtonSolver:
             self._log(f"  newton {it}: |R| = {free:.3e}  |R_dirichlet| = {fixed:.3e}"
                       f"  alpha = {alpha:g}")
             if not math.isfinite(merit):
-                return result(False, it,
-                              "residual is NaN even after line search (elements invert)")
+                return result(False, it, f"residual is not finite even after line search "
+                              f"(|R| = {free:g}, alpha = {alpha:g})")
             if it > 1 and free > o.divergence_factor * max(norms[1], o.atol):
                 return result(False, it, f"residual diverged (|R| = {free:.3e} > "
                               f"{o.divergence_factor:g} x {norms[1]:.3e} after the first "

@@ -1,7 +1,8 @@
 """Load / time stepping with automatic step cutting and growth.
 
 From t to t + dt: set the boundary values and loads at t + dt and solve. A failed Newton
-solve restores the last converged state and retries with dt * ``cut``, down to ``dt_min``;
+solve (no convergence, a non-finite residual, a failed factorisation or linear solve, any
+PETSc error) restores the last converged state and retries with dt * ``cut``, down to ``dt_min``;
 after ``easy_iterations`` or fewer iterations the next step grows by ``grow`` up to
 ``dt_max``. Steps never jump over a must-point (output times), which are hit exactly.
 """
@@ -14,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from lambdamuscle._dolfinx import PETSc
 from lambdamuscle.solvers.newton import NewtonResult
 
 
@@ -120,7 +122,11 @@ def run_steps(problem, control: StepControl,
         while True:
             t0 = time.perf_counter()
             problem.set_time(t + dt_try)
-            result = problem.solve()
+            try:
+                result = problem.solve()
+            except PETSc.Error as exc:  # anything PETSc raises is a failed attempt too
+                result = NewtonResult(False, 0, [], [], f"PETSc error {exc.ierr} in the "
+                                      "solve", {})
             if result.converged:
                 break
             summary.failed_attempts += 1
