@@ -196,3 +196,76 @@ def test_problem_state_resumes_exactly(tmp_path):
     assert np.abs(a.w.x.array).max() > 1e-6
     np.testing.assert_array_equal(a.w.x.array, b.w.x.array)
     assert _same(a.save_state(), b.save_state())
+
+
+# ------------------------------------------------------------------------------ damage
+def test_a_damaged_latest_falls_back_to_the_newest_intact_one(tmp_path):
+    for step in (2, 4, 6):
+        ck.write_checkpoint(tmp_path, step, 0.1 * step, [float(step)], keep=3)
+    (tmp_path / "ckpt_000006.npz").write_bytes(b"PK\x03\x04garbage")
+    got = ck.read_checkpoint(tmp_path)
+    assert got.step == 4 and got.state == [4.0]
+    assert "ckpt_000006.npz: unreadable" in got.note and "resuming from step 4" in got.note
+    (tmp_path / "latest.json").write_text("{")  # latest.json itself damaged too
+    got = ck.read_checkpoint(tmp_path)
+    assert got.step == 4 and "latest.json: unreadable" in got.note
+    for step in (2, 4):
+        (tmp_path / f"ckpt_{step:06d}.npz").write_bytes(b"")
+    with pytest.raises(ck.CheckpointError, match="no intact checkpoint") as info:
+        ck.read_checkpoint(tmp_path)
+    for step in (2, 4, 6):
+        assert f"ckpt_{step:06d}.npz" in str(info.value)
+
+
+def test_an_intact_latest_has_no_note(tmp_path):
+    ck.write_checkpoint(tmp_path, 3, 0.3, [1.0])
+    assert ck.read_checkpoint(tmp_path).note == ""
+
+
+def _rewrite_header(path, header):
+    with np.load(path, allow_pickle=False) as data:
+        arrays = {k: data[k] for k in data.files}
+    arrays["__header__"] = np.array(json.dumps(header))
+    np.savez(path, **arrays)
+
+
+@pytest.mark.parametrize("header, fragment", [
+    ([1, 2, 3], "the header is not a table"),
+    ({"format": 1, "step": "x", "rank": 0, "ranks": 1, "time": "0x0p+0", "tree": {}},
+     "header step = 'x'"),
+    ({"format": 1, "step": 1, "rank": 0, "ranks": 1, "time": "soon", "tree": {}},
+     "header time = 'soon'"),
+    ({"format": 1, "step": 1, "rank": 0, "ranks": 1, "time": "0x0p+0", "tree": {},
+      "meta": [1]}, "meta is not a table"),
+    ({"format": 1, "step": 1, "rank": 0, "ranks": 1, "time": "0x0p+0"}, "no state tree"),
+    ({"format": 2}, "format 2"),
+])
+def test_headers_are_validated_naming_the_file(tmp_path, header, fragment):
+    path = ck.write_checkpoint(tmp_path, 1, 0.0, [1.0])
+    _rewrite_header(path, header)
+    with pytest.raises(ck.CheckpointError) as info:
+        ck.read_checkpoint(tmp_path, step=1)
+    assert str(path) in str(info.value) and fragment in str(info.value)
+
+
+def test_checkpoint_files_must_be_regular(tmp_path):
+    ck.write_checkpoint(tmp_path, 1, 0.0, [1.0])
+    (tmp_path / "ckpt_000001.npz").unlink()
+    (tmp_path / "ckpt_000001.npz").symlink_to("/dev/zero")
+    with pytest.raises(ck.CheckpointError, match="not a regular file"):
+        ck.read_checkpoint(tmp_path)
+    (tmp_path / "latest.json").unlink()
+    (tmp_path / "latest.json").mkdir()
+    with pytest.raises(ck.CheckpointError, match="latest.json: not a regular file"):
+        ck.latest_checkpoint(tmp_path)
+
+
+def test_stale_temporaries_are_cleaned(tmp_path):
+    ck.write_checkpoint(tmp_path, 1, 0.0, [1.0])
+    stale = [tmp_path / ".latest.json.abc123.tmp", tmp_path / ".ckpt_000002.npz.xyz.tmp"]
+    for f in stale:
+        f.write_text("half")
+    ck.write_checkpoint(tmp_path, 2, 0.1, [2.0])  # a write prunes them
+    assert not any(f.exists() for f in stale)
+    stale[0].write_text("half")
+    assert ck.clean_temporaries(tmp_path) == [stale[0]]

@@ -15,6 +15,7 @@ components and fibre specifications, from their model-file forms:
 from __future__ import annotations
 
 import math
+import os
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -73,6 +74,8 @@ def _table(rows: list, dimension: str, path, name: str) -> PiecewiseLinear:
 
 def _file(value: str, base: Path, path, tcol=0, vcol=1) -> PiecewiseLinear:
     full = resolve(base, value, path)
+    if not is_file(full) and os.path.lexists(full):
+        check_input_file(full, "table file", path, value)  # a device, folder, pipe...
     if not is_file(full):
         raise ModelFileError(f"no such file {str(full)!r} (relative paths are relative to "
                              "data_folder, itself relative to the model file)", path=path,

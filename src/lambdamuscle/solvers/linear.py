@@ -95,9 +95,11 @@ def null_pivots(A: PETSc.Mat) -> int | None:
         ksp.destroy()
 
 
-def diagnose_failure(ksp: PETSc.KSP) -> str:
+def diagnose_failure(ksp: PETSc.KSP, rank: bool = False) -> str:
     """What the factorisation of ``ksp``'s operator reports (MUMPS's error code and, for a
-    numerically singular matrix, its rank deficiency), or '' when it reports nothing."""
+    numerically singular matrix, its rank deficiency), or '' when it reports nothing.
+    ``rank``: count the null pivots even when MUMPS reported no error (a solve that gave a
+    non-finite update)."""
     try:
         pc = ksp.getPC()
         if pc.getType() not in ("lu", "cholesky") or pc.getFactorSolverType() != "mumps":
@@ -110,7 +112,8 @@ def diagnose_failure(ksp: PETSc.KSP) -> str:
     except PETSc.Error:
         return ""
     if info >= 0:
-        return ""
+        n = null_pivots(A) if rank else None
+        return f"rank deficiency {n} of {A.getSize()[0]} (null pivots)" if n else ""
     text = f"MUMPS INFOG(1) = {info}, INFOG(2) = {info2}: " + \
         MUMPS_ERRORS.get(info, "see the MUMPS user's guide")
     if info in (-6, -10):

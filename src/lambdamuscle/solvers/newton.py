@@ -66,9 +66,11 @@ from lambdamuscle.solvers.linear import (
     cellwise_pairs,
     diagnose_failure,
     ksp_reason_name,
+    null_pivots,
 )
 
-#: the reason _linear_solve returns when PETSc raised an error in the solve
+#: the reason _linear_solve returns when PETSc raised an error in the solve, or the update
+#: it gave is not finite
 SOLVE_RAISED = -1000
 
 TANGENT_POLICIES = ("full", "lagged", "broyden")
@@ -345,7 +347,8 @@ class NewtonSolver:
     def _failure_text(self, head: str) -> str:
         """``head`` with what PETSc / MUMPS saw (error code, rank deficiency)."""
         seen = [t for t in (self._linear_error if "factorised" in head else "",
-                            diagnose_failure(self.ksp)) if t]
+                            diagnose_failure(self.ksp, rank="not finite" in
+                                             self._linear_error)) if t]
         return head + (f" ({'; '.join(seen)})" if seen else "")
 
     def _reset_secant(self) -> None:
@@ -394,6 +397,12 @@ class NewtonSolver:
             reason = self.linear.solve(self.b, self.dw)
         except PETSc.Error as exc:
             self._linear_error = f"PETSc error {exc.ierr} in the solve"
+            self._have_factor = False
+            self.timings["solve"] += time.perf_counter() - t0
+            return SOLVE_RAISED
+        if reason >= 0 and not math.isfinite(self.dw.norm()):
+            # a factorisation that 'succeeded' on a singular matrix gives inf / NaN
+            self._linear_error = "the update is not finite"
             self._have_factor = False
             self.timings["solve"] += time.perf_counter() - t0
             return SOLVE_RAISED
@@ -531,6 +540,23 @@ class NewtonSolver:
         return result(False, o.max_iterations,
                       f"no convergence in {o.max_iterations} iterations "
                       f"(|R| = {free:.3e}, target {max(o.rtol * ref, o.atol):.3e})")
+
+    def rank_deficiency(self) -> int | None:
+        """Null pivots of the tangent at the current w (the matrix the linear solves
+        factorise: K, or the reduced S), from a MUMPS LU with null-pivot detection; None
+        when that cannot tell. Collective; costs an assembly and a factorisation (used to
+        explain a failure). The kept factorisation is refreshed at the next iteration."""
+        self.assemble_residual()
+        self.assemble_tangent()
+        self._refresh_next = True
+        self._have_factor = False
+        try:
+            if isinstance(self.linear, ReducedSolve):
+                self.linear.factorise()
+                return null_pivots(self.linear.S)
+            return null_pivots(self.A)
+        except PETSc.Error:
+            return None
 
     def destroy(self) -> None:
         self.linear.destroy()

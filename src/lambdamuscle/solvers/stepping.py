@@ -99,6 +99,22 @@ class Steppable:
     def restore_state(self, state) -> None: ...
 
 
+def _rank_text(problem, t: float) -> str:
+    """The tangent's rank deficiency at the restored (last converged) state, when the
+    problem's solver can tell and it is not zero."""
+    solver = getattr(problem, "solver", None)
+    if solver is None or not hasattr(solver, "rank_deficiency"):
+        return ""
+    try:
+        n = solver.rank_deficiency()
+    except PETSc.Error:
+        return ""
+    if not n:
+        return ""
+    return (f"the tangent at the last converged state (t = {t:.6g}) has rank deficiency {n} "
+            "(MUMPS null pivots): rigid-body modes or a mechanism are free")
+
+
 def run_steps(problem, control: StepControl,
               on_step: Callable[[StepRecord], None] | None = None,
               on_failure_details: Callable[[], str] | None = None,
@@ -134,6 +150,9 @@ def run_steps(problem, control: StepControl,
             problem.restore_state(state)
             problem.set_time(t)
             if dt_try * control.cut < control.dt_min * (1.0 - 1e-9):
+                seen = _rank_text(problem, t)
+                if seen:
+                    result.reason += f"; {seen}"
                 raise StepFailedError(t, dt_try, result, details)
             dt_try *= control.cut
             cuts += 1
