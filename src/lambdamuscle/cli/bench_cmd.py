@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 
+from lambdamuscle.cli.checks import count, number, out_file
 from lambdamuscle.cli.errors import UsageError
 
 
@@ -17,14 +18,18 @@ def add_parser(sub) -> None:
     p.add_argument("--case", action="extend", nargs="+", default=None, metavar="NAME",
                    help=f"cases to run (known: {', '.join(CASE_NAMES)}; default: "
                         f"{' '.join(DEFAULT_CASES)})")
-    p.add_argument("--ranks", type=int, default=1,
-                   help="also run under mpiexec -n N and report the speed-up (default 1)")
-    p.add_argument("--json", required=True, metavar="OUT.json", help="where to write results")
-    p.add_argument("--t-end", type=float, default=None,
-                   help=f"simulated time of the face cases (s, default {FACE_T_END})")
-    p.add_argument("--timeout", type=float, default=None,
-                   help="limit per worker process (s); a case past it is reported as failed")
-    p.add_argument("--repeats", type=int, default=3,
+    p.add_argument("--ranks", type=count(1, 64), default=1,
+                   help="also run under mpiexec -n N and report the speed-up, N from 1 to 64 "
+                        "(default 1)")
+    p.add_argument("--json", required=True, metavar="OUT.json", type=out_file,
+                   help="where to write results")
+    p.add_argument("--t-end", type=number(0.0, 100.0, low_open=True), default=None,
+                   help=f"simulated time of the face cases (s, > 0 and <= 100, default "
+                        f"{FACE_T_END})")
+    p.add_argument("--timeout", type=number(0.0, 1e6, low_open=True), default=None,
+                   help="limit per worker process (s); a case past it is reported as failed "
+                        "(default: none)")
+    p.add_argument("--repeats", type=count(1, 1000), default=3,
                    help="fresh factorisations timed for overhead_ratio (best kept, default 3)")
     p.add_argument("--table", action="store_true", help="print a Markdown table at the end")
     p.set_defaults(func=run)

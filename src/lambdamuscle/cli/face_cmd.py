@@ -7,20 +7,27 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
+from lambdamuscle.cli.checks import count, in_folder, number, out_folder
+from lambdamuscle.cli.errors import UsageError
 from lambdamuscle.experiments.protrusion import ProtrusionSettings, run_protrusion
 
 
 def _common(p, t_end: float, dt: float) -> None:
-    p.add_argument("--t-end", type=float, default=t_end, help=f"end time (s, default {t_end})")
-    p.add_argument("--dt", type=float, default=dt, help=f"time step (s, default {dt})")
-    p.add_argument("--dfm-lambda-final", type=float, default=None,
-                   help="final DFM threshold lambda* of the command ramp")
-    p.add_argument("--write-every", type=int, default=10, help="XDMF output every N steps")
+    p.add_argument("--t-end", type=number(0.0, 100.0, low_open=True), default=t_end,
+                   help=f"end time (s, > 0 and <= 100, default {t_end})")
+    p.add_argument("--dt", type=number(1e-7, 1.0), default=dt,
+                   help=f"time step (s, 1e-7 to 1 and <= --t-end, default {dt})")
+    p.add_argument("--dfm-lambda-final", type=number(0.25, 2.5), default=None,
+                   help="final DFM threshold lambda* of the command ramp (0.25 to 2.5; "
+                        "default: the model's)")
+    p.add_argument("--write-every", type=count(1, 1_000_000), default=10,
+                   help="XDMF output every N steps, N >= 1")
     p.add_argument("--tangent", choices=("broyden", "lagged", "full"), default="broyden",
                    help="Newton tangent: keep the factorisation while it converges, with "
                         "Broyden updates (broyden, default) or without (lagged), or refresh "
                         "it every iteration (full)")
-    p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--no-progress", action="store_true",
+                   help="no progress bar (default: a bar on a terminal)")
 
 
 def _teeth(p) -> None:
@@ -28,37 +35,55 @@ def _teeth(p) -> None:
                    help="stand-in for the teeth behind the lips: a one-sided frictionless "
                         "penalty support (contact, the face model's default), the teeth-side "
                         "lip surface held in x (hold-x), or nothing (none)")
-    p.add_argument("--teeth-penalty-factor", type=float, default=None,
-                   help="teeth contact penalty k = factor * 6 c10 / h (default 100)")
+    p.add_argument("--teeth-penalty-factor", type=number(0.0, 1e6, low_open=True),
+                   default=None,
+                   help="teeth contact penalty k = factor * 6 c10 / h, > 0 (default 100)")
 
 
 def add_parsers(sub) -> None:
     p = sub.add_parser("face", help="lip protrusion on a face model folder (Badin layout)")
-    p.add_argument("--mesh-dir", required=True, help="folder laid out like the Badin face data")
-    p.add_argument("--model", choices=("dfm", "hill"), required=True)
+    p.add_argument("--mesh-dir", required=True, type=in_folder,
+                   help="folder laid out like the Badin face data")
+    p.add_argument("--model", choices=("dfm", "hill"), required=True,
+                   help="muscle law of the orbicularis oris")
     p.add_argument("--ring", default="7M", help="orbicularis oris ring (default 7M)")
-    p.add_argument("--out", required=True)
+    p.add_argument("--out", required=True, type=out_folder,
+                   help="output folder (created when missing)")
     _common(p, 1.0, 0.005)
     _teeth(p)
     p.set_defaults(func=run_face)
 
     p = sub.add_parser("fig3", help="Figure 3: DFM and Hill protrusion on the face model")
-    p.add_argument("--mesh-dir", required=True)
-    p.add_argument("--ring", default="7M")
-    p.add_argument("--out", required=True)
+    p.add_argument("--mesh-dir", required=True, type=in_folder,
+                   help="folder laid out like the Badin face data")
+    p.add_argument("--ring", default="7M", help="orbicularis oris ring (default 7M)")
+    p.add_argument("--out", required=True, type=out_folder,
+                   help="output folder (created when missing)")
     _common(p, 1.0, 0.005)
     _teeth(p)
     p.set_defaults(func=run_fig3_cmd)
 
     p = sub.add_parser("demo", help="quick demo: DFM vs Hill lip protrusion on the built-in "
                                     "lips model (no files needed)")
-    p.add_argument("--out", default="out/demo")
-    p.add_argument("--resolution", type=int, default=1, help="lips mesh resolution (1-4)")
+    p.add_argument("--out", default="out/demo", type=out_folder,
+                   help="output folder (created when missing; default out/demo)")
+    p.add_argument("--resolution", type=count(1, 4), default=1,
+                   help="lips mesh resolution, 1 to 4 (default 1)")
     _common(p, 0.6, 0.005)
     p.set_defaults(func=run_demo)
 
 
+def _check_times(args) -> None:
+    if args.dt > args.t_end:
+        raise UsageError(f"--dt {args.dt:g} is larger than --t-end {args.t_end:g}; allowed: "
+                         "0 < --dt <= --t-end")
+    if args.t_end / args.dt > 1e6:
+        raise UsageError(f"--t-end / --dt = {args.t_end / args.dt:.3g} steps; allowed: at "
+                         "most 1e6")
+
+
 def _settings(args, model: str = "hill") -> ProtrusionSettings:
+    _check_times(args)
     s = ProtrusionSettings(model=model, t_end=args.t_end, dt=args.dt,
                            write_every=args.write_every, show_progress=not args.no_progress,
                            newton={"tangent": args.tangent})

@@ -6,6 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
+from lambdamuscle.cli.checks import count, number, out_folder
 from lambdamuscle.experiments.figures import FigureSettings, figure1, figure2
 from lambdamuscle.io.progress import console
 
@@ -15,11 +16,15 @@ def add_parsers(sub) -> None:
                                     "passive tissue, and the shift the tissue causes"),
                            ("fig2", "Figure 2: Hill vs DFM (capped) stress-stretch curves")):
         p = sub.add_parser(name, help=helptext, description=helptext)
-        p.add_argument("--out", required=True, help="output folder")
-        p.add_argument("--points", type=int, default=41, help="stretch samples (0.6 to 1.4)")
-        p.add_argument("--sigma-max", type=float, default=1.0e5, help="sigma_max (Pa)")
-        p.add_argument("--l0", type=float, default=0.03,
-                       help="rest fibre length l0 (m); k = c l0 with c = 112 /m")
+        p.add_argument("--out", required=True, type=out_folder,
+                       help="output folder (created when missing)")
+        p.add_argument("--points", type=count(2, 10_001), default=41,
+                       help="stretch samples from 0.6 to 1.4, 2 to 10001")
+        p.add_argument("--sigma-max", type=number(1e3, 1e8), default=1.0e5,
+                       help="sigma_max (Pa, 1 kPa to 100 MPa)")
+        p.add_argument("--l0", type=number(1e-4, 1.0), default=0.03,
+                       help="rest fibre length l0 (m, 0.1 mm to 1 m); k = c l0 with "
+                            "c = 112 /m")
         p.set_defaults(func=run, figure=name)
 
 

@@ -15,6 +15,7 @@ from lambdamuscle.cli import (
     material_test_cmd,
     run_cmd,
 )
+from lambdamuscle.cli.checks import document_defaults
 from lambdamuscle.cli.errors import UsageError
 
 
@@ -33,7 +34,24 @@ def build_parser() -> argparse.ArgumentParser:
     antagonist_cmd.add_parser(sub)
     run_cmd.add_parser(sub)
     bench_cmd.add_parser(sub)
+    document_defaults(parser)
     return parser
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where Python next runs (``run`` installs its own handler that
+    finishes the step first)."""
+
+
+def _on_sigterm(signum, frame) -> None:
+    raise Terminated
+
+
+def _install_sigterm() -> None:
+    import signal
+    import threading
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _on_sigterm)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -45,11 +63,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
+    _install_sigterm()
     try:
         return int(args.func(args) or 0)
-    except KeyboardInterrupt:
-        print("lambdamuscle: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        term = isinstance(exc, Terminated)
+        print(f"lambdamuscle: {'terminated (SIGTERM)' if term else 'interrupted'}",
+              file=sys.stderr)
+        return 143 if term else 130
     except (UsageError, ValueError, KeyError, FileNotFoundError, RuntimeError) as exc:
         if args.debug:
             traceback.print_exc()

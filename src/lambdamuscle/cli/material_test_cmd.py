@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 
+from lambdamuscle.cli.checks import out_file
 from lambdamuscle.cli.errors import UsageError
 from lambdamuscle.experiments.material_test import MODES, run_material_test
 from lambdamuscle.io.csv_table import CsvTable
@@ -15,24 +16,37 @@ from lambdamuscle.materials.registry import MATERIALS, make_material
 ACTIVE_LAWS = ("dfm", "hill")
 
 
-def parse_range(text: str) -> np.ndarray:
-    """START:STOP:COUNT -> COUNT evenly spaced values (a single number is one level)."""
+#: the largest COUNT of --stretch, and the stretch (or shear) magnitudes allowed
+MAX_LEVELS = 10_000
+STRETCH_RANGE = (0.01, 100.0)
+SHEAR_LIMIT = 100.0
+
+
+def parse_range(text: str, mode: str = "uniaxial") -> np.ndarray:
+    """START:STOP:COUNT -> COUNT evenly spaced values (a single number is one level);
+    stretches in [0.01, 100], shear amounts in [-100, 100], COUNT from 1 to 10 000."""
     parts = text.split(":")
     try:
         if len(parts) == 1:
-            return np.array([float(parts[0])])
-        if len(parts) != 3:
+            start = stop = float(parts[0])
+            count = 1
+        elif len(parts) == 3:
+            start, stop, count = float(parts[0]), float(parts[1]), int(parts[2])
+        else:
             raise ValueError
-        start, stop, count = float(parts[0]), float(parts[1]), int(parts[2])
     except ValueError:
         raise UsageError(f"--stretch {text!r}: expected START:STOP:COUNT, e.g. 0.8:1.5:15, "
                          "or one number") from None
-    if count < 1:
-        raise UsageError(f"--stretch {text!r}: COUNT = {count} must be >= 1")
-    values = np.linspace(start, stop, count)
-    if not np.all(np.isfinite(values)):
-        raise UsageError(f"--stretch {text!r}: values must be finite")
-    return values
+    if not 1 <= count <= MAX_LEVELS:
+        raise UsageError(f"--stretch {text!r}: COUNT = {count}; allowed: 1 to {MAX_LEVELS}")
+    lo, hi = (-SHEAR_LIMIT, SHEAR_LIMIT) if mode == "simple-shear" else STRETCH_RANGE
+    what = "shear amounts" if mode == "simple-shear" else "stretches"
+    for v in (start, stop):
+        if not (math.isfinite(v) and lo <= v <= hi):
+            raise UsageError(f"--stretch {text!r}: {v:g} is outside the {what} allowed; "
+                             f"allowed: finite values in [{lo:g}, {hi:g}]"
+                             + ("" if mode == "simple-shear" else " (a stretch is > 0)"))
+    return np.linspace(start, stop, count)
 
 
 STRING_PARAMS = ("volumetric", "cap", "force_length")
@@ -79,11 +93,16 @@ def add_parser(sub) -> None:
                         "current stretch; delay, mu, tau and f_V do not act)")
     p.add_argument("--set", action="append", default=[], metavar="PARAM=VALUE",
                    help="a law parameter (repeatable), e.g. --set mu=1000 --set kappa=1e6")
-    p.add_argument("--mode", choices=MODES, default="uniaxial")
-    p.add_argument("--stretch", required=True, help="START:STOP:COUNT")
-    p.add_argument("--out", required=True, help="CSV file to write")
-    p.add_argument("--formulation", choices=("mixed", "displacement"), default="mixed")
-    p.add_argument("--cell-type", choices=("hexahedron", "tetra", "tetra10"), default="hexahedron")
+    p.add_argument("--mode", choices=MODES, default="uniaxial",
+                   help="homogeneous deformation of the cube")
+    p.add_argument("--stretch", required=True,
+                   help="START:STOP:COUNT or one number: stretches in [0.01, 100] (shear "
+                        "amounts in [-100, 100]), COUNT from 1 to 10000")
+    p.add_argument("--out", required=True, type=out_file, help="CSV file to write")
+    p.add_argument("--formulation", choices=("mixed", "displacement"), default="mixed",
+                   help="mixed u/p/J or displacement-only elements")
+    p.add_argument("--cell-type", choices=("hexahedron", "tetra", "tetra10"), default="hexahedron",
+                   help="element of the cube")
     p.add_argument("--all-components", action="store_true",
                    help="also write the full P and sigma tensors (P12, sigma12, ...)")
     p.set_defaults(func=run)
@@ -140,6 +159,21 @@ def split_parameters(passive: str, active: str | None, params: dict):
     return p_out, a_out
 
 
+def _law(flag: str, make):
+    """Build a law; a missing or bad parameter is a UsageError naming the flag and --set."""
+    try:
+        return make()
+    except TypeError as exc:
+        text = str(exc)
+        if "missing" in text and "argument" in text:
+            names = text.split("argument", 1)[1].strip(": s")
+            raise UsageError(f"{flag}: give --set for the required parameter(s) {names}") \
+                from None
+        raise UsageError(f"{flag}: {text}") from None
+    except ValueError as exc:
+        raise UsageError(f"{flag} (--set): {exc}") from None
+
+
 def make_active_law(active: str, params: dict):
     from lambdamuscle.muscle.params import DFMParams, HillParams
 
@@ -158,11 +192,12 @@ def make_active_law(active: str, params: dict):
 def run(args: argparse.Namespace) -> int:
     if args.active is not None and args.active not in ACTIVE_LAWS:
         raise UsageError(f"--active {args.active!r}: allowed {', '.join(ACTIVE_LAWS)}")
+    levels = parse_range(args.stretch, args.mode)  # checked before any work
     params = parse_sets(args.set)
     p_params, a_params = split_parameters(args.passive, args.active, params)
-    material = make_material(args.passive, **p_params)
-    active = make_active_law(args.active, a_params) if args.active else None
-    levels = parse_range(args.stretch)
+    material = _law("--passive", lambda: make_material(args.passive, **p_params))
+    active = _law("--active", lambda: make_active_law(args.active, a_params)) \
+        if args.active else None
     rows = run_material_test(material, args.mode, levels, cell_type=args.cell_type,
                              cells_per_edge=1 if args.cell_type == "hexahedron" else 2,
                              formulation=args.formulation, active=active)

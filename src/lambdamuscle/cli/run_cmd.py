@@ -144,6 +144,8 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="lambdamuscle run", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     configure(p)
+    from lambdamuscle.cli.checks import document_defaults
+    document_defaults(p)
     args = p.parse_args(argv)
     try:
         return run_command(args)
