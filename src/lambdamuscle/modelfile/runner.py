@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lambdamuscle._dolfinx import MPI
+from lambdamuscle._dolfinx import MPI, PETSc
 from lambdamuscle.fem.boundary import BoundaryError
 from lambdamuscle.fem.solid import ModelError
 from lambdamuscle.io.atomic import atomic_write_text
@@ -98,6 +98,11 @@ def prepare(model: Model, comm=MPI.COMM_WORLD) -> Simulation:
         sim.problem.build()
     except (ModelError, BoundaryError, MuscleError, MaterialError, SignalError) as exc:
         raise ModelFileError(f"the model cannot be built: {exc}", file=model.file) from None
+    except (RuntimeError, PETSc.Error) as exc:  # the initial state's solves (dynamics)
+        what = f"PETSc error {exc.ierr}" if isinstance(exc, PETSc.Error) else str(exc)
+        raise ModelFileError(f"the initial state cannot be solved ({what}); check the "
+                             "material and muscle parameters (a value that overflows gives "
+                             "inf) and the densities", file=model.file) from None
     return sim
 
 
