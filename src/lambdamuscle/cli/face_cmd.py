@@ -7,7 +7,7 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
-from lambdamuscle.cli.checks import count, in_folder, number, out_folder
+from lambdamuscle.cli.checks import count, number, out_folder
 from lambdamuscle.cli.errors import UsageError
 from lambdamuscle.experiments.protrusion import ProtrusionSettings, run_protrusion
 
@@ -42,7 +42,7 @@ def _teeth(p) -> None:
 
 def add_parsers(sub) -> None:
     p = sub.add_parser("face", help="lip protrusion on a face model folder (Badin layout)")
-    p.add_argument("--mesh-dir", required=True, type=in_folder,
+    p.add_argument("--mesh-dir", required=True,
                    help="folder laid out like the Badin face data")
     p.add_argument("--model", choices=("dfm", "hill"), required=True,
                    help="muscle law of the orbicularis oris")
@@ -54,7 +54,7 @@ def add_parsers(sub) -> None:
     p.set_defaults(func=run_face)
 
     p = sub.add_parser("fig3", help="Figure 3: DFM and Hill protrusion on the face model")
-    p.add_argument("--mesh-dir", required=True, type=in_folder,
+    p.add_argument("--mesh-dir", required=True,
                    help="folder laid out like the Badin face data")
     p.add_argument("--ring", default="7M", help="orbicularis oris ring (default 7M)")
     p.add_argument("--out", required=True, type=out_folder,
@@ -71,6 +71,14 @@ def add_parsers(sub) -> None:
                    help="lips mesh resolution, 1 to 4 (default 1)")
     _common(p, 0.6, 0.005)
     p.set_defaults(func=run_demo)
+
+
+def _check_mesh_dir(args) -> None:
+    p = Path(args.mesh_dir)
+    if not p.is_dir():
+        what = "is a file, not a folder" if p.exists() else "does not exist (no such folder)"
+        raise UsageError(f"--mesh-dir {args.mesh_dir!r}: {what}; give a folder laid out like "
+                         "the Badin face data")
 
 
 def _check_times(args) -> None:
@@ -97,6 +105,8 @@ def _settings(args, model: str = "hill") -> ProtrusionSettings:
 def run_face(args: argparse.Namespace) -> int:
     from lambdamuscle.models.face_setup import badin_setup
 
+    _check_mesh_dir(args)
+    _check_times(args)
     setup = badin_setup(args.mesh_dir, args.ring)
     run_protrusion(setup, _settings(args, args.model), Path(args.out))
     print(f"face: wrote {args.out}/protrusion.csv, displacement.xdmf, final.png")
@@ -107,6 +117,8 @@ def run_fig3_cmd(args: argparse.Namespace) -> int:
     from lambdamuscle.experiments.fig3 import run_fig3
     from lambdamuscle.models.face_setup import badin_setup
 
+    _check_mesh_dir(args)
+    _check_times(args)
     setup = badin_setup(args.mesh_dir, args.ring)
     summary = run_fig3(setup, _settings(args), Path(args.out), args.dfm_lambda_final)
     print(json.dumps(summary, indent=2))
@@ -118,6 +130,7 @@ def run_demo(args: argparse.Namespace) -> int:
     from lambdamuscle.io.progress import print_summary
     from lambdamuscle.models.face_setup import lips_setup
 
+    _check_times(args)
     setup = lips_setup(args.resolution)
     base = _settings(args)
     if args.dfm_lambda_final is None:
