@@ -47,7 +47,7 @@ dt = 0.5''')
 
 def _last_tip_ux(runner, text):
     p = runner.write(text)
-    rc, _, err = runner.run(p, "--no-progress", "--out", runner.tmp / "out")
+    rc, _, err = runner.run(p, "--no-progress", "--out", runner.tmp / "out", "--overwrite")
     assert rc == 0, err
     with open(runner.tmp / "out" / "results.csv") as f:
         rows = list(csv.DictReader(f))

@@ -73,6 +73,12 @@ def add_parsers(sub) -> None:
     p.set_defaults(func=run_demo)
 
 
+def _rank0() -> bool:
+    """Whether this process prints (rank 0 of an MPI run, or a serial run)."""
+    from lambdamuscle._dolfinx import MPI
+    return MPI.COMM_WORLD.rank == 0
+
+
 def _check_mesh_dir(args) -> None:
     p = Path(args.mesh_dir)
     if not p.is_dir():
@@ -109,7 +115,8 @@ def run_face(args: argparse.Namespace) -> int:
     _check_times(args)
     setup = badin_setup(args.mesh_dir, args.ring)
     run_protrusion(setup, _settings(args, args.model), Path(args.out))
-    print(f"face: wrote {args.out}/protrusion.csv, displacement.xdmf, final.png")
+    if _rank0():  # once, not once per MPI rank
+        print(f"face: wrote {args.out}/protrusion.csv, displacement.xdmf, final.png")
     return 0
 
 
@@ -121,7 +128,8 @@ def run_fig3_cmd(args: argparse.Namespace) -> int:
     _check_times(args)
     setup = badin_setup(args.mesh_dir, args.ring)
     summary = run_fig3(setup, _settings(args), Path(args.out), args.dfm_lambda_final)
-    print(json.dumps(summary, indent=2))
+    if _rank0():
+        print(json.dumps(summary, indent=2))
     return 0
 
 
@@ -136,6 +144,8 @@ def run_demo(args: argparse.Namespace) -> int:
     if args.dfm_lambda_final is None:
         base.dfm_lambda_final = LIPS_DFM_LAMBDA_FINAL
     summary = run_fig3(setup, base, Path(args.out))
+    if not _rank0():
+        return 0
     print_summary("demo: orbicularis oris on the built-in lips model", {
         "cells": setup.mesh.num_cells,
         "DFM final protrusion (mm)": f"{1e3 * summary['dfm_final_protrusion_m']:.3f}",
