@@ -125,3 +125,30 @@ def test_help_shows_defaults_in_the_output(capsys):
         cli_main.main(["demo", "--help"])
     out = capsys.readouterr().out
     assert "(default: 10)" in out and "default out/demo" in out
+
+
+def test_sigterm_stops_any_command_like_sigint(tmp_path):
+    """fig1 (a ~20 s command) gets SIGTERM while it works: exit 143, one line, no PETSc crash
+    dump or MPI_Abort, no traceback."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    env = dict(os.environ, OMP_NUM_THREADS="1", PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen([sys.executable, "-m", "lambdamuscle.cli.main", "fig1", "--out",
+                             str(tmp_path / "f")], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, env=env)
+    t0 = time.monotonic()
+    while not (tmp_path / "f").exists() and time.monotonic() - t0 < 120:
+        assert proc.poll() is None, proc.stderr.read()
+        time.sleep(0.05)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGTERM)
+    rc = proc.wait(timeout=120)
+    err = proc.stderr.read()
+    proc.stderr.close()
+    assert rc == 143, err
+    assert "terminated (SIGTERM)" in err
+    assert "Traceback" not in err and "PETSC ERROR" not in err and "MPI_Abort" not in err
