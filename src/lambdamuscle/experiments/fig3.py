@@ -59,7 +59,7 @@ def _history(table_path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def run_fig3(setup: FaceSetup, base: ProtrusionSettings, out: str | Path,
-             dfm_lambda_final: float | None = None) -> dict:
+             dfm_lambda_final: float | None = None, overwrite: bool = False) -> dict:
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results = {}
@@ -67,7 +67,7 @@ def run_fig3(setup: FaceSetup, base: ProtrusionSettings, out: str | Path,
         s = replace(base, model=model)
         if model == "dfm" and dfm_lambda_final is not None:
             s = replace(s, dfm_lambda_final=dfm_lambda_final)
-        results[model] = run_protrusion(setup, s, out / model)
+        results[model] = run_protrusion(setup, s, out / model, overwrite=overwrite)
     hist = {m: _history(out / m / "protrusion.csv") for m in results}
     states = {m: np.load(out / m / "final_state.npz") for m in results}
     dist = np.linalg.norm(states["dfm"]["displacement"] - states["hill"]["displacement"],

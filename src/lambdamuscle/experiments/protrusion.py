@@ -248,8 +248,10 @@ class LipProbe:
         return out
 
 
-def run_protrusion(setup: FaceSetup, s: ProtrusionSettings, out: str | Path) -> dict:
-    """Run the protrusion model into ``out``; the summary (also OUT/summary.json)."""
+def run_protrusion(setup: FaceSetup, s: ProtrusionSettings, out: str | Path,
+                   overwrite: bool = False) -> dict:
+    """Run the protrusion model into ``out``; the summary (also OUT/summary.json). A folder
+    with results of an earlier run is refused unless ``overwrite`` (see run_model)."""
     out = Path(out)
     wall0 = time.perf_counter()
     model = protrusion_model(setup, s)
@@ -265,7 +267,8 @@ def run_protrusion(setup: FaceSetup, s: ProtrusionSettings, out: str | Path) -> 
             state["penetration"] = max(state["penetration"],
                                        sim.problem.support_penetration(0))
 
-    res = run_model(model, out, progress=s.show_progress, on_step=on_step)
+    res = run_model(model, out, progress=s.show_progress, on_step=on_step,
+                    overwrite=overwrite)
     pr = res.simulation.problem
     pr.mesh.comm.Barrier()  # results.csv is complete on every rank
     rows = _write_protrusion_csv(out)

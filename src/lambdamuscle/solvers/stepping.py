@@ -1,7 +1,8 @@
 """Load / time stepping with automatic step cutting and growth.
 
 From t to t + dt: set the boundary values and loads at t + dt and solve. A failed Newton
-solve restores the last converged state and retries with dt * ``cut``, down to ``dt_min``;
+solve (no convergence, a non-finite residual, a failed factorisation or linear solve, any
+PETSc error) restores the last converged state and retries with dt * ``cut``, down to ``dt_min``;
 after ``easy_iterations`` or fewer iterations the next step grows by ``grow`` up to
 ``dt_max``. Steps never jump over a must-point (output times), which are hit exactly.
 """
@@ -14,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from lambdamuscle._dolfinx import PETSc
 from lambdamuscle.solvers.newton import NewtonResult
 
 
@@ -97,6 +99,22 @@ class Steppable:
     def restore_state(self, state) -> None: ...
 
 
+def _rank_text(problem, t: float) -> str:
+    """The tangent's rank deficiency at the restored (last converged) state, when the
+    problem's solver can tell and it is not zero."""
+    solver = getattr(problem, "solver", None)
+    if solver is None or not hasattr(solver, "rank_deficiency"):
+        return ""
+    try:
+        n = solver.rank_deficiency()
+    except PETSc.Error:
+        return ""
+    if not n:
+        return ""
+    return (f"the tangent at the last converged state (t = {t:.6g}) has rank deficiency {n} "
+            "(MUMPS null pivots): rigid-body modes or a mechanism are free")
+
+
 def run_steps(problem, control: StepControl,
               on_step: Callable[[StepRecord], None] | None = None,
               on_failure_details: Callable[[], str] | None = None,
@@ -120,7 +138,11 @@ def run_steps(problem, control: StepControl,
         while True:
             t0 = time.perf_counter()
             problem.set_time(t + dt_try)
-            result = problem.solve()
+            try:
+                result = problem.solve()
+            except PETSc.Error as exc:  # anything PETSc raises is a failed attempt too
+                result = NewtonResult(False, 0, [], [], f"PETSc error {exc.ierr} in the "
+                                      "solve", {})
             if result.converged:
                 break
             summary.failed_attempts += 1
@@ -128,6 +150,9 @@ def run_steps(problem, control: StepControl,
             problem.restore_state(state)
             problem.set_time(t)
             if dt_try * control.cut < control.dt_min * (1.0 - 1e-9):
+                seen = _rank_text(problem, t)
+                if seen:
+                    result.reason += f"; {seen}"
                 raise StepFailedError(t, dt_try, result, details)
             dt_try *= control.cut
             cuts += 1
