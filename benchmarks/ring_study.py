@@ -203,7 +203,7 @@ def run_case(base, ring, bc, probe_nodes, z_slit, a):
     else:
         t_end, dt = a.t_end, a.dt
         ramp = [(0.0, 0.0), (a.ramp, 1.0), (t_end + 1.0, 1.0)]
-    law = HillParams(smax=a.sigma_max, activation=ramp, force_velocity=False,
+    law = HillParams(sigma_max=a.sigma_max, activation=ramp, force_velocity=False,
                      name="orbicularis oris")
     dynamics = (Dynamics(1040.0, scheme="backward-euler", rayleigh_alpha=19.0,
                          rayleigh_beta=0.055, initial_acceleration="zero")

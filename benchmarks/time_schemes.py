@@ -13,7 +13,7 @@ Cases (model files built here, run by ``run_model`` as ``lambdamuscle run`` runs
   sigma_max = 100 kPa, k = c l0 (c = 112 /m, l0 = 3 cm), delay 10 ms; lambda* steps from 1.0
   to 0.85 at t = 0.05 s (within 1 ms); 0.3 s in 5 ms steps (cut-backs down to dt / 64,
   then the run counts as failed);
-* ``fusiform-hill-step``: the same muscle with a Hill law (smax = 100 kPa), excitation 0 -> 1
+* ``fusiform-hill-step``: the same muscle with a Hill law (sigma_max = 100 kPa), excitation 0 -> 1
   at t = 0.05 s;
 * ``lips-dfm``, ``lips-hill``: the bundled lips protrusion models, 0.3 s.
 
@@ -45,7 +45,7 @@ def fusiform(law: str, scheme: str, damping: bool) -> dict:
                                                 "delay": 0.01},
                   "command": [[t, 1.0 - 0.15 * v] for t, v in STEP]}
     else:
-        muscle = {"law": "hill", "parameters": {"smax": 1e5}, "command": STEP,
+        muscle = {"law": "hill", "parameters": {"sigma_max": 1e5}, "command": STEP,
                   "command_is": "excitation"}
     return {
         "title": f"fusiform {law} step",

@@ -124,7 +124,8 @@ def test_help_shows_defaults_in_the_output(capsys):
     with pytest.raises(SystemExit):
         cli_main.main(["demo", "--help"])
     out = capsys.readouterr().out
-    assert "(default: 10)" in out and "default out/demo" in out
+    # the demo's defaults are its bundled model file's, and the help quotes them
+    assert "file's, 10)" in out and "default out/demo" in out
 
 
 def test_sigterm_stops_any_command_like_sigint(tmp_path):

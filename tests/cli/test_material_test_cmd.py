@@ -109,24 +109,25 @@ def test_simple_shear_rows(tmp_path, capsys):
 
 
 def test_active_hill_quasi_static(tmp_path, capsys):
-    """--active hill: the fibre stress smax a f_L(lam~) adds to the passive response
+    """--active hill: the fibre stress sigma_max a f_L(lam~) adds to the passive response
     (quasi-static; on 0.6 < lam~ < 1.4 Blemker's f_L = 1 - 4 (1 - lam~)^2)."""
     out = tmp_path / "hill.csv"
-    smax, a = 1e4, 0.6
+    sigma_max, a = 1e4, 0.6
     rc, _, err = _run(capsys, "material-test", "--passive", "neo-hookean", *NH_SETS,
-                      "--active", "hill", "--set", f"smax={smax}", "--set", f"activation={a}",
+                      "--active", "hill", "--set", f"sigma_max={sigma_max}",
+                      "--set", f"activation={a}",
                       "--stretch", "0.9:1.2:3", "--out", str(out))
     assert rc == 0, err
     _, data = _read(out)
     lam = np.linspace(0.9, 1.2, 3)
 
     def s(lam_bar):
-        return smax * a * (1.0 - 4.0 * (1.0 - lam_bar) ** 2)
+        return sigma_max * a * (1.0 - 4.0 * (1.0 - lam_bar) ** 2)
 
     ref = analytic.uniaxial("neo-hookean", NH, lam, extra_fibre_stress=s)
     np.testing.assert_allclose(data[:, 1], ref.P11, rtol=1e-6)
     passive = analytic.uniaxial("neo-hookean", NH, lam)
-    assert np.all(data[:, 1] - passive.P11 > 0.5 * smax * a)  # the active part is there
+    assert np.all(data[:, 1] - passive.P11 > 0.5 * sigma_max * a)  # the active part is there
 
 
 def test_active_law_requires_muscle_parameters(capsys):
@@ -139,11 +140,25 @@ def test_active_law_requires_muscle_parameters(capsys):
     assert not Path("never.csv").exists()
 
 
-def test_active_law_parameter_clash_needs_prefix(capsys):
-    err = _fails(capsys, "material-test", "--passive", "neo-hookean", "--set", "mu=1000",
-                 "--set", "kappa=1e6", "--active", "dfm", "--stretch", "1:1.2:3",
-                 "--out", "never.csv")
-    assert "--set mu" in err and "passive.mu" in err and "active.mu" in err, err
+def test_no_parameter_name_means_two_things():
+    """Every tissue law and every active law share only names of the same meaning (lofl,
+    activation), so a --set needs no prefix: the neo-Hookean mu is the shear modulus, the
+    DFM's reflex damping is reflex_damping, and both active laws call their maximum stress
+    sigma_max."""
+    from lambdamuscle.cli.material_test_cmd import split_parameters
+    from lambdamuscle.materials.registry import MATERIALS, material_class
+    from lambdamuscle.muscle.params import DFMParams, HillParams, parameter_names
+
+    for passive in MATERIALS:
+        for active_cls in (DFMParams, HillParams):
+            shared = (set(material_class(passive).parameter_names())
+                      & set(parameter_names(active_cls))) - {"name"}
+            assert shared <= {"lofl", "activation"}, (passive, active_cls.__name__, shared)
+    p, a = split_parameters("neo-hookean", "dfm", {"mu": 1e3, "reflex_damping": 0.01,
+                                                   "sigma_max": 1e5, "lofl": 1.2})
+    assert p == {"mu": 1e3} and a == {"reflex_damping": 0.01, "sigma_max": 1e5, "lofl": 1.2}
+    assert split_parameters("blemker", "hill", {"lofl": 1.1, "sigma_max": 1e5, "smax": 3e5})\
+        == ({"lofl": 1.1, "smax": 3e5}, {"lofl": 1.1, "sigma_max": 1e5})
 
 
 def test_unknown_active_law(capsys):

@@ -50,7 +50,7 @@ def test_a_law_reading_self_reads_its_constant():
 
 def test_parameters_are_read_only_constants():
     law = lm.DFM(sigma_max=1e4, k=3.0)
-    assert set(numeric_fields(law)) >= {"sigma_max", "k", "mu", "delay", "tau"}
+    assert set(numeric_fields(law)) >= {"sigma_max", "k", "reflex_damping", "delay", "tau"}
     pr = _cube()
     p = Parameters(pr.mesh, numeric_fields(law))
     sym = symbolic_copy(law, p)

@@ -84,9 +84,10 @@ def _dynamic_muscle(law):
 MUSCLES = {
     "dfm-static": lambda pr: pr.add_muscle(Muscle("m", "all", DFMParams(
         sigma_max=1e4, lambda_star=0.9, k=5.0, cap="hill"))),
-    "dfm-dynamic": _dynamic_muscle(DFMParams(sigma_max=1e4, lambda_star=0.9, k=5.0, mu=0.02,
-                                             tau=0.01, delay=0.01, cap="hard")),
-    "hill-dynamic": _dynamic_muscle(HillParams(smax=1e4, activation=0.6)),
+    "dfm-dynamic": _dynamic_muscle(DFMParams(sigma_max=1e4, lambda_star=0.9, k=5.0,
+                                             reflex_damping=0.02, tau=0.01, delay=0.01,
+                                             cap="hard")),
+    "hill-dynamic": _dynamic_muscle(HillParams(sigma_max=1e4, activation=0.6)),
 }
 
 

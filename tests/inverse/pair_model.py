@@ -34,7 +34,7 @@ def pair_problem(s: AntagonistSettings, law: str = "dfm", comm=MPI.COMM_WORLD,
         if law == "dfm":
             p = DFMParams(sigma_max=sm, k=s.k_value, cap=cap, lambda_star=1.0, name=name)
         else:
-            p = HillParams(smax=sm, activation=0.0, force_velocity=False, name=name)
+            p = HillParams(sigma_max=sm, activation=0.0, force_velocity=False, name=name)
         muscles.append(Muscle(name, name, p))
     pr = SolidProblem(fm, [MaterialRegion("agonist", mat), MaterialRegion("antagonist", mat)],
                       fibres=(1.0, 0.0, 0.0),

@@ -170,7 +170,7 @@ def _problem():
     md.cell_sets["muscle"] = md.cell_sets.pop("all")
     fm = create_fe_mesh(md)
     law = make_material("neo-hookean", mu=1e3, kappa=1e6)
-    dfm = DFMParams(sigma_max=1e4, k=3.0, delay=0.004, mu=0.002, tau=0.003,
+    dfm = DFMParams(sigma_max=1e4, k=3.0, delay=0.004, reflex_damping=0.002, tau=0.003,
                     lambda_star=[(0.0, 1.0), (0.02, 0.9)])
     return SolidProblem(fm, [MaterialRegion("muscle", law)], fibres=(1.0, 0.0, 0.0),
                         dirichlet=[*fixed("xmin"), Dirichlet("xmax", 0, lambda t: 2e-4 * t)],

@@ -169,7 +169,7 @@ def _two_regions(comm=MPI.COMM_WORLD, muscle: bool = True):
     bcs = [Dirichlet("xmin", 0), Dirichlet("ymin", 1), Dirichlet("zmin", 2),
            Dirichlet("xmax", 0, lambda t: 0.05 * t * 3 * L)]
     other = nh if muscle else make_material("trans-iso-mooney-rivlin", **TI)
-    muscles = [Muscle("orbicularis oris", "muscle", HillParams(smax=1e4, activation=0.0))]
+    muscles = [Muscle("orbicularis oris", "muscle", HillParams(sigma_max=1e4, activation=0.0))]
     pr = SolidProblem(fm, [MaterialRegion("tissue", nh), MaterialRegion("muscle", other)],
                       fibres=(1.0, 0.0, 0.0), dirichlet=bcs, muscles=muscles if muscle else ())
     return md, pr

@@ -118,7 +118,7 @@ CASES = {
                  ["invalid TOML"]),
     "R/C command on a hill muscle": ("law = \"dfm\"\nparameters = { sigma_max = 1.0e4, k = 3.0, "
                                      "delay = 0.01 }\ncommand = [[0.0, 1.0], [1.0, 0.95]]",
-                                     "law = \"hill\"\nparameters = { smax = 1.0e4 }\n"
+                                     "law = \"hill\"\nparameters = { sigma_max = 1.0e4 }\n"
                                      "command = { r = 0.1, c = 0.0, role = \"agonist\" }",
                                      ["muscles[0].command", "R/C commands set the thresholds"]),
     "bad R/C role": ("command = [[0.0, 1.0], [1.0, 0.95]]",

@@ -153,7 +153,7 @@ def test_an_rc_command_is_checked_as_its_threshold(runner):
 
 HILL = edit(edit(BASE, "law = \"dfm\"", "law = \"hill\""),
             "parameters = { sigma_max = 1.0e4, k = 3.0, delay = 0.01 }",
-            "parameters = { smax = 1.0e5 }")
+            "parameters = { sigma_max = 1.0e5 }")
 
 
 @pytest.mark.parametrize("kind", ["excitation", "activation"])

@@ -59,7 +59,7 @@ def test_dfm_cap_never_exceeds_mvc():
 
 @pytest.mark.parametrize("fl", ["blemker", "gaussian"])
 def test_hill_uniaxial_closed_form(fl):
-    law = HillParams(smax=1e4, activation=0.6, force_length=fl)
+    law = HillParams(sigma_max=1e4, activation=0.6, force_length=fl)
     rows = run_material_test(make_material("neo-hookean", **PASSIVE), "uniaxial", STRETCHES,
                              active=law)
     ref = analytic.uniaxial(
@@ -122,7 +122,7 @@ def test_dfm_tangent_finite_differences(stretch, cap):
 
 
 def test_dynamic_dfm_tangent_with_rate_and_tau():
-    law = DFMParams(sigma_max=1e4, lambda_star=0.9, k=5.0, mu=0.02, tau=0.01, delay=0.0)
+    law = DFMParams(sigma_max=1e4, lambda_star=0.9, k=5.0, reflex_damping=0.02, tau=0.01, delay=0.0)
     pr, m = _cube(law, dynamic=True, n=2, stretch=lambda t: 1.0 + 2.0 * t)
     steps = StepControl(t_end=0.05, dt=0.01, dt_max=0.01)
     run_steps(pr, steps)
@@ -154,7 +154,8 @@ def test_delay_step_in_lambda_star_acts_d_later():
 def test_rate_term_against_stretch_ramp():
     """lam(t) = 1 + r t prescribed: A = lam(t - d) - lambda* + mu r."""
     r, mu, d, lam_star, dt = 1.0, 0.05, 0.01, 0.95, 0.0025
-    law = DFMParams(sigma_max=1e4, k=3.0, mu=mu, delay=d, lambda_star=lam_star, cap="none")
+    law = DFMParams(sigma_max=1e4, k=3.0, reflex_damping=mu, delay=d, lambda_star=lam_star,
+                    cap="none")
     pr, m = _cube(law, dynamic=True, stretch=lambda t: 1.0 + r * t)
     run_steps(pr, StepControl(t_end=0.05, dt=dt, dt_max=dt))
     t = 0.05
@@ -183,7 +184,7 @@ def test_delay_shorter_than_the_step():
 
 
 def test_history_restart_is_exact():
-    law = DFMParams(sigma_max=1e4, k=5.0, mu=0.02, delay=0.012, lambda_star=0.95)
+    law = DFMParams(sigma_max=1e4, k=5.0, reflex_damping=0.02, delay=0.012, lambda_star=0.95)
     pr, m = _cube(law, dynamic=True, n=2, stretch=lambda t: 1.0 + np.sin(20 * t) * 0.1)
     control = StepControl(t_end=0.05, dt=0.005, dt_max=0.005)
     run_steps(pr, control)

@@ -111,7 +111,7 @@ def test_rate_term_on_a_stretch_ramp_is_exact(rng):
     """lam(t) = 1 + r t (t >= 0), 1 before: A = lam(t - d) - lambda* + mu r once t > d, and
     lam(0) - lambda* before; on an irregular time grid (the interpolant of a line is exact)."""
     r, d, mu, lam_star = 0.5, 0.02, 0.03, 0.98
-    m = LumpedMuscle(dfm(lambda_star=lam_star, delay=d, mu=mu, cap="none"), L0, AREA)
+    m = LumpedMuscle(dfm(lambda_star=lam_star, delay=d, reflex_damping=mu, cap="none"), L0, AREA)
     state = m.initial_state(1.0, 0.0)
     times = np.cumsum(rng.uniform(2e-4, 3e-3, 150))
     n_checked = 0
@@ -132,7 +132,7 @@ def test_rate_term_on_a_stretch_ramp_is_exact(rng):
 
 
 def test_rate_term_without_delay_uses_the_given_rate():
-    m = LumpedMuscle(dfm(lambda_star=1.0, mu=0.05), L0, AREA)
+    m = LumpedMuscle(dfm(lambda_star=1.0, reflex_damping=0.05), L0, AREA)
     state = m.initial_state(1.0)
     assert m.drive(1.02, 0.4, 0.01, state) == pytest.approx(0.02 + 0.05 * 0.4, rel=1e-13)
     assert m.drive(1.02, -1.0, 0.01, state) == 0.0           # fast shortening silences it
@@ -171,7 +171,7 @@ def test_caps():
 
 def test_restart_from_a_saved_state_is_bitwise_identical(tmp_path):
     m = LumpedMuscle(dfm(lambda_star=lambda t: 1.0 - 0.05 * math.sin(7 * t), delay=0.023,
-                         mu=0.04, tau=0.01), L0, AREA, passive=PASSIVE)
+                         reflex_damping=0.04, tau=0.01), L0, AREA, passive=PASSIVE)
 
     def lam(t):
         return 1.0 + 0.1 * math.sin(11 * t) + 0.03 * math.sin(37 * t)
@@ -199,7 +199,7 @@ def test_restart_from_a_saved_state_is_bitwise_identical(tmp_path):
 
 
 def test_hill_restart_is_bitwise_identical():
-    m = LumpedMuscle(HillParams(smax=2e5, excitation=lambda t: 0.5 + 0.5 * math.sin(20 * t)),
+    m = LumpedMuscle(HillParams(sigma_max=2e5, excitation=lambda t: 0.5 + 0.5 * math.sin(20 * t)),
                      L0, AREA)
     times = np.arange(0, 200) * 1e-3
     full, _ = run(m, lambda t: 1.0 + 0.1 * t, times, rate_of_t=lambda t: 0.1)
@@ -238,7 +238,7 @@ def test_feldman_length_form_equals_stretch_form(rng):
     # and through the lumped muscle, on a length ramp with a delay: l(t) = l0 (1 + r t)
     d, r = 0.025, 0.8
     m = LumpedMuscle(DFMParams(sigma_max=rho / AREA, c=c, l0=l0, lambda_star=lam / l0,
-                               delay=d, mu=mu, cap="none"), l0, AREA)
+                               delay=d, reflex_damping=mu, cap="none"), l0, AREA)
     assert m.params.k == pytest.approx(c * l0)
     state = m.initial_state(1.0)
     for t in np.arange(1, 120) * 1e-3:
@@ -361,7 +361,7 @@ def test_no_equilibrium_is_reported():
 
 def test_hill_pair_balances_activations():
     def hill(a):
-        return LumpedMuscle(HillParams(smax=2e5, activation=a), L0, AREA, PASSIVE)
+        return LumpedMuscle(HillParams(sigma_max=2e5, activation=a), L0, AREA, PASSIVE)
 
     assert abs(pair_equilibrium(hill(0.3), hill(0.3))) < 1e-12
     x = pair_equilibrium(hill(0.6), hill(0.3))
@@ -377,7 +377,7 @@ def test_hill_pair_balances_activations():
 @pytest.mark.parametrize(("delay", "mu", "damping"), [(0.02, 0.0, 300.0), (0.02, 0.02, 100.0),
                                                       (0.0, 0.0, 30.0)])
 def test_simulate_pair_settles_at_the_equilibrium(delay, mu, damping):
-    ag, an = pair(0.05, 0.1, PASSIVE, delay=delay, mu=mu)
+    ag, an = pair(0.05, 0.1, PASSIVE, delay=delay, reflex_damping=mu)
     xe = pair_equilibrium(ag, an)
     res = simulate_pair(ag, an, mass=0.01, t_end=1.0, dt=1e-3, damping=damping)
     assert res.times[-1] == pytest.approx(1.0)
@@ -403,7 +403,7 @@ def test_simulate_pair_sign_convention_and_period():
 
 
 def test_simulate_pair_restart_is_bitwise_identical():
-    ag, an = pair(0.05, 0.1, PASSIVE, delay=0.02, mu=0.02, tau=0.01)
+    ag, an = pair(0.05, 0.1, PASSIVE, delay=0.02, reflex_damping=0.02, tau=0.01)
     full = simulate_pair(ag, an, mass=0.01, t_end=0.3, dt=1e-3, damping=100.0)
     head = simulate_pair(ag, an, mass=0.01, t_end=0.13, dt=1e-3, damping=100.0)
     tail = simulate_pair(ag, an, mass=0.01, t_end=0.3, dt=1e-3, damping=100.0,
@@ -424,7 +424,7 @@ def test_hill_activation_follows_thelen_dynamics():
     t(a) = tau_act (-2 ln(1 - a) - 1.5 a), t90 = 48.8 ms for tau_act = 15 ms; back to 0 at
     t = 0.3: da/dt = -a (0.5 + 1.5 a) / tau_deact, from 1 to 0.1 in
     2 tau_deact ln(1.3 / 0.4) = 117.9 ms."""
-    p = HillParams(smax=2e5, excitation=lambda t: 1.0 if 0.01 <= t < 0.3 else 0.0)
+    p = HillParams(sigma_max=2e5, excitation=lambda t: 1.0 if 0.01 <= t < 0.3 else 0.0)
     m = LumpedMuscle(p, L0, AREA)
     dt = 1e-4
     state = m.initial_state(1.0, 0.0)
@@ -445,7 +445,7 @@ def test_hill_activation_follows_thelen_dynamics():
 
 def test_hill_quasi_static_stress_and_force_velocity():
     lofl = 1.1
-    m = LumpedMuscle(HillParams(smax=2e5, activation=1.0, lofl=lofl), L0, AREA)
+    m = LumpedMuscle(HillParams(sigma_max=2e5, activation=1.0, lofl=lofl), L0, AREA)
     lam = np.array([0.6, 0.9, 1.1, 1.3, 1.6])
     x = lam / lofl
     fl = np.where(x <= 0.6, 9 * (x - 0.4) ** 2, np.where(x < 1.4, 1 - 4 * (1 - x) ** 2,
@@ -460,7 +460,7 @@ def test_hill_quasi_static_stress_and_force_velocity():
     off = LumpedMuscle(dataclasses.replace(m.params, force_velocity=False), L0, AREA)
     assert off.stress(1.1, rate, 0.0, off.initial_state(1.0)) == pytest.approx(2e5 / lofl)
     # excitation: quasi-static activation is the excitation
-    ex = LumpedMuscle(HillParams(smax=2e5, excitation=0.4), L0, AREA)
+    ex = LumpedMuscle(HillParams(sigma_max=2e5, excitation=0.4), L0, AREA)
     assert ex.static_stress(1.0) == pytest.approx(0.4 * 2e5)
 
 
@@ -512,7 +512,7 @@ def test_static_stiffness_closed_form_against_central_difference(cap, lofl):
     h = 1e-7
     fd = (m.static_force(lam + h) - m.static_force(lam - h)) / (2 * h)
     np.testing.assert_allclose(m.static_stiffness(lam), fd, rtol=1e-6)
-    hill = LumpedMuscle(HillParams(smax=1e5, activation=0.4, lofl=lofl), L0, AREA, PASSIVE)
+    hill = LumpedMuscle(HillParams(sigma_max=1e5, activation=0.4, lofl=lofl), L0, AREA, PASSIVE)
     fd = (hill.static_force(lam + h) - hill.static_force(lam - h)) / (2 * h)
     np.testing.assert_allclose(hill.static_stiffness(lam), fd, rtol=1e-6)
 

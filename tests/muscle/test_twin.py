@@ -16,7 +16,7 @@ STRETCH = [0.7, 0.9, 1.0, 1.1, 1.3]
 @pytest.mark.parametrize("law", [
     DFMParams(sigma_max=1e5, k=3.36, lambda_star=0.85),
     DFMParams(sigma_max=1e5, c=112.0, l0=0.03, lambda_star=0.95, cap="none"),
-    HillParams(smax=1e5, activation=0.7),
+    HillParams(sigma_max=1e5, activation=0.7),
 ])
 def test_single_element_matches_lumped_muscle(law):
     matrix = NeoHookean(mu=1e-2, kappa=1e12)  # negligible passive tissue

@@ -27,13 +27,17 @@ EXIT_UNREACHED = 4
 def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("model", metavar="MODEL.toml", help="the model file")
     p.add_argument("--target", metavar="NAME=VALUE", action="append", default=[],
-                   help="a target, e.g. junction.x=0.0012 or upper_lip.protrusion='2 mm'")
+                   help="a target, e.g. junction.x=0.0012 or upper_lip.protrusion='2 mm' "
+                        "(repeatable; default: the model file's [inverse] targets)")
     p.add_argument("--control", metavar="MUSCLE[:lo:hi]", action="append", default=[],
-                   help="a free command with optional bounds, e.g. agonist:0.8:1.1, r, c")
+                   help="a free command with optional bounds, e.g. agonist:0.8:1.1, r, c "
+                        "(repeatable; default: the model file's [inverse] controls)")
     p.add_argument("--set", metavar="KEY=VALUE", action="append", default=[], dest="overrides",
-                   help="override a model value (VALUE is TOML)")
-    p.add_argument("--json", metavar="OUT.json", default=None, help="write the result here")
-    p.add_argument("--no-check", action="store_true", help="skip the forward check")
+                   help="override a model value (VALUE is TOML; repeatable, default none)")
+    p.add_argument("--json", metavar="OUT.json", default=None,
+                   help="write the result here (default: none, print it)")
+    p.add_argument("--no-check", action="store_true",
+                   help="skip the forward check (default: check)")
     p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                    help="show tracebacks on errors")
 

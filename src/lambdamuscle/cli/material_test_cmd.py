@@ -110,9 +110,10 @@ def add_parser(sub) -> None:
 
 def split_parameters(passive: str, active: str | None, params: dict):
     """Route --set values: to the passive law, the active law, or both where both have the
-    parameter with the same meaning (lofl, smax); 'activation' goes to the active Hill law
-    only. A name both laws use differently (mu: shear modulus / reflex damping) needs a
-    prefix: passive.mu=..., active.mu=... (or the law's name: dfm.mu=...)."""
+    parameter with the same meaning (lofl, activation). No two laws use one name for two
+    meanings (the DFM's reflex damping is ``reflex_damping``, both active laws' maximum
+    stress ``sigma_max``); a prefix still picks one law: passive.lofl=..., active.lofl=...
+    (or the law's name: dfm.lofl=...)."""
     from lambdamuscle.materials.registry import material_class
     from lambdamuscle.muscle.params import DFMParams, HillParams, parameter_names
 
@@ -122,7 +123,7 @@ def split_parameters(passive: str, active: str | None, params: dict):
     active_cls = DFMParams if active == "dfm" else HillParams
     active_names = set(parameter_names(active_cls)) - {"name"}
     p_out, a_out = {}, {}
-    same_meaning = {"lofl", "smax", "activation"}
+    same_meaning = {"lofl", "activation"}
     for key, value in params.items():
         prefix, dot, bare = key.partition(".")
         if dot:
@@ -182,8 +183,8 @@ def make_active_law(active: str, params: dict):
             raise UsageError("--active dfm: give --set sigma_max=... (Pa) and k=... (or c and "
                              "l0), and lambda_star=...")
         return DFMParams(**params)
-    if "smax" not in params:
-        raise UsageError("--active hill: give --set smax=... (Pa) and activation=...")
+    if "sigma_max" not in params:
+        raise UsageError("--active hill: give --set sigma_max=... (Pa) and activation=...")
     params = dict(params)
     params.setdefault("activation", 1.0)
     return HillParams(**params)

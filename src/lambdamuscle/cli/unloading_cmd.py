@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from lambdamuscle.cli.checks import count, out_folder
 from lambdamuscle.experiments.unloading import UnloadingSettings, write_unloading
 from lambdamuscle.io.progress import console
 
@@ -15,13 +16,19 @@ def add_parser(sub) -> None:
                        "fixed command, the load drops to N lower levels; DFM equilibria on "
                        "the invariant characteristic, Hill's matching activations",
                        description=__doc__)
-    p.add_argument("--model", choices=("dfm", "hill", "both"), default="both")
+    p.add_argument("--model", choices=("dfm", "hill", "both"), default="both",
+                   help="muscle law(s) to run (default both)")
     p.add_argument("--passive", choices=("on", "off"), default="on",
-                   help="tissue (Mooney-Rivlin c10 = 2500 Pa, c20 = 1175 Pa) in parallel")
-    p.add_argument("--levels", type=int, default=5, help="number of lower load levels")
-    p.add_argument("--dims", choices=("1d", "3d", "both"), default="both")
-    p.add_argument("--cells", type=int, default=8, help="hexahedra along the 3D column")
-    p.add_argument("--out", required=True, help="output folder")
+                   help="tissue (Mooney-Rivlin c10 = 2500 Pa, c20 = 1175 Pa) in parallel "
+                        "(default on)")
+    p.add_argument("--levels", type=count(1, 100), default=5,
+                   help="number of lower load levels, 1 to 100 (default 5)")
+    p.add_argument("--dims", choices=("1d", "3d", "both"), default="both",
+                   help="the 1D twin, the 3D FE column, or both (default both)")
+    p.add_argument("--cells", type=count(1, 256), default=8,
+                   help="hexahedra along the 3D column, 1 to 256 (default 8)")
+    p.add_argument("--out", required=True, type=out_folder,
+                   help="output folder (created when missing)")
     p.set_defaults(func=run)
 
 

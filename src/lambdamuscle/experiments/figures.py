@@ -142,7 +142,7 @@ def figure2(settings: FigureSettings, out: Path, progress=None) -> dict:
     table = CsvTable(out / "fig2.csv", ["model", "level", "stretch", "P11_Pa"])
     hill_curves, dfm_curves = {}, {}
     for a in settings.activations:
-        stress = _curve(matrix, HillParams(smax=settings.sigma_max, activation=a), lam)
+        stress = _curve(matrix, HillParams(sigma_max=settings.sigma_max, activation=a), lam)
         hill_curves[a] = stress
         for x, s in zip(lam, stress, strict=True):
             table.append(["hill", a, float(x), float(s)], flush=False)

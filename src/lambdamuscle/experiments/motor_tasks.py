@@ -116,7 +116,7 @@ class MotorTaskSettings:
 
 def hill_match(s: AntagonistSettings, x: float, t_ag: float, t_ant: float,
                stiffness: float) -> dict:
-    """The Hill pair (smax = the DFM's sigma_max, the same tissue) at the DFM's position x and
+    """The Hill pair (the DFM's sigma_max, the same tissue) at the DFM's position x and
     tensions: activations, stiffness at those constant activations, and the stretch-reflex
     gain needed for the DFM's stiffness (module docstring)."""
     m_ag, m_an = lumped_pair(s)
@@ -126,9 +126,9 @@ def hill_match(s: AntagonistSettings, x: float, t_ag: float, t_ant: float,
     fl_ag, fl_an = float(laws.force_length(lam_ag)), float(laws.force_length(lam_an))
     a_ag = (t_ag / A0 - float(m_ag.passive_stress(lam_ag))) / (sm_ag * fl_ag)
     a_an = (t_ant / A0 - float(m_an.passive_stress(lam_an))) / (sm_an * fl_an)
-    h_ag = LumpedMuscle(HillParams(smax=sm_ag, activation=min(max(a_ag, 0.0), 1.0)), L0, A0,
+    h_ag = LumpedMuscle(HillParams(sigma_max=sm_ag, activation=min(max(a_ag, 0.0), 1.0)), L0, A0,
                         m_ag.passive)
-    h_an = LumpedMuscle(HillParams(smax=sm_an, activation=min(max(a_an, 0.0), 1.0)), L0, A0,
+    h_an = LumpedMuscle(HillParams(sigma_max=sm_an, activation=min(max(a_an, 0.0), 1.0)), L0, A0,
                         m_an.passive)
     k_const = (h_ag.static_stiffness(lam_ag) + h_an.static_stiffness(lam_an)) / L0
     gain = (stiffness - k_const) * L0 / (A0 * (sm_ag * fl_ag + sm_an * fl_an))

@@ -101,12 +101,12 @@ class UnloadingSettings:
     L0: float = 0.03                 # m
     width: float = 0.003             # m (slender: width / L0 = 0.1)
     cells: int = 8                   # along the column (3D)
-    sigma_max: float = 1.0e5         # Pa (Hill's smax too)
+    sigma_max: float = 1.0e5         # Pa (both laws)
     k: float | None = None           # default c L0 (c = 112 /m)
     lambda_star: float = 0.78
     initial_stretch: float = 0.9     # lam0, where the initial load is held
     delay: float = 0.02              # s, reflex delay d
-    mu: float = 0.0                  # s, DFM velocity sensitivity
+    reflex_damping: float = 0.0      # s, DFM velocity sensitivity mu
     mass: float = 0.05               # kg at the free end
     damping: float = 0.0             # N s / m, a dashpot at the free end
     viscosity: float = 5.0e3         # Pa s, the column's deviatoric tissue viscosity
@@ -136,7 +136,7 @@ class UnloadingSettings:
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0.0):
                 raise ValueError(f"unloading: {name} = {v!r} must be a positive number")
-        for name in ("delay", "mu", "damping", "viscosity", "t_before", "t_settle_3d"):
+        for name in ("delay", "reflex_damping", "damping", "viscosity", "t_before", "t_settle_3d"):
             v = getattr(self, name)
             if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"unloading: {name} = {v!r} must be a number >= 0")
@@ -172,7 +172,8 @@ class UnloadingSettings:
     def dfm_params(self, lambda_star=None) -> DFMParams:
         return DFMParams(sigma_max=self.sigma_max, k=self.k_value,
                          lambda_star=self.lambda_star if lambda_star is None else lambda_star,
-                         cap="none", delay=self.delay, mu=self.mu, name="dfm")
+                         cap="none", delay=self.delay,
+                         reflex_damping=self.reflex_damping, name="dfm")
 
     def initial_load(self) -> float:
         """F0 = A0 (s_DFM(lam0) + P(lam0)) (N)."""
@@ -191,7 +192,7 @@ class UnloadingSettings:
         return a
 
     def hill_params(self, activation=None) -> HillParams:
-        return HillParams(smax=self.sigma_max,
+        return HillParams(sigma_max=self.sigma_max,
                           activation=self.hill_activation() if activation is None
                           else activation, name="hill")
 
@@ -434,7 +435,8 @@ def run_unloading(s: UnloadingSettings, progress: Callable[[str], None] | None =
     rec: dict = {
         "k": s.k_value, "lambda_star": s.lambda_star, "sigma_max_Pa": s.sigma_max,
         "passive": s.passive, "initial_stretch": lam0, "initial_load_N": F0,
-        "area_m2": s.area, "L0_m": s.L0, "delay_s": s.delay, "mu_s": s.mu,
+        "area_m2": s.area, "L0_m": s.L0, "delay_s": s.delay,
+        "reflex_damping_s": s.reflex_damping,
         "mass_kg": s.mass, "damping_N_s_per_m": s.damping, "viscosity_Pa_s": s.viscosity,
         "mass_1d_kg": s.mass_1d, "damping_1d_N_s_per_m": s.damping_1d,
         "density_kg_per_m3": s.density,

@@ -65,10 +65,10 @@ parameters = { mu = 5000.0, kappa = 1.0e6 }
 name = "muscle"
 cell_set = "all"
 law = "dfm"                 # "dfm" | "hill"
-# dfm: sigma_max (required), k, or c (1/m) with l0 (m), mu = 0 (s), delay = 0 (s),
+# dfm: sigma_max (required), k, or c (1/m) with l0 (m), reflex_damping = 0 (s), delay = 0 (s),
 #      command_delay = delay, tau = 0 (s), cap = "hill" | "hard" | "none",
 #      cap_sharpness = 16, lofl = 1, force_length = "blemker" | "gaussian", gamma = 0.45
-# hill: smax (required), lofl = 1, force_length, gamma, force_velocity = true, vmax = 10,
+# hill: sigma_max (required), lofl = 1, force_length, gamma, force_velocity = true, vmax = 10,
 #      af = 0.25, flen = 1.4, tau_act = 0.015, tau_deact = 0.05
 parameters = { sigma_max = 1.0e5, k = 3.36 }
 # command: dfm: the threshold lambda*(t); hill: the excitation u(t) (or the activation a(t)

@@ -174,7 +174,7 @@ def _resolve(raw: dict, spec: ModelSpec, file: Path) -> Model:
                      "one step (use dt <= delay)", path=(*path, "parameters", "delay"),
                      value=mu.parameters["delay"])
         if mu.law == "dfm" and not dynamic and any(params.get(k, 0.0) > 0 for k in
-                                                   ("delay", "mu", "tau")):
+                                                   ("delay", "reflex_damping", "tau")):
             warn.add("quasi-static runs use the current stretch: delay, mu and tau are "
                      "ignored", path=(*path, "parameters"))
     if isinstance(a.density, dict):

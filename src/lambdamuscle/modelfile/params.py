@@ -30,7 +30,7 @@ CHOICES = {"volumetric": VOLUMETRIC_LAWS, "cap": ("hill", "hard", "none"),
            "force_length": ("blemker", "gaussian")}
 BOOLEANS = {"force_velocity"}
 #: muscle parameters that must be >= 0 or > 0 (checked here to name the field)
-MUSCLE_NONNEG = {"mu", "delay", "command_delay", "tau"}
+MUSCLE_NONNEG = {"reflex_damping", "delay", "command_delay", "tau"}
 MUSCLE_POSITIVE = {"sigma_max", "k", "c", "l0", "lofl", "cap_sharpness", "smax", "vmax", "af",
                    "flen", "tau_act", "tau_deact"}
 #: DFM / Hill fields that come from elsewhere in the model file
@@ -39,7 +39,7 @@ _NAMED = re.compile(r"(?:parameter |: )(\w+) = ")
 
 
 #: muscle parameters whose kind differs from the material parameter of the same name
-MUSCLE_DIMENSION = {**DIMENSION, "mu": "time"}
+MUSCLE_DIMENSION = {**DIMENSION, "reflex_damping": "time"}
 
 
 def _convert(name: str, value, path, dims=DIMENSION) -> object:

@@ -56,7 +56,7 @@ class DFMStress(ActiveStress):
             lam_d = self.theta * lam + (1.0 - self.theta) * self.lam_hist
             rate = (self.implicit_rate * (lam - pts.lam_n) / pts.dt
                     + (1.0 - self.implicit_rate) * self.lamdot_hist)
-            A = laws.dfm_activation(lam_d, self.lambda_star, rate, p.mu, ops=UFL)
+            A = laws.dfm_activation(lam_d, self.lambda_star, rate, p.reflex_damping, ops=UFL)
         else:
             A = laws.dfm_activation(lam, self.lambda_star, ops=UFL)
         s = laws.dfm_raw_stress(A, 1.0, p.k, ops=UFL)  # in units of sigma_max

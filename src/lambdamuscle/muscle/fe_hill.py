@@ -35,7 +35,7 @@ class HillStress(ActiveStress):
             v = (lam - pts.lam_n) / pts.dt / p.lofl  # optimal lengths per second
             vn = v / ((0.25 + 0.75 * self.activation) * p.vmax)
             fv = laws.force_velocity_thelen(vn, p.af, p.flen, ops=UFL)
-        return laws.hill_stress(lam, self.activation, p.smax, p.lofl, fv,
+        return laws.hill_stress(lam, self.activation, p.sigma_max, p.lofl, fv,
                                 self.law.force_length, p.gamma, ops=UFL)
 
     def on_time(self, t: float) -> None:

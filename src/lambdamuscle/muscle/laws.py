@@ -16,7 +16,7 @@ sigma_max f_L(x) / lofl, through a smooth minimum that keeps s = 0 where A = 0:
 
 Hill-type (Blemker et al. 2005 as in FEBio; Thelen 2003 force-velocity):
 
-    s_Hill = smax a(t) f_L(x) f_V(v) / lofl
+    s_Hill = sigma_max a(t) f_L(x) f_V(v) / lofl
     f_L Blemker:  9 (x - 0.4)^2 on (0.4, 0.6], 1 - 4 (1 - x)^2 on (0.6, 1.4), 9 (x - 1.6)^2 on
                   [1.4, 1.6), 0 outside;     Gaussian:  exp(-(x - 1)^2 / gamma)
     f_V Thelen (v = fibre velocity in optimal lengths/s, vn = v / ((0.25 + 0.75 a) vmax)):
@@ -80,6 +80,7 @@ def mvc_stress(lam, sigma_max, lofl=1.0, force_length_kind="blemker", gamma=0.45
     return sigma_max * force_length(lam / lofl, force_length_kind, gamma, ops) / lofl
 
 
-def hill_stress(lam, activation, smax, lofl=1.0, fv=1.0, force_length_kind="blemker",
+def hill_stress(lam, activation, sigma_max, lofl=1.0, fv=1.0, force_length_kind="blemker",
                 gamma=0.45, ops=NP):
-    return smax * activation * force_length(lam / lofl, force_length_kind, gamma, ops) * fv / lofl
+    return (sigma_max * activation * force_length(lam / lofl, force_length_kind, gamma, ops)
+            * fv / lofl)

@@ -18,7 +18,7 @@ as a provisional last knot, so an implicit step can treat it as the unknown.
 
 Hill (Blemker 2005 / Thelen 2003)::
 
-    s = smax a(t) f_L(x) f_V(vn) / lofl,  x = lam / lofl,
+    s = sigma_max a(t) f_L(x) f_V(vn) / lofl,  x = lam / lofl,
     vn = (dlam/dt / lofl) / ((0.25 + 0.75 a) vmax)       (f_V = 1 when the rate is None)
 
 a(t) prescribed, or from the excitation u(t) by ``activation_step`` (backward Euler).
@@ -41,7 +41,7 @@ c(u, m) = u m / D, D = (u^n + m^n + eps^n)^(1/n) (u = s_raw / sigma_max, m = f_L
     dc/du = (m / D) (1 - u^n / D^n),   dc/dm = (u / D) (1 - m^n / D^n),
     dm/dlam = f_L'(lam / lofl) / lofl^2;
 
-for Hill ds/dlam = smax a f_L'(x) / lofl^2 (quasi-static). The pair's joint stiffness at x is
+for Hill ds/dlam = sigma_max a f_L'(x) / lofl^2 (quasi-static). The pair's joint stiffness at x is
 K = dg/dX = (F_ag'(1 + x) + F_ant'(1 - x)) / L0 (N/m), X = x L0.
 
 A muscle holding a load (``simulate_load``): one end fixed, a mass m and a dashpot b at the
@@ -371,7 +371,7 @@ class LumpedMuscle:
         else:
             lam_d = state.history.value(t - d, t, float(stretch))
             rate_d = state.history.slope(t - d, t, float(stretch))
-        return float(laws.dfm_activation(lam_d, p.lambda_star_at(t), rate_d, p.mu))
+        return float(laws.dfm_activation(lam_d, p.lambda_star_at(t), rate_d, p.reflex_damping))
 
     def _dfm_stress(self, stretch, stretch_rate, t, state: DFMState) -> float:
         p = self.params
@@ -407,7 +407,7 @@ class LumpedMuscle:
         if p.force_velocity and stretch_rate is not None:
             vn = (float(stretch_rate) / p.lofl) / ((0.25 + 0.75 * a) * p.vmax)
             fv = float(laws.force_velocity_thelen(vn, p.af, p.flen))
-        return float(laws.hill_stress(float(stretch), a, p.smax, p.lofl, fv, p.force_length,
+        return float(laws.hill_stress(float(stretch), a, p.sigma_max, p.lofl, fv, p.force_length,
                                       p.gamma))
 
     # ---- public evaluation ------------------------------------------------------------------
@@ -456,7 +456,7 @@ class LumpedMuscle:
                 a = self._prescribed_activation(t)
             else:
                 a = a_clip(float(p.excitation_signal(t)))
-            out = laws.hill_stress(lam, a, p.smax, p.lofl, 1.0, p.force_length, p.gamma)
+            out = laws.hill_stress(lam, a, p.sigma_max, p.lofl, 1.0, p.force_length, p.gamma)
         out = np.asarray(out, dtype=float)
         return float(out) if out.ndim == 0 else out
 
@@ -479,7 +479,7 @@ class LumpedMuscle:
         lam = np.asarray(stretch, dtype=float)
         fl_slope = force_length_slope(lam / p.lofl, p.force_length, p.gamma) / p.lofl**2
         if not self.is_dfm:
-            out = p.smax * self.static_activation(t) * np.asarray(fl_slope)
+            out = p.sigma_max * self.static_activation(t) * np.asarray(fl_slope)
             return float(out) if out.ndim == 0 else out
         above = lam - p.lambda_star_at(t)
         A = np.maximum(above, 0.0)

@@ -35,7 +35,8 @@ class DFMParams(ActiveLaw):
     """Distributed Feldman Model. ``k`` = l0/lc (dimensionless); or give ``c`` (1/m) with
     ``l0`` (m) and k = c l0. ``lambda_star``: the central command (a number, a table, a CSV
     file, a function of t). ``delay`` d (s) of the stretch reflex; ``command_delay`` d_c (s)
-    of the command (None: the same d, so a step of lambda* acts d later); ``mu`` (s) damping;
+    of the command (None: the same d, so a step of lambda* acts d later); ``reflex_damping``
+mu (s), the weight of the stretch rate in A = [lam(t-d) - lambda* + mu dlam/dt(t-d)]^+;
     ``tau`` (s) first-order force development (0: none); ``cap`` 'hill' (smooth min with the
     maximum voluntary stress), 'hard' (min) or 'none'."""
 
@@ -44,7 +45,7 @@ class DFMParams(ActiveLaw):
     k: float | None = None
     c: float | None = None
     l0: float | None = None
-    mu: float = 0.0
+    reflex_damping: float = 0.0
     delay: float = 0.0
     command_delay: float | None = None
     tau: float = 0.0
@@ -71,7 +72,8 @@ class DFMParams(ActiveLaw):
             if self.c is not None or self.l0 is not None:
                 raise MuscleParameterError("dfm: give either k or (c, l0), not both")
             self.k = _check_number(law, "k", self.k, positive=True)
-        self.mu = _check_number(law, "mu", self.mu, nonneg=True)
+        self.reflex_damping = _check_number(law, "reflex_damping", self.reflex_damping,
+                                            nonneg=True)
         self.delay = _check_number(law, "delay", self.delay, nonneg=True)
         if self.command_delay is None:
             self.command_delay = self.delay
@@ -105,7 +107,7 @@ class HillParams(ActiveLaw):
     Give either ``activation`` a(t) (prescribed) or ``excitation`` u(t) (then first-order
     activation dynamics with ``tau_act``, ``tau_deact``)."""
 
-    smax: float
+    sigma_max: float
     activation: Any = None
     excitation: Any = None
     lofl: float = 1.0
@@ -123,7 +125,7 @@ class HillParams(ActiveLaw):
 
     def __post_init__(self) -> None:
         law = "hill"
-        self.smax = _check_number(law, "smax", self.smax, positive=True)
+        self.sigma_max = _check_number(law, "sigma_max", self.sigma_max, positive=True)
         for nm in ("lofl", "vmax", "af", "tau_act", "tau_deact"):
             setattr(self, nm, _check_number(law, nm, getattr(self, nm), positive=True))
         self.flen = _check_number(law, "flen", self.flen, positive=True)
@@ -146,7 +148,7 @@ class HillParams(ActiveLaw):
         return HillStress(self, points)
 
     def max_stress(self) -> float:
-        return self.smax
+        return self.sigma_max
 
 
 def parameter_names(cls) -> list[str]:
