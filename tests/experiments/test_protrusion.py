@@ -57,7 +57,7 @@ def test_lips_protrude_forward(lips, model, tmp_path):
     assert summary["newton_iterations"] >= summary["steps"]
     assert summary["final_upper_lip_protrusion_m"] == pytest.approx(up[-1], rel=1e-9)
     assert summary["teeth"] == summary["settings"]["teeth"] == "none"
-    assert summary["settings_units"]["sigma_max"] == "Pa"
+    assert summary["settings_units"]["t_end"] == "s"
 
 
 def test_t90():

@@ -159,5 +159,5 @@ def test_command_reports_bad_input(tmp_path):
     exe = Path(sys.executable).parent / "lambdamuscle"
     proc = subprocess.run([str(exe), "unloading", "--levels", "0", "--out", str(tmp_path)],
                           capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 1
-    assert "levels = 0 must be an integer >= 1" in proc.stderr
+    assert proc.returncode == 2  # a bad option: argparse's usage error (README: exit codes)
+    assert "--levels: 0 is outside the allowed range" in proc.stderr

@@ -275,12 +275,13 @@ def test_two_ranks_write_what_one_rank_writes(tmp_path):
 def test_badin_face_keeps_the_ansys_numbering(tmp_path):
     """On the Badin face the file's node 292 (the upper lip point) and its element ids come
     out as in the ANSYS files, with the ring as the muscle and fibres only on the ring."""
-    from lambdamuscle.experiments.protrusion import ProtrusionSettings, build_problem
+    from lambdamuscle.experiments.protrusion import ProtrusionSettings, protrusion_simulation
     from lambdamuscle.models.face_setup import badin_setup
     from shared_data import require_badin
 
     setup = badin_setup(require_badin())
-    pr, _, _ = build_problem(setup, ProtrusionSettings(model="hill", teeth="none"))
+    sim, _ = protrusion_simulation(setup, ProtrusionSettings(model="hill", teeth="none"))
+    pr = sim.problem
     with XdmfSeries(pr, tmp_path / "face.xdmf") as xs:
         xs.write(0.0)
     points, cells, ((_, pd, cd),) = read_meshio(tmp_path / "face.xdmf")

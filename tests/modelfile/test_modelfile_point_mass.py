@@ -48,7 +48,7 @@ def test_tip_mass_period_through_a_model_file(tmp_path):
     res = run_model(model, out=tmp_path / "out", progress=False)
     assert res.status == "finished" and res.steps == 40
     with open(tmp_path / "out" / "results.csv") as f:
-        q = np.array([float(r["tip_ux"]) for r in csv.DictReader(f)])
+        q = np.array([float(r["tip_ux_m"]) for r in csv.DictReader(f)])
     freq, _ = fit_oscillation(q, DT, skip=3)
     assert freq == pytest.approx(2.0 / DT * math.atan(W * DT / 2.0), rel=1e-6)
 
