@@ -60,8 +60,8 @@ def test_uniaxial_csv_matches_closed_form(tmp_path, capsys):
     assert rc == 0, err
     assert "4 rows" in stdout
     header, data = _read(out)
-    assert header == ["stretch", "P11", "sigma11", "J"]
-    assert out.read_text().splitlines()[0] == "stretch,P11,sigma11,J"
+    assert header == ["stretch", "P11_Pa", "sigma11_Pa", "J"]
+    assert out.read_text().splitlines()[0] == "stretch,P11_Pa,sigma11_Pa,J"
     assert data.shape == (4, 4)
     lam = np.linspace(0.8, 1.4, 4)
     np.testing.assert_allclose(data[:, 0], lam, rtol=1e-12)
@@ -80,8 +80,8 @@ def test_single_level_and_all_components(tmp_path, capsys):
                       "--all-components", "--out", str(out))
     assert rc == 0, err
     header, data = _read(out)
-    assert header[:4] == ["stretch", "P11", "sigma11", "J"]
-    assert header[4] == "P11" and header[12] == "P33" and header[-1] == "sigma33"
+    assert header[:4] == ["stretch", "P11_Pa", "sigma11_Pa", "J"]
+    assert header[4] == "P11_Pa" and header[12] == "P33_Pa" and header[-1] == "sigma33_Pa"
     assert len(header) == 4 + 18 and data.shape == (1, 22)
     ref = analytic.uniaxial("mooney-rivlin", dict(c10=2500.0, c20=1175.0, kappa=5e6), 1.2)
     np.testing.assert_allclose(data[0, 1], ref.P11, rtol=1e-6)
@@ -96,7 +96,7 @@ def test_simple_shear_rows(tmp_path, capsys):
                       "--mode", "simple-shear", "--stretch", "0.2:0.6:3", "--out", str(out))
     assert rc == 0, err
     header, data = _read(out)
-    assert header == ["stretch", "P11", "sigma11", "J"]
+    assert header == ["stretch", "P11_Pa", "sigma11_Pa", "J"]
     gamma = np.linspace(0.2, 0.6, 3)
     np.testing.assert_allclose(data[:, 0], gamma, rtol=1e-12)
     ref = analytic.simple_shear("neo-hookean", NH, gamma)
@@ -236,7 +236,7 @@ def test_console_script_exit_codes(tmp_path):
         capture_output=True, text=True, timeout=120)
     assert ok.returncode == 0, ok.stderr
     header, data = _read(tmp_path / "ok.csv")
-    assert header == ["stretch", "P11", "sigma11", "J"] and data.shape == (2, 4)
+    assert header == ["stretch", "P11_Pa", "sigma11_Pa", "J"] and data.shape == (2, 4)
     usage = subprocess.run([str(SCRIPT), "material-test", "--passive", "neo-hookean"],
                            capture_output=True, text=True, timeout=120)
     assert usage.returncode == 2

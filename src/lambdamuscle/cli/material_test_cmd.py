@@ -84,7 +84,7 @@ def add_parser(sub) -> None:
         "material-test",
         help="homogeneous uniaxial / equibiaxial / simple-shear test of a law on one cube",
         description="Runs a homogeneous test on a single cube (1 mm) with the FE solver, fibres "
-                    "along x, and writes stretch,P11,sigma11,J (Pa) one row a load level. For "
+                    "along x, and writes stretch,P11_Pa,sigma11_Pa,J one row a load level. For "
                     "simple shear the stretch argument is the shear amount gamma.",
     )
     p.add_argument("--passive", required=True, help=f"passive law: {', '.join(MATERIALS)}")
@@ -199,19 +199,20 @@ def run(args: argparse.Namespace) -> int:
     material = _law("--passive", lambda: make_material(args.passive, **p_params))
     active = _law("--active", lambda: make_active_law(args.active, a_params)) \
         if args.active else None
-    rows = run_material_test(material, args.mode, levels, cell_type=args.cell_type,
-                             cells_per_edge=1 if args.cell_type == "hexahedron" else 2,
-                             formulation=args.formulation, active=active)
-    columns = ["stretch", "P11", "sigma11", "J"]
+    columns = ["stretch", "P11_Pa", "sigma11_Pa", "J"]
     comps = [f"{i + 1}{j + 1}" for i in range(3) for j in range(3)]
     if args.all_components:
-        columns += [f"P{c}" for c in comps] + [f"sigma{c}" for c in comps]
+        columns += [f"P{c}_Pa" for c in comps] + [f"sigma{c}_Pa" for c in comps]
     table = CsvTable(args.out, columns)
-    for r in rows:
+
+    def write(r) -> None:  # each level as it is reached: a long test keeps what it computed
         row = [r.load, float(r.P[0, 0]), float(r.sigma[0, 0]), r.J]
         if args.all_components:
             row += [float(v) for v in r.P.ravel()] + [float(v) for v in r.sigma.ravel()]
-        table.append(row, flush=False)
-    table.flush()
+        table.append(row)
+
+    rows = run_material_test(material, args.mode, levels, cell_type=args.cell_type,
+                             cells_per_edge=1 if args.cell_type == "hexahedron" else 2,
+                             formulation=args.formulation, active=active, on_row=write)
     print(f"material-test: {len(rows)} rows -> {args.out}")
     return 0

@@ -59,9 +59,12 @@ def run_material_test(material: UncoupledMaterial, mode: str, levels: Sequence[f
                       formulation: str = "mixed", max_increment: float = 0.05,
                       configure: Callable[[SolidProblem], None] | None = None,
                       newton: NewtonOptions | None = None,
-                      active=None) -> list[MaterialTestRow]:
+                      active=None,
+                      on_row: Callable[[MaterialTestRow], None] | None = None
+                      ) -> list[MaterialTestRow]:
     """Run the homogeneous test and return one row per load level. ``active``: a muscle law
-    (DFMParams or HillParams) acting on the whole cube, quasi-static (the current stretch)."""
+    (DFMParams or HillParams) acting on the whole cube, quasi-static (the current stretch).
+    ``on_row(row)`` is called as each level is reached (to write results as they come)."""
     if mode not in MODES:
         raise ValueError(f"mode = {mode!r}: allowed {', '.join(MODES)}")
     levels = [float(v) for v in levels]
@@ -108,6 +111,8 @@ def run_material_test(material: UncoupledMaterial, mode: str, levels: Sequence[f
             rows.append(MaterialTestRow(levels[k], problem.average_first_piola(),
                                         problem.average_cauchy(),
                                         problem.average_deformation_gradient()))
+            if on_row is not None:
+                on_row(rows[-1])
 
     control = StepControl(t_end=float(len(levels)), dt=dt, dt_max=dt,
                           must_points=list(range(1, len(levels))))
