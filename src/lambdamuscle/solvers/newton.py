@@ -133,6 +133,10 @@ class NewtonResult:
     timings: dict[str, float]
     #: tangents assembled and factorised in this solve (= iterations with "full")
     factorisations: int = 0
+    #: per iteration: max |du| of the update over the displacement dofs (m) and the energy
+    #: norm |alpha dw . R(w_k)| (J: force times displacement, pressure times volume)
+    update_norms: list[float] = field(default_factory=list)
+    energy_norms: list[float] = field(default_factory=list)
 
 
 class NewtonSolver:
@@ -364,6 +368,12 @@ class NewtonSolver:
             self._set_weights(v.array_r[: self._n_owned])
         self._secant.append((v, self._dot(v, v)))
 
+    def displacement_update_norm(self) -> float:
+        """max |dw| over the owned displacement dofs of all ranks (m)."""
+        d = self.dw.array_r[self._fields[0]]
+        local = float(np.abs(d).max()) if len(d) else 0.0
+        return self.comm.allreduce(local, op=MPI.MAX) if self.comm.size > 1 else local
+
     def _linear_solve(self) -> int:
         t0 = time.perf_counter()
         reason = self.linear.solve(self.b, self.dw)
@@ -408,11 +418,14 @@ class NewtonSolver:
         norms: list[float] = []
         alphas: list[float] = []
 
+        updates: list[float] = []
+        energies: list[float] = []
+
         def result(converged: bool, it: int, reason: str) -> NewtonResult:
             if not converged:
                 self._refresh_next = True  # the stepper restores another state
             return NewtonResult(converged, it, norms, alphas, reason, dict(self.timings),
-                                self.factorisations - factorisations0)
+                                self.factorisations - factorisations0, updates, energies)
 
         prediction = self._predict()
         free, fixed = self.assemble_residual()
@@ -436,6 +449,7 @@ class NewtonSolver:
             if failed:
                 return result(False, it, failed)
             merit0 = math.hypot(free, fixed)
+            work = self.dw.dot(self.b)  # dw . R(w_k)
             alpha = 1.0
             x.axpy(-alpha, self.dw)
             x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
@@ -482,6 +496,8 @@ class NewtonSolver:
             self._factor_fresh = False
             alphas.append(alpha)
             norms.append(free)
+            updates.append(alpha * self.displacement_update_norm())
+            energies.append(abs(alpha * work))
             step_norm = alpha * self.dw.norm()
             at_roundoff = step_norm <= o.stol * x.norm() and self._dirichlet_ok(fixed)
             self._log(f"  newton {it}: |R| = {free:.3e}  |R_dirichlet| = {fixed:.3e}"

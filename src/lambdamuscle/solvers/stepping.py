@@ -53,6 +53,8 @@ class StepRecord:
     cuts: int
     wall: float
     residual_norms: list[float]
+    #: the converged solve (its update and energy norms)
+    newton: NewtonResult | None = None
 
 
 @dataclass
@@ -136,7 +138,7 @@ def run_steps(problem, control: StepControl,
             problem.commit_step()
         step += 1
         rec = StepRecord(step, t, dt_try, result.iterations, cuts, time.perf_counter() - t0,
-                         list(result.residual_norms))
+                         list(result.residual_norms), result)
         summary.steps.append(rec)
         if on_step is not None:
             on_step(rec)

@@ -1,0 +1,123 @@
+"""Issue 19 study: the quasi-static Badin face (examples/face_quasistatic.toml) along its load
+path, with the smallest eigenvalues of the condensed tangent S at every converged step and
+where their eigenvectors live. States are saved (numpy) so later studies start from them.
+
+    PYTHONPATH=src .venv/bin/python benchmarks/face_quasistatic_study.py path \
+        --out out/face_qs_study [--set KEY=VALUE ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+MODEL = ROOT / "examples" / "face_quasistatic.toml"
+
+
+def build(overrides):
+    from lambdamuscle.modelfile import load_model, prepare
+
+    model = load_model(MODEL, overrides=list(overrides))
+    sim = prepare(model)
+    return model, sim
+
+
+def u_dof_nodes(pr):
+    """For each dof of w: the node coordinates and the component (u dofs only, else -1)."""
+    V0, m0 = pr.W.sub(0).collapse()
+    m0 = np.asarray(m0).ravel()
+    X = V0.tabulate_dof_coordinates()
+    comp = -np.ones(len(pr.w.x.array), dtype=int)
+    node = -np.ones(len(pr.w.x.array), dtype=int)
+    bs = V0.dofmap.index_map_bs
+    comp[m0] = np.tile(np.arange(bs), len(m0) // bs)
+    node[m0] = np.repeat(np.arange(len(m0) // bs), bs)
+    return X, node, comp
+
+
+def cmd_path(args):
+    from lambdamuscle.modelfile.build import step_control
+    from lambdamuscle.solvers.stability import smallest_eigenpairs
+    from lambdamuscle.solvers.stepping import StepFailedError, run_steps
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    model, sim = build(args.set)
+    pr = sim.problem
+    pr.build()
+    X, node, comp = u_dof_nodes(pr)
+    t_start = 0.0
+    if args.start:
+        saved = np.load(args.start[0])
+        pr.w.x.array[:] = saved[args.start[1]]
+        t_start = float(args.start[1][1:])
+        pr.set_time(t_start)
+    control = step_control(model, t_start=t_start, dt=args.dt)
+    problem = pr
+    if args.continuation:
+        from lambdamuscle.solvers.continuation import ContinuedProblem
+
+        problem = ContinuedProblem(pr, model.spec.analysis.dt,
+                                   log=lambda m: print(m, flush=True))
+    rows, states = [], {}
+
+    def on_step(rec):
+        t0 = time.perf_counter()
+        states[f"t{rec.time:.9f}"] = pr.w.x.array.copy()
+        if args.k == 0:
+            print(json.dumps({"t": rec.time, "dt": rec.dt, "iterations": rec.iterations}),
+                  flush=True)
+            return
+        sp = smallest_eigenpairs(pr.solver, k=args.k)
+        v = np.abs(sp.vectors[0])
+        i = int(np.argmax(v))
+        where = X[node[i]].tolist()
+        # the share of the mode's norm within 5 mm of its peak
+        d = np.linalg.norm(X[node[node >= 0]] - X[node[i]], axis=1)
+        vv = v[node >= 0]
+        share = float(np.sum(vv[d < 5e-3] ** 2) / np.sum(vv ** 2))
+        row = {"t": rec.time, "dt": rec.dt, "iterations": rec.iterations,
+               "eigenvalues": sp.eigenvalues.tolist(), "asymmetry": sp.asymmetry,
+               "mode_peak_xyz_m": where, "mode_share_within_5mm": share,
+               "eig_s": time.perf_counter() - t0}
+        rows.append(row)
+        np.save(out / "mode0.npy", sp.vectors[0])
+        print(json.dumps(row), flush=True)
+
+    t0 = time.perf_counter()
+    try:
+        run_steps(problem, control, on_step=on_step)
+        status = "finished"
+    except StepFailedError as exc:
+        status = f"failed: {exc}"
+    np.savez(out / "states.npz", **states)
+    (out / "path.json").write_text(json.dumps({"status": status, "steps": rows,
+                                               "wall_s": time.perf_counter() - t0}, indent=1))
+    print(status[:400])
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    p = sub.add_parser("path")
+    p.add_argument("--out", default="out/face_qs_study")
+    p.add_argument("--set", action="append", default=[])
+    p.add_argument("--k", type=int, default=4, help="eigenvalues a step (0: none)")
+    p.add_argument("--start", nargs=2, metavar=("STATES.npz", "KEY"),
+                   help="start from a saved state (KEY: t<time>)")
+    p.add_argument("--dt", type=float, default=None)
+    p.add_argument("--continuation", action="store_true",
+                   help="fall back to pseudo-transient continuation")
+    p.set_defaults(func=cmd_path)
+    args = ap.parse_args(argv)
+    args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
