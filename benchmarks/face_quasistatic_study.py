@@ -3,7 +3,10 @@ path, with the smallest eigenvalues of the condensed tangent S at every converge
 where their eigenvectors live. States are saved (numpy) so later studies start from them.
 
     PYTHONPATH=src .venv/bin/python benchmarks/face_quasistatic_study.py path \
-        --out out/face_qs_study [--set KEY=VALUE ...]
+        --out out/face_qs_study [--set KEY=VALUE ...] [--continuation] [--start NPZ KEY]
+    PYTHONPATH=src .venv/bin/python benchmarks/face_quasistatic_study.py compare \
+        --qs out/face_qs_study/states.npz t1.000000000 \
+        --dynamic out/face_dynamic/checkpoints/ckpt_000300.npz
 """
 
 from __future__ import annotations
@@ -102,6 +105,56 @@ def cmd_path(args):
     print(status[:400])
 
 
+def cmd_compare(args):
+    """The quasi-static a = 1 state against the dynamic run: the dynamic state at its last
+    checkpoint, and the rest state it creeps to (the equilibrium at a = 1 that Newton, with
+    the continuation fallback, reaches from that state)."""
+    from lambdamuscle.solvers.continuation import pseudo_transient_solve
+    from lambdamuscle.solvers.stability import smallest_eigenpairs
+
+    model, sim = build(args.set)
+    pr = sim.problem
+    pr.build()
+    X, node, comp = u_dof_nodes(pr)
+    u_dofs = np.flatnonzero(comp >= 0)
+    qs = np.load(args.qs[0])[args.qs[1]]
+    dyn = np.load(args.dynamic)["a0"]
+    pr.w.x.array[:] = dyn
+    pr.set_time(1.0)
+    res = pr.solve()
+    if not res.converged:
+        pr.w.x.array[:] = dyn
+        res = pseudo_transient_solve(pr.solver)
+    rest = pr.w.x.array.copy()
+    lam = smallest_eigenpairs(pr.solver, k=2).eigenvalues.tolist()
+
+    def nodal(w):
+        u = np.zeros((len(X), 3))
+        u[node[u_dofs], comp[u_dofs]] = w[u_dofs]
+        return u
+
+    u_qs, u_dyn, u_rest = nodal(qs), nodal(dyn), nodal(rest)
+    scale = np.linalg.norm(u_rest, axis=1).max()
+    ids = {n: int(sim.mesh.node_sets[n][0]) for n in ("upper_lip_point", "lower_lip_point")}
+
+    def diff(a, b):
+        out = {"max_nodal_diff_rel": float(np.linalg.norm(a - b, axis=1).max() / scale)}
+        for n, i in ids.items():
+            out[n + "_rel"] = float(np.linalg.norm(a[i] - b[i]) / np.linalg.norm(b[i]))
+        return out
+
+    report = {"rest_newton": {"converged": res.converged, "iterations": res.iterations,
+                              "residuals": res.residual_norms[-3:], "reason": res.reason},
+              "rest_lambda_min": lam, "max_nodal_displacement_rest_m": float(scale),
+              "quasi_static_vs_rest": diff(u_qs, u_rest),
+              "dynamic_last_vs_rest": diff(u_dyn, u_rest),
+              "lip_points_m": {n: {"quasi_static": u_qs[i].tolist(), "rest": u_rest[i].tolist(),
+                                   "dynamic_last": u_dyn[i].tolist()} for n, i in ids.items()}}
+    print(json.dumps(report, indent=1))
+    if args.json:
+        Path(args.json).write_text(json.dumps(report, indent=1))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -115,6 +168,12 @@ def main(argv=None):
     p.add_argument("--continuation", action="store_true",
                    help="fall back to pseudo-transient continuation")
     p.set_defaults(func=cmd_path)
+    c = sub.add_parser("compare")
+    c.add_argument("--qs", nargs=2, required=True, metavar=("STATES.npz", "KEY"))
+    c.add_argument("--dynamic", required=True, help="a checkpoint .npz of the dynamic run")
+    c.add_argument("--set", action="append", default=[])
+    c.add_argument("--json", default=None)
+    c.set_defaults(func=cmd_compare)
     args = ap.parse_args(argv)
     args.func(args)
 

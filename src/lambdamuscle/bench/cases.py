@@ -6,11 +6,17 @@
   building blocks, backward Euler, the face command's dt = 0.005 s) to t_end = 0.5 s; the
   lip probe is read every step (timed as output), nothing is written; answers: the final
   x-displacement of the upper and lower lip points.
+- ``face-quasistatic``: the Badin face at full activation, quasi-static
+  (``examples/face_quasistatic.toml``: Hill ring, activation 0 -> 1 over the pseudo-time
+  [0, 1], full Newton, dt 0.1 with cut-back, pseudo-transient continuation past the fold near
+  a = 0.355); answers: the x-displacement of the lip points at a = 1 and the steps solved by
+  continuation.
 - ``antagonist``: the 3D agonist-antagonist pair to equilibrium (experiments/antagonist,
   default settings); answers: junction displacement / L0 and the wall force.
 
 A warm-up variant of each case (``warmup=True``) compiles the same forms on a small model
-(cube N = 2; antagonist with 2 cells per muscle and 2 steps; face: 2 steps).
+(cube N = 2; antagonist with 2 cells per muscle and 2 steps; face: 2 steps; face-quasistatic:
+one step to a = 0.1).
 """
 
 from __future__ import annotations
@@ -29,14 +35,14 @@ FACE_DT = 0.005  # the face command's default time step
 @dataclass(frozen=True)
 class Case:
     name: str
-    kind: str          # "cube" | "face" | "antagonist"
+    kind: str          # "cube" | "face" | "face-qs" | "antagonist"
     description: str
     n: int = 0         # cube resolution
     model: str = ""    # face muscle law
 
     @property
     def needs_badin(self) -> bool:
-        return self.kind == "face"
+        return self.kind in ("face", "face-qs")
 
 
 CASES: dict[str, Case] = {
@@ -49,6 +55,9 @@ CASES: dict[str, Case] = {
                      "protrusion", model="dfm"),
     "face-hill": Case("face-hill", "face", "Badin face, Hill orbicularis oris, dynamic "
                       "protrusion", model="hill"),
+    "face-quasistatic": Case("face-quasistatic", "face-qs", "Badin face, Hill orbicularis "
+                             "oris, quasi-static to full activation (examples/"
+                             "face_quasistatic.toml)", model="hill"),
     "antagonist": Case("antagonist", "antagonist", "3D agonist-antagonist pair to "
                        "equilibrium (10 quasi-static steps)"),
 }
@@ -114,7 +123,8 @@ def execute(case: Case, timer, comm=None, warmup: bool = False,
     if comm is None:
         from lambdamuscle._dolfinx import MPI
         comm = MPI.COMM_WORLD
-    runners: dict[str, Callable] = {"cube": _cube, "face": _face, "antagonist": _antagonist}
+    runners: dict[str, Callable] = {"cube": _cube, "face": _face, "face-qs": _face_quasistatic,
+                                    "antagonist": _antagonist}
     return runners[case.kind](case, timer, comm, warmup, t_end)
 
 
@@ -159,6 +169,42 @@ def _face(case, timer, comm, warmup, t_end):
     return CaseOutcome(pr, {"upper_lip_dx_m": float(up), "lower_lip_dx_m": float(lo)},
                        {"simulated_s": t_end, "dt_s": s.dt, "scheme": s.scheme,
                         "model": case.model, "badin_dir": str(badin_dir())}, construct)
+
+
+FACE_QS_MODEL = Path(__file__).resolve().parents[3] / "examples" / "face_quasistatic.toml"
+
+
+def _face_quasistatic(case, timer, comm, warmup, t_end):
+    from lambdamuscle.modelfile import load_model, prepare
+    from lambdamuscle.modelfile.build import step_control
+    from lambdamuscle.solvers.continuation import ContinuedProblem
+
+    missing = badin_missing_message()
+    if missing:
+        raise FileNotFoundError(missing)
+    t_end = 1.0 if t_end is None else float(t_end)
+    if warmup:
+        t_end = 0.1
+    t0 = time.perf_counter()
+    overrides = [f'data_folder="{badin_dir()}"', f"analysis.t_end={t_end}",
+                 "output.xdmf_every=0"]
+    model = load_model(FACE_QS_MODEL, overrides)
+    sim = prepare(model, comm)
+    pr = ContinuedProblem(sim.problem, model.spec.analysis.dt)
+    construct = time.perf_counter() - t0
+    sets = sim.mesh.node_sets
+    up, lo = (int(sets[n][0]) for n in ("upper_lip_point", "lower_lip_point"))
+    from lambdamuscle.experiments.protrusion import LipProbe
+
+    probe = LipProbe(sim.problem, sim.mesh.points[[up, lo]])
+    timer.run(pr, step_control(model))
+    ux_up, ux_lo = probe.values()
+    return CaseOutcome(sim.problem, {"upper_lip_dx_m": float(ux_up),
+                                     "lower_lip_dx_m": float(ux_lo),
+                                     "continuation_steps": len(pr.fallbacks)},
+                       {"simulated": f"pseudo-time 0..{t_end:g} (activation)",
+                        "model": str(FACE_QS_MODEL), "badin_dir": str(badin_dir())},
+                       construct)
 
 
 def _antagonist(case, timer, comm, warmup, t_end):

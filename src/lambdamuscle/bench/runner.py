@@ -192,7 +192,8 @@ def run_bench(names: Sequence[str] | None = None, ranks: int = 1,
                 entry.update({"status": "skipped", "message": missing})
                 log(f"bench: {case.name}: skipped: {missing}")
                 continue
-        case_t_end = (t_end if t_end is not None else FACE_T_END) if case.needs_badin else None
+        case_t_end = (t_end if t_end is not None else FACE_T_END) if case.kind == "face" \
+            else None
         log(f"bench: {case.name}: warm-up (form compilation) ...")
         warm = run_worker(case.name, 1, warmup=True, timeout=timeout)
         entry["warmup_s"] = warm.get("process_wall_s")

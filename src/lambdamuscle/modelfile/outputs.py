@@ -72,7 +72,9 @@ class Probes:
 class ResultsTable:
     """results.csv, written by rank 0 (atomically, after each row)."""
 
-    BASE = ["step", "time", "dt", "iterations"]
+    #: residual_N, update_m, energy_J: the step's last Newton iteration (free residual norm,
+    #: max |du| of its update, |du . R| of its update)
+    BASE = ["step", "time", "dt", "iterations", "residual_N", "update_m", "energy_J"]
 
     def __init__(self, path: Path, probe_columns: list[str], comm, resume_step: int | None):
         self.comm = comm

@@ -157,10 +157,15 @@ def run_model(model: Model, out: str | Path | None = None, resume: str | Path | 
     series = FieldSeries(pr, out, step0 if resume is not None else None) \
         if spec_out.xdmf_every > 0 else None
     if resume is None:
-        table.append([0, 0.0, 0.0, 0, *probes.values()])
+        table.append([0, 0.0, 0.0, 0, 0.0, 0.0, 0.0, *probes.values()])
         if series is not None:
             series.write(0, 0.0)
     control = step_control(model, t_start=t0, dt=dt0)
+    stepped = pr
+    if a.newton.continuation == "pseudo-transient":
+        from lambdamuscle.solvers.continuation import ContinuedProblem
+
+        stepped = ContinuedProblem(pr, a.dt)
     worst = WorstCells(sim)
     state = {"step": step0, "time": t0, "dt_next": dt0, "newton": 0, "steps": 0}
     eps = 1e-12 * a.t_end
@@ -185,7 +190,11 @@ def run_model(model: Model, out: str | Path | None = None, resume: str | Path | 
         state.update(step=step, time=rec.time, newton=state["newton"] + rec.iterations,
                      steps=state["steps"] + 1)
         last = rec.time >= a.t_end - eps
-        row = [step, rec.time, rec.dt, rec.iterations]
+        res = rec.newton
+        row = [step, rec.time, rec.dt, rec.iterations,
+               rec.residual_norms[-1] if rec.residual_norms else 0.0,
+               res.update_norms[-1] if res is not None and res.update_norms else 0.0,
+               res.energy_norms[-1] if res is not None and res.energy_norms else 0.0]
         state["row"] = row
         if step % spec_out.csv_every == 0 or last:
             table.append([*row, *probes.values()])
@@ -205,9 +214,9 @@ def run_model(model: Model, out: str | Path | None = None, resume: str | Path | 
         if show and comm.rank == 0 and sys.stderr.isatty():
             from lambdamuscle.io.progress import StepProgress
             with StepProgress(model.spec.title or model.name, a.t_end) as bar:
-                run_steps(pr, control, on_step=on_step, on_failure_details=worst)
+                run_steps(stepped, control, on_step=on_step, on_failure_details=worst)
         else:
-            run_steps(pr, control, on_step=on_step, on_failure_details=worst)
+            run_steps(stepped, control, on_step=on_step, on_failure_details=worst)
     except StepFailedError as exc:
         status = "failed"
         rep = failure_report(exc, state["step"] + 1, state["step"], state["time"], worst.last,

@@ -228,6 +228,8 @@ class NewtonSpec(Strict):
     lag_ratio: Q("dimensionless", gt=0, lt=1) = 0.5
     max_secant_updates: Annotated[int, Field(ge=1, le=1000)] = 20
     linear_system: Annotated[str, _choice(LINEAR_SYSTEMS, "Newton linear system")] = "condensed"
+    #: a failed Newton step at or below dt / 8 is redone by pseudo-transient continuation
+    continuation: Literal["none", "pseudo-transient"] = "none"
     petsc_options: dict[str, PetscValue] = {
         "ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
 
