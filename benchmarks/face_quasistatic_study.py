@@ -23,11 +23,41 @@ ROOT = Path(__file__).resolve().parents[1]
 MODEL = ROOT / "examples" / "face_quasistatic.toml"
 
 
-def build(overrides):
+def build(overrides, wedge_degree: int | None = None):
+    """The model (with overrides) and its built problem. ``wedge_degree``: the tissue wedges
+    (degenerate hexahedra) become a region of their own, integrated with that quadrature
+    degree, the other cells with the model's."""
     from lambdamuscle.modelfile import load_model, prepare
 
     model = load_model(MODEL, overrides=list(overrides))
-    sim = prepare(model)
+    if wedge_degree is None:
+        return model, prepare(model)
+    import dataclasses
+
+    from lambdamuscle.modelfile.build import build_simulation
+    from lambdamuscle.modelfile.meshbuild import build_mesh
+
+    md = build_mesh(model)
+    wedge = np.array([len(set(c)) < 8 for c in md.cells])
+    tissue = md.cell_sets["tissue"]
+    md.cell_sets["wedge_tissue"] = np.intersect1d(tissue, np.flatnonzero(wedge))
+    md.cell_sets["tissue"] = np.setdiff1d(tissue, md.cell_sets["wedge_tissue"])
+    t = next(m for m in model.materials if m.cell_set == "tissue")
+    model.materials.append(dataclasses.replace(t, cell_set="wedge_tissue"))
+    sim = build_simulation(model, md)
+    pr = sim.problem
+    tag = len(model.materials) - 1
+    base = pr._dx
+
+    def dx(subdomain_id=None, **kw):
+        if subdomain_id == tag:
+            kw["metadata"] = {"quadrature_degree": wedge_degree}
+        return base(subdomain_id, **kw)
+
+    pr._dx = dx
+    pr.build()
+    print(f"wedge region: {len(md.cell_sets['wedge_tissue'])} tissue wedges at quadrature "
+          f"degree {wedge_degree}, the rest at {pr.quadrature_degree}", flush=True)
     return model, sim
 
 
@@ -51,7 +81,7 @@ def cmd_path(args):
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    model, sim = build(args.set)
+    model, sim = build(args.set, args.wedge_degree)
     pr = sim.problem
     pr.build()
     X, node, comp = u_dof_nodes(pr)
@@ -165,6 +195,8 @@ def main(argv=None):
     p.add_argument("--start", nargs=2, metavar=("STATES.npz", "KEY"),
                    help="start from a saved state (KEY: t<time>)")
     p.add_argument("--dt", type=float, default=None)
+    p.add_argument("--wedge-degree", type=int, default=None,
+                   help="quadrature degree of the tissue wedges only")
     p.add_argument("--continuation", action="store_true",
                    help="fall back to pseudo-transient continuation")
     p.set_defaults(func=cmd_path)
