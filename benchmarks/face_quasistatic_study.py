@@ -103,6 +103,7 @@ def cmd_path(args):
     def on_step(rec):
         t0 = time.perf_counter()
         states[f"t{rec.time:.9f}"] = pr.w.x.array.copy()
+        np.savez(out / "states.npz", **states)
         if args.k == 0:
             print(json.dumps({"t": rec.time, "dt": rec.dt, "iterations": rec.iterations}),
                   flush=True)

@@ -12,12 +12,18 @@ step of  D dw/dtau = -R(w),
     (K(w_k) + mu_k D) dw = R(w_k),    w_{k+1} = w_k - dw,
 
 with D = |diag K(w_0)| on the free displacement dofs (zero on p, J and Dirichlet dofs; a
-Levenberg-Marquardt scaling, so mu has no units) and mu_k = 1 / dtau_k adapted by switched
-evolution relaxation (SER): mu_{k+1} = mu_k |R(w_{k+1})| / |R(w_k)| where |R| grows, at most
-mu_k / 4 where it falls (a trust region that grows while the model is good), clipped to
+Levenberg-Marquardt scaling, so mu has no units) and mu_k = 1 / dtau_k adapted as below, clipped to
 [mu_min, mu_max]. Far from equilibrium mu is large and K + mu D positive definite (a damped descent,
 through the snap); near the new equilibrium mu -> 0 and the iteration becomes Newton's, with
 its quadratic convergence. Below ``mu_off`` the shift is dropped altogether.
+
+An iterate is accepted when the potential energy falls or |R| falls. The energy change of the
+step is estimated on the free displacement rows by the trapezoidal rule,
+dPi ~ -(R_u(w_k) + R_u(w_{k+1})) . dw_u / 2 (R = dPi/dw; the p, J rows of the mixed form are
+constraints, not gradients, and are left out). Where |R| falls, mu is divided by at least 4
+(SER: mu_{k+1} = mu_k |R(w_{k+1})| / |R(w_k)|); where only the energy falls (the snap: |R|
+rises on the way from the old equilibrium to the new one) mu is halved, so the pseudo-time
+steps lengthen through the snap.
 
 The shift only changes the path, not the answer: the test is the unshifted residual,
 |R_free(w)| <= max(rtol |R_free(w_0)|, atol) with the Dirichlet rows held, the same test as
@@ -95,6 +101,7 @@ def pseudo_transient_solve(solver, options: PseudoTransientOptions | None = None
     rtol = no.rtol if o.rtol is None else o.rtol
     atol = no.atol if o.atol is None else o.atol
     x = solver.w.x.petsc_vec
+    u_free = np.setdiff1d(solver._fields[0], solver._bc_dofs)
     timings = dict.fromkeys(solver.timings, 0.0)
     t_start = dict(solver.timings)
     norms, mus, updates, energies = [], [], [], []
@@ -147,12 +154,19 @@ def pseudo_transient_solve(solver, options: PseudoTransientOptions | None = None
             mu = min(10.0 * max(mu, o.mu_off), o.mu_max)
             continue
         work = solver.dw.dot(solver.b)
+        du = solver.dw.array_r[u_free].copy()
+        work_u0 = float(np.dot(du, solver.b.array_r[u_free]))
         x.copy(last)
         x.axpy(-1.0, solver.dw)
         x.ghostUpdate(addv=ins, mode=fwd)
         new_free, new_fixed = solver.assemble_residual()
         merit0, merit = math.hypot(free, fixed), math.hypot(new_free, new_fixed)
-        if not math.isfinite(merit) or merit > o.reject_factor * merit0:
+        work_u1 = float(np.dot(du, solver.b.array_r[u_free]))
+        if solver.comm.size > 1:
+            work_u0, work_u1 = solver.comm.allreduce(np.array([work_u0, work_u1]))
+        energy_change = -0.5 * (work_u0 + work_u1)
+        if not math.isfinite(merit) or merit > o.reject_factor * merit0 or (
+                merit >= merit0 and not energy_change < 0.0):
             last.copy(x)  # take it back, shrink the pseudo-time step
             x.ghostUpdate(addv=ins, mode=fwd)
             free, fixed = solver.assemble_residual()
@@ -170,7 +184,7 @@ def pseudo_transient_solve(solver, options: PseudoTransientOptions | None = None
         norms.append(free)
         if log:
             log(f"  psi-tc {it}: |R| = {free:.3e}  mu = {mu:.2e}")
-        mu = float(np.clip(mu * (min(ratio, 0.25) if ratio < 1.0 else ratio), o.mu_min,
+        mu = float(np.clip(mu * (min(ratio, 0.25) if ratio < 1.0 else 0.5), o.mu_min,
                            o.mu_max))
     if solver._dirichlet_ok(fixed) and free <= target:
         return done(True, it, "converged (pseudo-transient)")
