@@ -148,16 +148,23 @@ def cmd_compare(args):
     pr.build()
     X, node, comp = u_dof_nodes(pr)
     u_dofs = np.flatnonzero(comp >= 0)
-    qs = np.load(args.qs[0])[args.qs[1]]
     dyn = np.load(args.dynamic)["a0"]
-    pr.w.x.array[:] = dyn
+    rest_file = Path(args.dynamic).with_suffix(".rest.npy")
     pr.set_time(1.0)
-    res = pr.solve()
-    if not res.converged:
+    if rest_file.exists():
+        rest = np.load(rest_file)
+        pr.w.x.array[:] = rest
+        res = None
+    else:
         pr.w.x.array[:] = dyn
-        res = pseudo_transient_solve(pr.solver)
-    rest = pr.w.x.array.copy()
+        res = pr.solve()
+        if not res.converged:
+            pr.w.x.array[:] = dyn
+            res = pseudo_transient_solve(pr.solver)
+        rest = pr.w.x.array.copy()
+        np.save(rest_file, rest)
     lam = smallest_eigenpairs(pr.solver, k=2).eigenvalues.tolist()
+    qs = np.load(args.qs[0])[args.qs[1]] if args.qs else rest
 
     def nodal(w):
         u = np.zeros((len(X), 3))
@@ -166,16 +173,24 @@ def cmd_compare(args):
 
     u_qs, u_dyn, u_rest = nodal(qs), nodal(dyn), nodal(rest)
     scale = np.linalg.norm(u_rest, axis=1).max()
-    ids = {n: int(sim.mesh.node_sets[n][0]) for n in ("upper_lip_point", "lower_lip_point")}
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(X)  # mesh point -> node of the displacement space
+    ids = {n: int(tree.query(sim.mesh.points[sim.mesh.node_sets[n][0]])[1])
+           for n in ("upper_lip_point", "lower_lip_point")}
 
     def diff(a, b):
-        out = {"max_nodal_diff_rel": float(np.linalg.norm(a - b, axis=1).max() / scale)}
+        d = np.linalg.norm(a - b, axis=1)
+        out = {"max_nodal_diff_rel": float(d.max() / scale),
+               "max_nodal_diff_at_mm": (X[int(np.argmax(d))] * 1e3).round(1).tolist(),
+               "rms_nodal_diff_rel": float(np.sqrt(np.mean(d ** 2)) / scale)}
         for n, i in ids.items():
             out[n + "_rel"] = float(np.linalg.norm(a[i] - b[i]) / np.linalg.norm(b[i]))
         return out
 
-    report = {"rest_newton": {"converged": res.converged, "iterations": res.iterations,
-                              "residuals": res.residual_norms[-3:], "reason": res.reason},
+    report = {"rest_newton": None if res is None else {
+                  "converged": res.converged, "iterations": res.iterations,
+                  "residuals": res.residual_norms[-3:], "reason": res.reason},
               "rest_lambda_min": lam, "max_nodal_displacement_rest_m": float(scale),
               "quasi_static_vs_rest": diff(u_qs, u_rest),
               "dynamic_last_vs_rest": diff(u_dyn, u_rest),
@@ -202,7 +217,7 @@ def main(argv=None):
                    help="fall back to pseudo-transient continuation")
     p.set_defaults(func=cmd_path)
     c = sub.add_parser("compare")
-    c.add_argument("--qs", nargs=2, required=True, metavar=("STATES.npz", "KEY"))
+    c.add_argument("--qs", nargs=2, metavar=("STATES.npz", "KEY"))
     c.add_argument("--dynamic", required=True, help="a checkpoint .npz of the dynamic run")
     c.add_argument("--set", action="append", default=[])
     c.add_argument("--json", default=None)

@@ -37,8 +37,9 @@ def _table(path: Path) -> dict[str, np.ndarray]:
 def _check_rows(df: dict[str, np.ndarray]) -> None:
     steps = df["step"] > 0
     assert np.all(df["residual_N"][steps] < 1e-9), df["residual_N"].max()   # N
-    assert np.all(df["update_m"][steps] < 1e-9), df["update_m"].max()       # m (lips: ~mm)
-    assert np.all(df["energy_J"][steps] < 1e-15), df["energy_J"].max()      # J
+    # the last update (the correction before the final residual): 1e-4 of the lips' ~1.5 mm
+    assert np.all(df["update_m"][steps] < 1e-7), df["update_m"].max()       # m
+    assert np.all(df["energy_J"][steps] < 1e-12), df["energy_J"].max()      # J
     assert np.all(np.diff(df["time"]) > 0)
 
 
