@@ -21,6 +21,7 @@ from pathlib import Path
 
 from lambdamuscle.bench import machine
 from lambdamuscle.bench.cases import (
+    CASES,
     DEFAULT_CASES,
     FACE_T_END,
     badin_missing_message,
@@ -147,7 +148,7 @@ def evaluate_targets(cases: dict) -> list[dict]:
             r = c["febio"]["wall_ratio"]
             out.append({"target": "cube wall time <= FEBio's (ratio <= 1)", "case": name,
                         "value": r, "met": r <= TARGETS["cube_wall_ratio_to_febio_max"]})
-        if name.startswith("face-"):
+        if name in CASES and CASES[name].kind == "face":  # the dynamic face cases
             best = min((r for r in c["runs"].values() if r.get("status") == "ok"),
                        key=lambda r: r["wall_s"] / r["info"]["simulated_s"])
             per_s = best["wall_s"] / best["info"]["simulated_s"]
