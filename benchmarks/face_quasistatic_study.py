@@ -2,6 +2,25 @@
 path, with the smallest eigenvalues of the condensed tangent S at every converged step and
 where their eigenvectors live. States are saved (numpy) so later studies start from them.
 
+Measured 2026-12-16 on the shared 2-core machine (issue 19):
+- plain Newton (quadrature degree 2): lambda_min(S) = 0.1035, 0.1016, 0.0991, 0.0974, 0.0952,
+  0.0489 N/m at a = 0.1, 0.2, 0.3, 0.35, 0.3547, 0.35508; S symmetric to 2e-16. At 0.35508 the
+  lowest mode has 73 % of its norm within 5 mm of (56.9, -25.4, 97.1) mm (a mouth corner),
+  62 % on the nodes of 8 cells (hexahedra 862 733 847 732 867 850 865, wedge 3029). The step
+  beyond stalls at |R| ~ 1e-7 N: a limit point of the discrete path.
+- --set analysis.quadrature_degree=4 (all cells): no stall there (a = 0.4, 0.5 in 5 Newton
+  iterations, lambda_min 0.0971, 0.0949); --wedge-degree 4 (the wedges only): the stall moves
+  to a = 0.35566. The fold is a mesh-scale instability of the corner cells, its load level
+  set by the quadrature of the hexahedra there more than by the wedges'.
+- --continuation from a = 0.355078: a = 1 in 25 steps, 251 iterations, continuation steps at
+  a = 0.3676, 0.3895, 0.6021, 0.7194 (43, 30, 48, 54 iterations), lambda_min >= 0.0920 at
+  every reported a.
+- compare (dynamic run examples/face_quasistatic_dynamic.toml, t = 3 s, and the equilibrium
+  at a = 1 reached from it): quasi-static a = 1 against that rest state: lip points 0.17 % and
+  0.054 %, rms nodal difference 0.033 %, largest 1.01 % of the 11.8 mm largest displacement
+  (a node at the other mouth corner, (57.4, 22.3, 98.7) mm); the dynamic state at t = 3 s is
+  still 37 % (largest nodal) from its rest state.
+
     PYTHONPATH=src .venv/bin/python benchmarks/face_quasistatic_study.py path \
         --out out/face_qs_study [--set KEY=VALUE ...] [--continuation] [--start NPZ KEY]
     PYTHONPATH=src .venv/bin/python benchmarks/face_quasistatic_study.py compare \
