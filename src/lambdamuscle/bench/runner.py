@@ -21,6 +21,7 @@ from pathlib import Path
 
 from lambdamuscle.bench import machine
 from lambdamuscle.bench.cases import (
+    CASES,
     DEFAULT_CASES,
     FACE_T_END,
     badin_missing_message,
@@ -147,7 +148,7 @@ def evaluate_targets(cases: dict) -> list[dict]:
             r = c["febio"]["wall_ratio"]
             out.append({"target": "cube wall time <= FEBio's (ratio <= 1)", "case": name,
                         "value": r, "met": r <= TARGETS["cube_wall_ratio_to_febio_max"]})
-        if name.startswith("face-"):
+        if name in CASES and CASES[name].kind == "face":  # the dynamic face cases
             best = min((r for r in c["runs"].values() if r.get("status") == "ok"),
                        key=lambda r: r["wall_s"] / r["info"]["simulated_s"])
             per_s = best["wall_s"] / best["info"]["simulated_s"]
@@ -192,7 +193,8 @@ def run_bench(names: Sequence[str] | None = None, ranks: int = 1,
                 entry.update({"status": "skipped", "message": missing})
                 log(f"bench: {case.name}: skipped: {missing}")
                 continue
-        case_t_end = (t_end if t_end is not None else FACE_T_END) if case.needs_badin else None
+        case_t_end = (t_end if t_end is not None else FACE_T_END) if case.kind == "face" \
+            else None
         log(f"bench: {case.name}: warm-up (form compilation) ...")
         warm = run_worker(case.name, 1, warmup=True, timeout=timeout)
         entry["warmup_s"] = warm.get("process_wall_s")
