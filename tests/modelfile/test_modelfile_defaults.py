@@ -42,8 +42,15 @@ def _schema_defaults(model) -> dict:
     return {k: f.default for k, f in model.model_fields.items()}
 
 
+#: analysis.newton keys that are not NewtonOptions fields, and who reads them instead
+NEWTON_SPEC_ONLY = {"continuation": "the runner: solvers.continuation.ContinuedProblem"}
+
+
 def test_newton_spec_is_newton_options():
     spec, opts = _schema_defaults(NewtonSpec), _dataclass_defaults(NewtonOptions)
+    for key in NEWTON_SPEC_ONLY:
+        assert key in spec and key not in opts, key
+        spec.pop(key)
     assert set(spec) <= set(opts), set(spec) - set(opts)
     for key, value in spec.items():
         assert value == opts[key], key
