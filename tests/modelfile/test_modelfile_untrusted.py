@@ -182,3 +182,16 @@ def test_lambda_star_outside_the_usual_range_warns(runner):
     text = edit(BASE, "command = [[0.0, 1.0], [1.0, 0.95]]", "command = 1.8")
     rc, _, err = runner.run(runner.write(text), "--check")
     assert rc == 0 and "muscles[0].command" in err and "usually reach" in err, err
+
+
+@pytest.mark.parametrize(("law", "old", "new"), [("hill", "smax", "sigma_max"),
+                                                 ("dfm", "mu", "reflex_damping")])
+def test_renamed_muscle_parameters_name_their_new_name(runner, law, old, new):
+    """Hill's smax and the DFM's mu were renamed (one name, one meaning): a model file that
+    still uses the old name is told the new one."""
+    params = ("{ smax = 1.0e5 }" if law == "hill"
+              else "{ sigma_max = 1.0e4, k = 3.0, mu = 0.01 }")
+    text = edit(edit(BASE, "law = \"dfm\"", f"law = \"{law}\""),
+                "parameters = { sigma_max = 1.0e4, k = 3.0, delay = 0.01 }",
+                f"parameters = {params}")
+    runner.fails(text, f"muscles[0].parameters.{old}", f"'{old}' is now '{new}'")

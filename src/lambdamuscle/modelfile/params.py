@@ -60,11 +60,18 @@ def _convert(name: str, value, path, dims=DIMENSION) -> object:
         raise ModelFileError(str(exc), path=path, value=value) from None
 
 
+#: muscle-law parameters renamed so that one name has one meaning: old -> new
+RENAMED = {"smax": "sigma_max", "mu": "reflex_damping"}
+
+
 def _check_names(given: dict, allowed: list[str], required: list[str], what: str, path):
     for key in given:
         if key not in allowed:
+            new = RENAMED.get(key)
+            hint = (f" ({key!r} is now {new!r})" if new in allowed
+                    else suggest(key, allowed))
             raise ModelFileError(
-                f"unknown parameter of {what}{suggest(key, allowed)}; allowed: "
+                f"unknown parameter of {what}{hint}; allowed: "
                 f"{', '.join(allowed)}", path=(*path, key), value=given[key])
     for key in required:
         if key not in given:
