@@ -17,8 +17,8 @@ from lambdamuscle.modelfile.schema import ModelSpec
 from shared_data import REPO, require_badin
 
 EXAMPLES = REPO / "examples"
-NAMES = ["lips_protrusion_hill", "lips_protrusion_dfm", "badin_face_hill",
-         "material_test_dfm", "antagonist"]
+#: every shipped model file validates (a renamed parameter in one of them is caught here)
+NAMES = sorted(p.stem for p in EXAMPLES.glob("*.toml"))
 
 
 def _rows(path: Path) -> list[dict]:
@@ -29,7 +29,7 @@ def _rows(path: Path) -> list[dict]:
 @pytest.mark.parametrize("name", NAMES)
 def test_example_validates(name):
     overrides = []
-    if name.startswith("badin"):
+    if "data_folder" in (EXAMPLES / f"{name}.toml").read_text():
         overrides = [f"data_folder=\"{require_badin()}\""]
     model = load_model(EXAMPLES / f"{name}.toml", overrides)
     assert not model.warnings, model.warnings
