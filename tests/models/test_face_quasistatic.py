@@ -40,7 +40,7 @@ def _check_rows(df: dict[str, np.ndarray]) -> None:
     # the last update (the correction before the final residual): 1e-4 of the lips' ~1.5 mm
     assert np.all(df["update_m"][steps] < 1e-7), df["update_m"].max()       # m
     assert np.all(df["energy_J"][steps] < 1e-12), df["energy_J"].max()      # J
-    assert np.all(np.diff(df["time"]) > 0)
+    assert np.all(np.diff(df["time_s"]) > 0)
 
 
 @pytest.mark.slow
@@ -48,12 +48,12 @@ def test_past_the_fold(tmp_path):
     res = run_model(_model("analysis.t_end=0.37"), out=tmp_path, progress=False)
     assert res.status == "finished", res.report_text
     df = _table(tmp_path / "results.csv")
-    assert df["time"][-1] == pytest.approx(0.37)
+    assert df["time_s"][-1] == pytest.approx(0.37)
     _check_rows(df)
     # the step over the fold took Newton's 20 iterations and then the continuation's
     assert np.sum(df["iterations"] > 20) >= 1
     # the upper lip point moves back (+x), the lower one forward (-x), as up to a = 0.355
-    assert df["upper_lip_ux"][-1] > 1e-3 and df["lower_lip_ux"][-1] < -1e-3
+    assert df["upper_lip_ux_m"][-1] > 1e-3 and df["lower_lip_ux_m"][-1] < -1e-3
 
 
 @pytest.mark.slow
