@@ -4,10 +4,10 @@ At a converged state w* with R(w*) = 0, a small extra load df changes the state 
 
     K(w*) dw = df,        dw = 0 on the Dirichlet dofs,
 
-K = dR/dw the problem's exact (consistent) tangent, assembled by its Newton solver (the mixed
-u/p/J unknowns included). The load is a unit total force along the unit vector d, split
-equally over the n nodes of the set S (each node gets d / n; on one bilinear face of a Q1 mesh
-this is the work-equivalent load of a uniform traction). The stiffness of S along d is the
+K = dR/dw the problem's exact (consistent) tangent (the mixed u/p/J unknowns included). The
+load is a unit total force along the unit vector d, split equally over the n nodes of the set S
+(each node gets d / n; on one bilinear face of a Q1 mesh this is the work-equivalent load of
+a uniform traction). The stiffness of S along d is the
 force per unit mean displacement of S along d:
 
     k_S = 1 / ( (1/n) sum_{a in S} d . dw_a )      (N/m)
@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lambdamuscle._dolfinx import MPI, PETSc, dolfinx
+from lambdamuscle._dolfinx import MPI, PETSc
 from lambdamuscle.fem.boundary import Where
 
 
@@ -53,11 +53,13 @@ def tangent_stiffness(problem, where: Where, direction: Sequence[float] = (1.0, 
                       petsc_options: dict | None = None) -> NodeSetStiffness:
     """Stiffness of the nodes of ``where`` (a node-set name or predicate) along ``direction``
     at the problem's current state (call after a converged ``solve``), from one solve with the
-    problem's tangent (module docstring). The Newton solver's kept factorisation is marked
-    stale afterwards. A failed factorisation or solve raises ``StiffnessError``."""
+    problem's tangent (module docstring), factorised apart from the Newton solver's (by
+    :class:`~lambdamuscle.fem.sensitivity.EquilibriumSensitivity`, whose kept factorisation
+    stays as it was). A failed factorisation or solve raises ``StiffnessError``."""
+    from lambdamuscle.fem.sensitivity import EquilibriumSensitivity
+
     d = _unit(direction)
     problem.build()
-    solver = problem.solver
     n_owned = problem.W.dofmap.index_map.size_local * problem.W.dofmap.index_map_bs
     comm = problem.mesh.comm
     per_comp = []
@@ -67,45 +69,27 @@ def tangent_stiffness(problem, where: Where, direction: Sequence[float] = (1.0, 
     n_nodes = comm.allreduce(len(per_comp[0]), op=MPI.SUM)
     if n_nodes == 0:
         raise ValueError(f"tangent_stiffness: no node found on {where!r}")
-    solver.assemble_tangent()
-    A = solver.A
-    f = dolfinx.fem.petsc.create_vector(problem.W)
-    x = dolfinx.fem.petsc.create_vector(problem.W)
-    ksp = PETSc.KSP().create(comm)
+    opts = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps",
+            **(petsc_options or {})}
+    sens = EquilibriumSensitivity(problem, [], opts)
+    f = sens.new_vector()
     try:
-        with f.localForm() as fl:
-            fl.set(0.0)
         for i in range(3):
             if d[i] != 0.0:
                 f.array_w[per_comp[i]] += d[i] / n_nodes
-        for bc in problem.bcs:
-            idx, _ = bc.dof_indices()
-            f.array_w[idx[idx < n_owned]] = 0.0
-        ksp.setOperators(A)
-        opts = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
-        opts.update(petsc_options or {})
-        ksp.setType(opts["ksp_type"])
-        pc = ksp.getPC()
-        pc.setType(opts["pc_type"])
-        if "pc_factor_mat_solver_type" in opts and opts["pc_type"] in ("lu", "cholesky"):
-            pc.setFactorSolverType(opts["pc_factor_mat_solver_type"])
         try:
-            ksp.solve(f, x)
-        except PETSc.Error as exc:
-            raise StiffnessError(f"tangent_stiffness: the tangent solve failed ({exc})") from exc
-        reason = ksp.getConvergedReason()
-        if reason < 0:
-            raise StiffnessError(f"tangent_stiffness: the tangent solve failed (PETSc reason "
-                                 f"{reason}); is the problem restrained at this state?")
+            sens.update()
+            x = sens.solve(f)  # the Dirichlet rows of f count as zero
+        except (PETSc.Error, FloatingPointError) as exc:
+            raise StiffnessError(f"tangent_stiffness: the tangent solve failed ({exc}); is "
+                                 "the problem restrained at this state?") from exc
         xa = x.array_r
-        if not np.all(np.isfinite(xa)):
-            raise StiffnessError("tangent_stiffness: the tangent solve gave NaN")
         local = sum(d[i] * float(xa[per_comp[i]].sum()) for i in range(3) if d[i] != 0.0)
         mean = comm.allreduce(local, op=MPI.SUM) / n_nodes
+        x.destroy()
     finally:
-        for obj in (ksp, f, x):
-            obj.destroy()
-        solver.invalidate_tangent()
+        f.destroy()
+        sens.destroy()
     if not mean > 0.0:
         raise StiffnessError(f"tangent_stiffness: the set moves {mean:g} m per N against the "
                              "force (the tangent is not positive there: an unstable state)")
