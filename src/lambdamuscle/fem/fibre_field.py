@@ -52,7 +52,8 @@ def build_fibre_field(fm: FEMesh, regions: list[MaterialRegion], fibres, samplin
         return _cell_fibres(fm, fibres)
     if sampling == "quadrature":
         return _quadrature_fibres(fm, fibres, quadrature_degree)
-    raise ModelError(f"fibre_sampling = {sampling!r}: allowed 'cell', 'quadrature'")
+    raise ModelError(f"fibre_sampling = {sampling!r}: allowed "
+                     f"{', '.join(map(repr, FIBRE_SAMPLING))}")
 
 
 def _cell_fibres(fm: FEMesh, fibres):

@@ -35,14 +35,10 @@ __all__ = ["EquilibriumSensitivity", "constant_derivative", "ufl_forms"]
 
 
 def ufl_forms(problem):
-    """(R, K, sync): the problem's residual and tangent as UFL forms (kept by the problem
-    when it is built; they share its constants, so ``sync()`` has nothing to copy)."""
+    """(R, K): the problem's residual and tangent as UFL forms (kept by the problem when it
+    is built; they share its constants)."""
     problem.build()
-
-    def sync() -> None:
-        return None
-
-    return problem.residual_ufl, problem.jacobian_ufl, sync
+    return problem.residual_ufl, problem.jacobian_ufl
 
 
 def constant_derivative(form: ufl.Form, constant) -> ufl.Form:
@@ -69,7 +65,7 @@ class EquilibriumSensitivity:
         self.constants = list(constants)
         self.W = problem.W
         self.comm = problem.mesh.comm
-        R, self._K_ufl, self._sync = ufl_forms(problem)
+        R, self._K_ufl = ufl_forms(problem)
         self._dR_forms = [compile_form(constant_derivative(R, c)) for c in self.constants]
         self.A = dolfinx.fem.petsc.create_matrix(problem.jacobian_form)
         EquilibriumSensitivity._counter += 1
@@ -120,7 +116,6 @@ class EquilibriumSensitivity:
     # ---------------------------------------------------------------- tangent
     def update(self) -> None:
         """Assemble and factorise K at the current state (Dirichlet rows and columns = I)."""
-        self._sync()
         self.A.zeroEntries()
         dolfinx.fem.petsc.assemble_matrix(self.A, self.problem.jacobian_form,
                                           bcs=self.problem.bcs)

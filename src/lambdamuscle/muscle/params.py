@@ -147,9 +147,6 @@ class HillParams(ActiveLaw):
 
         return HillStress(self, points)
 
-    def max_stress(self) -> float:
-        return self.sigma_max
-
 
 def parameter_names(cls) -> list[str]:
     return [f.name for f in fields(cls) if f.init]

@@ -49,7 +49,3 @@ class ActiveLaw(ABC):
     @abstractmethod
     def realise(self, points: MusclePoints) -> ActiveStress:
         """The FE state of this law on ``points``."""
-
-    def max_stress(self) -> float | None:
-        """The law's maximum isometric stress (Pa), for plausibility checks (None: none)."""
-        return getattr(self, "sigma_max", None)
