@@ -72,27 +72,27 @@ def _teeth(p, model: str) -> None:
                         f"file's, {factor:g})")
 
 
-def add_parsers(sub) -> None:
-    p = sub.add_parser("face", help="lip protrusion on a face model folder (Badin layout)")
+def _face_model(p, model_choice: bool) -> None:
+    """The options of a run on a face data folder (face, fig3)."""
     p.add_argument("--mesh-dir", required=True,
                    help="folder laid out like the Badin face data")
-    p.add_argument("--model", choices=("dfm", "hill"), required=True,
-                   help="muscle law of the orbicularis oris")
+    if model_choice:
+        p.add_argument("--model", choices=("dfm", "hill"), required=True,
+                       help="muscle law of the orbicularis oris")
     p.add_argument("--ring", default="7M", help="orbicularis oris ring (default 7M)")
     p.add_argument("--out", required=True, type=out_folder,
                    help="output folder (created when missing)")
     _common(p, None, "badin_face_hill")
     _teeth(p, "badin_face_hill")
+
+
+def add_parsers(sub) -> None:
+    p = sub.add_parser("face", help="lip protrusion on a face model folder (Badin layout)")
+    _face_model(p, model_choice=True)
     p.set_defaults(func=run_face)
 
     p = sub.add_parser("fig3", help="Figure 3: DFM and Hill protrusion on the face model")
-    p.add_argument("--mesh-dir", required=True,
-                   help="folder laid out like the Badin face data")
-    p.add_argument("--ring", default="7M", help="orbicularis oris ring (default 7M)")
-    p.add_argument("--out", required=True, type=out_folder,
-                   help="output folder (created when missing)")
-    _common(p, None, "badin_face_hill")
-    _teeth(p, "badin_face_hill")
+    _face_model(p, model_choice=False)
     p.set_defaults(func=run_fig3_cmd)
 
     p = sub.add_parser("demo", help="quick demo: DFM vs Hill lip protrusion on the built-in "
