@@ -44,6 +44,7 @@ class MusclePoints:
         self.dt = self.constant(1.0)               # t - t_n (1 at t = t_n)
         self.t_n = 0.0
         self._lam_expr = compile_expression(problem.kinematics().lam_bar, self.qpoints)
+        self._stress_expr = None
 
     def function(self, name: str, value: float = 0.0) -> dolfinx.fem.Function:
         """A quadrature-space function (one value per point), named after the muscle."""
@@ -73,3 +74,10 @@ class MusclePoints:
     def current_stretch(self) -> np.ndarray:
         """lam_bar at the points, (n_cells, n_points)."""
         return self.evaluate(self._lam_expr)
+
+    def current_stress(self, law: ActiveStress) -> np.ndarray:
+        """The law's s(lam_bar) at the points, (n_cells, n_points); its expression is compiled
+        once, on the first call (a law that needs it in the time loop calls it at set-up)."""
+        if self._stress_expr is None:
+            self._stress_expr = self.compile(law.stress(self.problem.kinematics().lam_bar))
+        return self.evaluate(self._stress_expr)

@@ -44,7 +44,8 @@ class DFMStress(ActiveStress):
         self.command_constant = self.lambda_star
         self.history = HistoryBuffer(points.lam_n.x.array.size)
         self.history.push(0.0, points.lam_n.x.array.copy())
-        self._s_expr = None
+        if self._force_development:  # compiled now, not at the first commit
+            points.current_stress(self)
 
     @property
     def _force_development(self) -> bool:
@@ -95,9 +96,7 @@ class DFMStress(ActiveStress):
     def on_commit(self, t: float) -> None:
         pts = self.points
         if self._force_development:
-            if self._s_expr is None:
-                self._s_expr = pts.compile(self.stress(pts.problem.kinematics().lam_bar))
-            self.s_n.x.array[pts.qdofs] = pts.evaluate(self._s_expr).reshape(-1)
+            self.s_n.x.array[pts.qdofs] = pts.current_stress(self).reshape(-1)
         if t > self.history.latest_time():
             lam = pts.lam_n.x.array.copy()
             lam[pts.qdofs] = pts.current_stretch().reshape(-1)

@@ -59,7 +59,6 @@ class FEMuscle:
         self.cells = problem.region_cells[self.region]
         self.points = MusclePoints(problem, self.cells, muscle.name, self.dynamic)
         self.stress_law = self.law.realise(self.points)
-        self._s_expr = None
         self.on_time(problem.time)
 
     @property
@@ -83,9 +82,7 @@ class FEMuscle:
 
     def current_stress(self) -> np.ndarray:
         """s at the muscle's quadrature points, (n_cells, n_points) (after a solve)."""
-        if self._s_expr is None:
-            self._s_expr = self.points.compile(self.fibre_stress(self.problem.kinematics()))
-        return self.points.evaluate(self._s_expr)
+        return self.points.current_stress(self.stress_law)
 
     # ---------------------------------------------------------------- time
     def on_time(self, t: float) -> None:
