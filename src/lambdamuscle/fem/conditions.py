@@ -2,7 +2,8 @@
 
 A :class:`~lambdamuscle.fem.boundary.Dirichlet` sets one component on the nodes of a set to a
 value (a number or a function of t) or a field (x, t) -> value; a
-:class:`~lambdamuscle.fem.boundary.NodalForce` adds s(t) f at each node of a set:
+:class:`~lambdamuscle.fem.rigid_motion.RigidMotion` enters as its three component conditions.
+A :class:`~lambdamuscle.fem.boundary.NodalForce` adds s(t) f at each node of a set:
 R_u -= s(t) f on those dofs.
 """
 
@@ -20,6 +21,7 @@ from lambdamuscle.fem.boundary import (
     point_marker,
     value_at,
 )
+from lambdamuscle.fem.rigid_motion import expand_rigid_motions
 
 
 def collapse(sub):
@@ -53,7 +55,7 @@ class Conditions:
         self.time = 0.0
         self._values = []
         self.bcs = []
-        for d in dirichlet:
+        for d in expand_rigid_motions(dirichlet):
             wd, vd, Vi, sub = problem.locate_component_dofs(d.where, d.component)
             if mesh.comm.allreduce(len(wd)) == 0:
                 raise BoundaryError(f"Dirichlet u{d.component} on {d.where!r}: no node found")

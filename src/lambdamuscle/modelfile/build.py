@@ -16,6 +16,7 @@ from lambdamuscle.fem.boundary import (
 from lambdamuscle.fem.dynamics import Dynamics
 from lambdamuscle.fem.fe_mesh import FEMesh, create_fe_mesh
 from lambdamuscle.fem.point_mass import PointMass
+from lambdamuscle.fem.rigid_motion import RigidMotion
 from lambdamuscle.fem.solid import MaterialRegion, SolidProblem
 from lambdamuscle.mesh.meshdata import MeshData
 from lambdamuscle.modelfile.model import Model
@@ -76,6 +77,8 @@ def build_simulation(model: Model, md: MeshData, comm=MPI.COMM_WORLD) -> Simulat
             loads.append(NodalForce(b.node_set, b.vector, b.scale))
         elif b.type == "traction":
             loads.append(Traction(b.node_set, b.vector, b.scale))
+        elif b.type == "rigid-motion":
+            dirichlet.append(RigidMotion(b.node_set, **b.rigid))
         elif b.type == "support":
             supports.append(UnilateralSupport(b.node_set, **b.support))
         else:

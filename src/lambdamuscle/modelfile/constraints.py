@@ -1,7 +1,8 @@
 """Boundary conditions that cannot be meant, found on the mesh before anything is solved.
 
 - **Conflicts.** A dof (node, component) takes one kinematic condition: a ``displacement``
-  and a ``fixed`` condition, or two ``displacement`` conditions, on the same dof are refused
+  (or ``rigid-motion``, which prescribes all three components) and a ``fixed`` condition,
+  or two prescribed motions, on the same dof are refused
   (which one should win?). Two ``fixed`` conditions on a dof agree and pass. A nodal force on
   a dof that a kinematic condition holds does nothing (it goes into the reaction): a warning.
 - **Free rigid-body modes** (quasi-static analyses). The tangent is singular when the
@@ -24,6 +25,8 @@ from lambdamuscle.modelfile.errors import ModelFileError
 __all__ = ["check_conflicts", "check_rigid_modes", "free_rigid_modes"]
 
 _AXES = "xyz"
+#: boundary types that prescribe displacement components (a rigid motion: all three)
+KINEMATIC = ("fixed", "displacement", "rigid-motion")
 
 
 def _ids(md, nodes: np.ndarray, limit: int = 5) -> str:
@@ -38,7 +41,7 @@ def check_conflicts(model, md) -> None:
     owner = np.full((n, 3), -1, dtype=np.int64)   # the boundary item holding the dof
     moving = np.zeros((n, 3), dtype=bool)         # ... and whether it is a displacement
     for b in model.boundary:
-        if b.type not in ("fixed", "displacement"):
+        if b.type not in KINEMATIC:
             continue
         nodes = md.node_sets[b.node_set]
         for c in b.components:
@@ -56,7 +59,7 @@ def check_conflicts(model, md) -> None:
                     "or exclude the shared nodes from one set",
                     path=("boundary", b.index, "node_set"), value=b.node_set)
             owner[nodes, c] = b.index
-            moving[nodes, c] = b.type == "displacement"
+            moving[nodes, c] = b.type != "fixed"
     for b in model.boundary:
         if b.type != "nodal-force":
             continue
@@ -102,7 +105,7 @@ def check_rigid_modes(model, md) -> None:
     held = []
     eye = np.eye(3)
     for b in model.boundary:
-        if b.type in ("fixed", "displacement"):
+        if b.type in KINEMATIC:
             x = md.points[md.node_sets[b.node_set]]
             for c in b.components:
                 held.append((x, np.tile(eye[c], (len(x), 1))))

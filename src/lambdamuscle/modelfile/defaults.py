@@ -86,6 +86,7 @@ fibres = { constant = [1.0, 0.0, 0.0] }
 
 [[boundary]]                # on node sets; several entries allowed
 type = "fixed"              # fixed | displacement | nodal-force | traction | pressure
+                            # | support | rigid-motion
 node_set = "left"
 components = "xyz"          # fixed: "xyz", "x", [0, 2], ["x", "z"]
 # type = "displacement": component = "x", value = number (m) | [[t, u], ...] | file
@@ -97,6 +98,10 @@ components = "xyz"          # fixed: "xyz", "x", [0, 2], ["x", "z"]
 #   or modulus = E (Pa) with factor = 100 (k = factor E / h, h the faces' size),
 #   origin = [x, y, z] (m: a plane obstacle instead), facing = { direction = [1, 0, 0],
 #   min_cos = 0.5 } (only faces whose outward normal points that way)
+# type = "rigid-motion": the set's nodes rotate by angle (degrees: number | [[t, deg], ...]
+#   | file, piecewise linear) about axis = [0, -1, 0] (right-hand rule; the default makes a
+#   positive angle open the jaw with x backwards, z up) through point = [x, y, z] (m) or
+#   "badin-condyles" (the Badin face's estimate), plus translation = [[t, dx, dy, dz], ...]
 
 [analysis]
 type = "quasi-static"       # "quasi-static" | "dynamic"

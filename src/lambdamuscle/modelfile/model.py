@@ -68,6 +68,7 @@ class BoundaryItem:
     pressure: float | None = None
     scale: Any = None   # signal scaling a load
     support: dict | None = None  # UnilateralSupport keyword arguments
+    rigid: dict | None = None    # RigidMotion keyword arguments (angle in rad)
 
 
 @dataclass
@@ -227,6 +228,9 @@ def _boundary(i: int, b, folder: Path) -> BoundaryItem:
         value = parse_signal(b.value, (*path, "value"), folder, "length",
                              name=f"boundary[{i}].value")
         return BoundaryItem(i, "displacement", b.node_set, comp, value=value)
+    if b.type == "rigid-motion":
+        return BoundaryItem(i, "rigid-motion", b.node_set, [0, 1, 2],
+                            rigid=_rigid_motion(i, b, folder))
     if b.type == "support":
         kw = {"normal": b.normal if b.normal == "facet" else tuple(b.normal),
               "penalty": b.penalty, "modulus": b.modulus, "factor": b.factor,
@@ -241,3 +245,47 @@ def _boundary(i: int, b, folder: Path) -> BoundaryItem:
     if b.type == "traction":
         return BoundaryItem(i, b.type, b.node_set, vector=tuple(b.traction), scale=scale)
     return BoundaryItem(i, b.type, b.node_set, pressure=b.pressure, scale=scale)
+
+
+def _rigid_motion(i: int, b, folder: Path) -> dict:
+    """RigidMotion keywords of a rigid-motion entry: the point (a named estimate resolved),
+    the axis (nonzero), the angle signal in rad (the file gives degrees), the translation."""
+    import math
+
+    from lambdamuscle.fem.rigid_motion import NAMED_POINTS
+
+    path = ("boundary", i)
+    if isinstance(b.point, str):
+        if b.point not in NAMED_POINTS:
+            raise ModelFileError(f"unknown named point{suggest(b.point, NAMED_POINTS)}; "
+                                 f"allowed: {', '.join(NAMED_POINTS)} or [x, y, z] in m",
+                                 path=(*path, "point"), value=b.point)
+        point = NAMED_POINTS[b.point]
+    else:
+        point = tuple(b.point)
+    if not all(math.isfinite(c) for c in b.axis) or not any(c != 0.0 for c in b.axis):
+        raise ModelFileError("the rotation axis must be a nonzero, finite 3-vector (zero "
+                             "length given), e.g. [0, -1, 0]", path=(*path, "axis"),
+                             value=b.axis)
+    deg = parse_signal(b.angle, (*path, "angle"), folder, name=f"boundary[{i}].angle")
+
+    def angle(t: float, deg=deg) -> float:
+        return math.radians(deg(t))
+
+    translation = None
+    if b.translation is not None:
+        rows = b.translation
+        for k, r in enumerate(rows):
+            if not all(math.isfinite(v) for v in r):
+                raise ModelFileError("must be finite numbers [t, dx, dy, dz] (s, m)",
+                                     path=(*path, "translation", k), value=r)
+            if k and r[0] <= rows[k - 1][0]:
+                raise ModelFileError(f"times must increase strictly (t = {r[0]:g} follows "
+                                     f"t = {rows[k - 1][0]:g})",
+                                     path=(*path, "translation", k), value=r)
+        if not rows:
+            raise ModelFileError("give at least one row [t, dx, dy, dz] (s, m)",
+                                 path=(*path, "translation"), value=rows)
+        translation = [list(r) for r in rows]
+    return {"point": point, "axis": tuple(b.axis), "angle": angle,
+            "translation": translation, "name": f"boundary[{i}] rigid-motion"}

@@ -209,9 +209,23 @@ class SupportBC(_BC):
         return self
 
 
+class RigidMotionBC(_BC):
+    """The set's nodes follow a rigid motion: rotation by ``angle`` (degrees, a number, rows
+    [[t, deg], ...] or a file; piecewise linear) about ``axis`` through ``point`` (m, or a
+    named estimate: "badin-condyles"), plus ``translation`` rows [[t, dx, dy, dz], ...] (m).
+    The default axis [0, -1, 0] makes a positive angle open the jaw on a face with x
+    backwards and z up (lambdamuscle.fem.rigid_motion)."""
+    type: Literal["rigid-motion"]
+    point: str | Annotated[list[Q("length")], Field(min_length=3, max_length=3)]
+    axis: Annotated[list[float], Field(min_length=3, max_length=3)] = [0.0, -1.0, 0.0]
+    angle: Any = 0.0
+    translation: list[Annotated[list[float], Field(min_length=4, max_length=4)]] | None = None
+
+
 BoundarySpec = Annotated[FixedBC | DisplacementBC | NodalForceBC | TractionBC | PressureBC
-                         | SupportBC, Field(discriminator="type")]
-BOUNDARY_TYPES = ("fixed", "displacement", "nodal-force", "traction", "pressure", "support")
+                         | SupportBC | RigidMotionBC, Field(discriminator="type")]
+BOUNDARY_TYPES = ("fixed", "displacement", "nodal-force", "traction", "pressure", "support",
+                  "rigid-motion")
 
 
 # ------------------------------------------------------------------------------ analysis
