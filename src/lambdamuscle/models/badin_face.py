@@ -23,6 +23,9 @@ Models), loaded from a folder laid out like ``../shared/data/badin-face/``.
   x = 42.1 mm, z = 91.3 mm; slit at z = 96.6 mm; the most anterior free lip nodes, at the
   slit, lie ~10 mm further back, on the lips' inner surface). The 15 mm window
   reaches neither the nose (more anterior, from z ~ 120 mm) nor the chin;
+- commissures (``commissure_left`` / ``commissure_right``, one node each): the lateral
+  ends of the mouth slit (:func:`commissure_nodes`; nodes 1806 / 6198, y = -/+25.7 mm, 51.4 mm
+  apart). Left is the subject's left: with x backwards and z up, left = up x forward = -y;
 - teeth side (``teeth_surface``): the nodes of the exterior faces whose nodes are all free
   lip nodes and whose reference outward normal points backwards (n_x > 0.5): the mucosal lip
   surface that rests on the teeth and gums, which the model itself does not contain
@@ -107,6 +110,25 @@ def _lip_points(md: MeshData, mid: np.ndarray, window: float = LIP_WINDOW
     return int(up[np.argmin(p[up, 0])]), int(lo[np.argmin(p[lo, 0])]), float(z_slit)
 
 
+def commissure_nodes(md: MeshData, z_slit: float, window: float = 3e-3,
+                     depth: float = 0.03) -> tuple[int, int]:
+    """(left, right) commissure: the lateral ends of the mouth slit. Of the nodes that lie
+    on both a downward-facing (n_z < -0.3: the upper lip's slit surface) and an upward-facing
+    (n_z > 0.3: the lower lip's) exterior face, within ``window`` of the slit height and
+    ``depth`` behind the lips' front, the one with the smallest y (the subject's left, -y)
+    and the one with the largest y (right)."""
+    fn, n = boundary_face_normals(md)
+    p = md.points
+    both = np.intersect1d(fn[n[:, 2] < -0.3], fn[n[:, 2] > 0.3])
+    front = float(p[np.abs(p[:, 2] - z_slit) < window, 0].min())
+    both = both[(np.abs(p[both, 2] - z_slit) < window) & (p[both, 0] < front + depth)]
+    left, right = both[p[both, 1] < 0], both[p[both, 1] > 0]
+    if len(left) == 0 or len(right) == 0:
+        raise FaceDataError("no commissure found: no node where the lips' slit surfaces meet "
+                            "on both sides of the midline")
+    return int(left[np.argmin(p[left, 1])]), int(right[np.argmax(p[right, 1])])
+
+
 def teeth_surface_nodes(md: MeshData) -> np.ndarray:
     """Nodes of the teeth-side lip surface (see the module notes)."""
     fn, n = boundary_face_normals(md)
@@ -153,4 +175,7 @@ def load_badin_face(folder: str | Path, ring: str = "7M") -> FaceModelData:
     md.node_sets["upper_lip_point"] = np.array([up])
     md.node_sets["lower_lip_point"] = np.array([lo])
     md.node_sets["teeth_surface"] = teeth_surface_nodes(md)
+    left, right = commissure_nodes(md, z_slit)
+    md.node_sets["commissure_left"] = np.array([left])
+    md.node_sets["commissure_right"] = np.array([right])
     return FaceModelData(md, muscle, up, lo, z_slit=z_slit)
