@@ -75,18 +75,32 @@ def _scale_bar(plotter, start: np.ndarray, direction: np.ndarray, length: float)
                              justification_vertical="top", always_visible=True)
 
 
-def render_views(setup, shapes, path: Path, title: str = "") -> None:
+#: what a view's colours show: name -> (colour-bar title, nodal displacement (n, 3) -> mm)
+SCALARS = {
+    "protrusion": ("protrusion (mm)", lambda d: -1e3 * d[:, 0]),
+    "displacement": ("|u| (mm)", lambda d: 1e3 * np.linalg.norm(d, axis=1)),
+}
+
+
+def render_views(setup, shapes, path: Path, title: str = "", scalar: str = "protrusion",
+                 window: tuple[int, int] = (1300, 560),
+                 clim: tuple[float, float] | None = None):
     """Front and side views of each shape (a row per (label, x, u): displacement u at the
     points x), written to ``path`` (PNG). Screen right is -y in the front view (the camera
-    at -x looks along +x, up +z) and +x in the side view (camera at -y)."""
+    at -x looks along +x, up +z: the subject's left on the right, as facing them) and +x in
+    the side view (camera at -y: the face looks left). Colours: ``scalar`` (SCALARS), over
+    ``clim`` (mm; default: the shapes' range). ``path`` None: returns the image (array)."""
     headless_vtk()
     import pyvista as pv
 
     md = setup.mesh
+    bar_title, of = SCALARS[scalar]
     nodal = [nodal_displacement(md, x, u) for _, x, u in shapes]
-    prot = [-1e3 * d[:, 0] for d in nodal]
+    prot = [of(d) for d in nodal]
     lo = min(float(p.min()) for p in prot)
     hi = max(float(p.max()) for p in prot)
+    if clim is not None:
+        lo, hi = clim
     if hi - lo < 1e-9:
         hi = lo + 1.0
     rest = surface(to_pyvista(md))
@@ -96,20 +110,20 @@ def render_views(setup, shapes, path: Path, title: str = "") -> None:
     views = (("front", (-1.0, 0.0, 0.0), np.array([0.0, -1.0, 0.0])),
              ("side", (0.0, -1.0, 0.0), np.array([1.0, 0.0, 0.0])))
     rows = len(shapes)
-    plotter = pv.Plotter(off_screen=True, shape=(rows, 2), window_size=(1300, 560 * rows),
-                         border=False)
+    plotter = pv.Plotter(off_screen=True, shape=(rows, 2),
+                         window_size=(window[0], window[1] * rows), border=False)
     for i, ((label, _, _), d, p) in enumerate(zip(shapes, nodal, prot, strict=True)):
         grid = to_pyvista(md, d)
-        grid.point_data["protrusion_mm"] = p
+        grid.point_data["scalar_mm"] = p
         surf = surface(grid)
         for j, (view, direction, screen_right) in enumerate(views):
             plotter.subplot(i, j)
-            actor = plotter.add_mesh(surf, scalars="protrusion_mm", cmap=PROTRUSION_CMAP,
+            actor = plotter.add_mesh(surf, scalars="scalar_mm", cmap=PROTRUSION_CMAP,
                                      clim=(lo, hi), show_scalar_bar=False)
             plotter.add_silhouette(rest, color="black", line_width=1.5)
             # a colour bar per panel (VTK shares bars of equal titles: one title each)
             plotter.add_scalar_bar(
-                title=f"protrusion (mm){' ' * (2 * i + j)}", mapper=actor.mapper,
+                title=f"{bar_title}{' ' * (2 * i + j)}", mapper=actor.mapper,
                 vertical=True, position_x=0.86, position_y=0.18, width=0.06, height=0.64,
                 n_labels=5, fmt="%.1f", title_font_size=14, label_font_size=12,
                 color="black")
@@ -128,7 +142,7 @@ def render_views(setup, shapes, path: Path, title: str = "") -> None:
             # parallel projection; the shape in the left 80 % of the panel (the colour bar
             # on the right), the scale bar below it
             width = size[1 if view == "front" else 0]
-            aspect = 1300 / 2 / 560
+            aspect = window[0] / 2 / window[1]
             scale = max(0.5 * 1.3 * size[2], 0.5 * width / (0.75 * aspect))
             centre = 0.5 * (lo_b + hi_b) - 0.04 * size[2] * np.array([0.0, 0.0, 1.0])
             centre = centre + 0.12 * 2 * scale * aspect * screen_right
@@ -140,8 +154,13 @@ def render_views(setup, shapes, path: Path, title: str = "") -> None:
             plotter.camera.parallel_scale = scale
             plotter.renderer.reset_camera_clipping_range()
     plotter.set_background("white")
+    if path is None:
+        img = plotter.screenshot(return_img=True)
+        plotter.close()
+        return img
     plotter.screenshot(str(path))
     plotter.close()
+    return None
 
 
 def midsagittal_section(md: MeshData, displacement: np.ndarray, y0: float) -> np.ndarray:

@@ -211,7 +211,8 @@ def _resume_checkpoint(model: Model, out: Path, comm):
 def run_model(model: Model, out: str | Path | None = None, resume: str | Path | None = None,
               progress: bool | None = None, comm=MPI.COMM_WORLD,
               overwrite: bool = False,
-              on_step: Callable[[Simulation, object], None] | None = None) -> RunResult:
+              on_step: Callable[[Simulation, object], None] | None = None,
+              files: tuple[str, ...] = ()) -> RunResult:
     """Run ``model`` into ``out`` (or output.folder), or continue the run in ``resume``.
 
     One run per folder (a lock); a fresh run refuses a folder that is not empty unless
@@ -219,7 +220,9 @@ def run_model(model: Model, out: str | Path | None = None, resume: str | Path | 
     (io/run_folder.py). A step that cannot be solved, SIGINT and SIGTERM all end with the
     outputs of the last converged step, a checkpoint of it and the summary.
     ``on_step(simulation, record)`` is called after each accepted step (after the outputs
-    of that step)."""
+    of that step). ``files``: names (relative to the folder) of further files the caller
+    writes there, recorded in the manifest before the run starts (so ``--overwrite``
+    replaces them too)."""
     ck = None
     if resume is not None:
         out = Path(resume)
@@ -232,14 +235,15 @@ def run_model(model: Model, out: str | Path | None = None, resume: str | Path | 
     check_output_folder(model, out, field_name, comm)
     rf = _claim_folder(model, out, field_name, resume is not None, overwrite, comm)
     try:
-        return _run(model, out, ck, progress, comm, rf, on_step)
+        return _run(model, out, ck, progress, comm, rf, on_step, files)
     finally:
         if rf is not None:
             rf.release()
 
 
 def _run(model: Model, out: Path, ck, progress, comm, rf: RunFolder | None,
-         user_hook: Callable[[Simulation, object], None] | None = None) -> RunResult:
+         user_hook: Callable[[Simulation, object], None] | None = None,
+         files: tuple[str, ...] = ()) -> RunResult:
     spec_out = model.spec.output
     resumed = ck is not None
     wall0 = time.perf_counter()
@@ -265,7 +269,7 @@ def _run(model: Model, out: Path, ck, progress, comm, rf: RunFolder | None,
         if rf is not None:
             rf.add(*names)
 
-    record("results.csv", "summary.json")
+    record("results.csv", "summary.json", *files)
     comm.Barrier()
     probes = Probes(pr, spec_out.probes)
     table = ResultsTable(out / "results.csv", probes.columns(), comm,
