@@ -12,6 +12,7 @@ from lambdamuscle.cli import (
     bench_cmd,
     face_cmd,
     figures_cmd,
+    gesture_cmd,
     inverse_cmd,
     material_test_cmd,
     motor_tasks_cmd,
@@ -40,6 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
     run_cmd.add_parser(sub)
     bench_cmd.add_parser(sub)
     inverse_cmd.add_parser(sub)
+    gesture_cmd.add_parser(sub)
     document_defaults(parser)
     return parser
 
