@@ -51,6 +51,12 @@ _export("lambdamuscle.mesh", "MeshData", "box_mesh", "fusiform_muscle_mesh",
         "node_set_from_ids", "boundary_nodes", "constant_fibres", "fibres_from_function",
         "fibres_from_polyline", "ring_fibres", "check_and_fix_orientation")
 _export("lambdamuscle.mesh.lips", "lips_mesh", "LipsGeometry")
+# the face muscles' fibres (Badin data), their cell sets, fibre directions from polylines
+_export("lambdamuscle.mesh.face_muscles", "read_face_muscles", "FaceMuscles",
+        "FaceMuscleError", "FaceMuscleWarning", "add_face_muscle_sets", "union_cell_set",
+        "FACE_MUSCLE_NAMES", "FACE_MUSCLE_RADIUS")
+_export("lambdamuscle.mesh.polyline_cells", "PolylineFibres", "cells_near_polylines")
+_export("lambdamuscle.models.badin_face", "load_badin_face")
 _export("lambdamuscle.fem.fe_mesh", "FEMesh", "create_fe_mesh")
 # tissue
 _export("lambdamuscle.materials", "NeoHookean", "MooneyRivlin", "TransIsoMooneyRivlin",

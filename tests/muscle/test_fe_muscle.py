@@ -204,5 +204,5 @@ def test_muscle_on_unknown_region():
     fm = create_fe_mesh(md)
     pr = SolidProblem(fm, [MaterialRegion("all", make_material("neo-hookean", **PASSIVE))],
                       fibres=(1, 0, 0))
-    with pytest.raises(MuscleError, match="carries no material region"):
+    with pytest.raises(MuscleError, match="unknown cell set 'ring'"):
         pr.add_muscle(Muscle("oops", "ring", DFMParams(sigma_max=1e4, k=5.0)))

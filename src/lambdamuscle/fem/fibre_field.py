@@ -1,10 +1,18 @@
 """The reference fibre field a0 of a problem: one unit vector per cell (DG0) or per
 quadrature point (a quadrature-space function), from a constant, a function of x, one
-vector per mesh cell, or the mesh's own per-cell fibres."""
+vector per mesh cell, or the mesh's own per-cell fibres.
+
+A muscle may have a fibre field of its own (:func:`muscle_fibre_field`, at the quadrature
+points; e.g. :class:`~lambdamuscle.mesh.polyline_cells.PolylineFibres`, the nearest fibre
+segment's direction): its fibre stress is then s(lam_bar_m) dlam_bar_m/dF with
+lam_bar_m = J^(-1/3) |F a0_m|, a :class:`FibreFieldTerm` that carries its own kinematics
+(its invariants I4, I5 are those of a0_m) and is varied in closed form through them.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -12,6 +20,8 @@ from lambdamuscle._dolfinx import MPI, basix, dolfinx, ufl
 from lambdamuscle.fem.fe_mesh import FEMesh
 from lambdamuscle.fem.jit import compile_expression
 from lambdamuscle.fem.regions import MaterialRegion, ModelError
+from lambdamuscle.fem.variations import StressTerm
+from lambdamuscle.materials.kinematics import Kinematics
 
 #: where the fibre directions are sampled
 FIBRE_SAMPLING = ("cell", "quadrature")
@@ -54,6 +64,24 @@ def build_fibre_field(fm: FEMesh, regions: list[MaterialRegion], fibres, samplin
         return _quadrature_fibres(fm, fibres, quadrature_degree)
     raise ModelError(f"fibre_sampling = {sampling!r}: allowed "
                      f"{', '.join(map(repr, FIBRE_SAMPLING))}")
+
+
+@dataclass
+class FibreFieldTerm(StressTerm):
+    """A fibre stress s dphi/dF with phi = lam_bar of another fibre field: ``kin`` is the
+    kinematics of that field (same F), through whose invariants s and phi are varied."""
+
+    kin: Kinematics | None = None
+
+
+def muscle_fibre_field(fm: FEMesh, fibres, quadrature_degree: int, name: str):
+    """A muscle's own fibre field at the quadrature points: ``fibres`` a 3-vector or a
+    function of the points (n, 3) -> (n, 3) (evaluated on every local cell)."""
+    if fibres is None:
+        raise ModelError(f"muscle {name!r}: no fibres given for its own fibre field")
+    a0 = _quadrature_fibres(fm, fibres, quadrature_degree)
+    a0.name = f"{name}_fibre_reference"
+    return a0
 
 
 def _cell_fibres(fm: FEMesh, fibres):

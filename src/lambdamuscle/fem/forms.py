@@ -36,6 +36,7 @@ def material_terms(pr, region: int, kin: Kinematics, p=None, dp=None) -> list[St
         s = extra if s is None else s + extra
     if s is not None:
         terms.append(StressTerm(s, kin.lam_bar))
+    terms += [term(kin) for term in pr.fibre_field_terms.get(region, [])]
     if p is None:
         terms.append(StressTerm(volumetric_pressure(kin.J, c["kappa"], mat.volumetric), kin.J))
     else:
@@ -48,15 +49,20 @@ def _region_residual(pr, tag: int, kin, p, dp, v, du):
     dx = pr.dx(tag)
     if pr.variations == "automatic":
         return 0, 0, ufl.inner(pr.first_piola(tag, kin, p), ufl.grad(v)) * dx
-    closed, R = [], 0
+    closed, R, rc, kc = [], 0, 0, 0
     for t in material_terms(pr, tag, kin, p, dp):
-        if t.s_direction is None and (depends_outside_invariants(t.s, kin, pr.w)
-                                      or depends_outside_invariants(t.phi, kin, pr.w)):
+        own = getattr(t, "kin", None)  # a FibreFieldTerm: varied with its own kinematics
+        if own is not None and not depends_outside_invariants(t.s, own, pr.w):
+            r_own, k_own = variation_integrands([t], own, ufl.grad(v), ufl.grad(du))
+            rc, kc = rc + r_own, kc + k_own
+        elif own is not None or (t.s_direction is None and (
+                depends_outside_invariants(t.s, kin, pr.w)
+                or depends_outside_invariants(t.phi, kin, pr.w))):
             R = R + ufl.inner(t.s * ufl.diff(t.phi, kin.F), ufl.grad(v)) * dx
         else:
             closed.append(t)
-    rc, kc = variation_integrands(closed, kin, ufl.grad(v), ufl.grad(du))
-    return rc * dx, kc * dx, R
+    r_closed, k_closed = variation_integrands(closed, kin, ufl.grad(v), ufl.grad(du))
+    return (rc + r_closed) * dx, (kc + k_closed) * dx, R
 
 
 def residual_forms(pr):

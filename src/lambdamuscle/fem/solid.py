@@ -112,6 +112,8 @@ class SolidProblem:
         self._schedules: list[tuple[int, str, Callable[[float], float]]] = []
         self.residual_terms: list[Callable] = []
         self.fibre_terms: dict[int, list[Callable]] = {}
+        #: per region, builders kin -> FibreFieldTerm (muscles on any cell set, own fibres)
+        self.fibre_field_terms: dict[int, list[Callable]] = {}
         self._time_hooks: list[Callable[[float], None]] = []
         self._predictor: Callable[[], tuple | None] | None = None
         self._commit_hooks: list[Callable[[float], None]] = []
@@ -219,7 +221,10 @@ class SolidProblem:
                           else dynamic)
         finally:
             self._realising_muscle = False
-        self.add_fibre_stress(fe.region, fe.fibre_stress)
+        if fe.region is not None:
+            self.add_fibre_stress(fe.region, fe.fibre_stress)
+        for tag in fe.regions:
+            self.fibre_field_terms.setdefault(tag, []).append(fe.stress_term)
         self.add_time_hook(fe.on_time)
         self.add_commit_hook(fe.on_commit)
         self.add_state_holder(fe)

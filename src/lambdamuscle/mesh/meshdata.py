@@ -30,6 +30,9 @@ class MeshData:
             (``None``: the ids are ``index + 1``).
         node_ids: optional (n_nodes,) original node ids as written in the source file
             (``None``: the ids are ``index + 1``).
+        set_polylines: cell set name -> the fibre polylines ((k, 3) arrays, metres) of the
+            muscle on that set (e.g. the Badin face's muscles); a muscle on such a set with
+            ``fibres = "mesh"`` takes the nearest segment's direction at its points.
     """
 
     points: np.ndarray
@@ -40,6 +43,7 @@ class MeshData:
     cell_fibres: np.ndarray | None = None
     cell_ids: np.ndarray | None = None
     node_ids: np.ndarray | None = None
+    set_polylines: dict[str, list[np.ndarray]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.cell_type not in CELL_NODES:
@@ -126,5 +130,6 @@ class MeshData:
             cell_fibres=None if self.cell_fibres is None else self.cell_fibres.copy(),
             cell_ids=None if self.cell_ids is None else self.cell_ids.copy(),
             node_ids=None if self.node_ids is None else self.node_ids.copy(),
+            set_polylines={k: [p.copy() for p in v] for k, v in self.set_polylines.items()},
         )
         return dataclasses.replace(new, **changes) if changes else new

@@ -10,6 +10,11 @@ Models), loaded from a folder laid out like ``../shared/data/badin-face/``.
 - orbicularis oris rings ``oop/*_elements.txt`` as cell sets ``oop_<ring>`` (e.g. ``oop_7M``);
   the muscle ring (default 7M) gets fibres along the closed loop through its element
   centroids (wedges skipped), the other cells the tissue law only;
+- face muscles (when the folder has ``face_muscles_CH_with_LLS.node`` and
+  ``face_muscles_topology_flynn.mac``): each muscle a cell set per side with its fibre
+  polylines (``RIS_left``, ``RIS_right``, ``RIS`` both; :mod:`lambdamuscle.mesh.face_muscles`,
+  cells within ``muscle_radius`` of the fibres, 4 mm by default); the rings are also
+  muscles by their own names (``7M`` = ``oop_7M``, fibres along their centroid loop);
 - lips: ``lip_free_nodes.nodenum`` (free). These are the nodes of the lips' mucosal,
   teeth-facing surface (and of the slit faces), not of the skin;
 - mouth slit: the midsagittal (|y| < 0.5 mm) free lip nodes sorted by height split where two
@@ -36,6 +41,14 @@ from pathlib import Path
 
 import numpy as np
 
+from lambdamuscle.mesh.face_muscles import (
+    FACE_MUSCLE_RADIUS,
+    MACRO_FILE,
+    NODE_FILE,
+    FaceMuscles,
+    add_face_muscle_sets,
+    read_face_muscles,
+)
 from lambdamuscle.mesh.fibres import ring_fibres
 from lambdamuscle.mesh.meshdata import MeshData
 from lambdamuscle.mesh.readers import read_ansys, read_id_list
@@ -64,6 +77,10 @@ class FaceModelData:
     fixed_sets: tuple[str, ...] = FIXED_SETS
     #: height (m) of the mouth slit at the midline
     z_slit: float = float("nan")
+    #: the face muscles' fibres (None: the folder has no muscle files)
+    muscles: FaceMuscles | None = None
+    #: per side-muscle: cell count, cells its fibres pass through, vertices outside the mesh
+    muscle_report: dict | None = None
 
 
 def _need(folder: Path, name: str) -> Path:
@@ -115,7 +132,8 @@ def teeth_surface_nodes(md: MeshData) -> np.ndarray:
     return np.unique(fn[keep])
 
 
-def load_badin_face(folder: str | Path, ring: str = "7M") -> FaceModelData:
+def load_badin_face(folder: str | Path, ring: str = "7M",
+                    muscle_radius: float = FACE_MUSCLE_RADIUS) -> FaceModelData:
     folder = Path(folder)
     if not folder.is_dir():
         raise FaceDataError(f"face model folder {folder} does not exist")
@@ -153,4 +171,9 @@ def load_badin_face(folder: str | Path, ring: str = "7M") -> FaceModelData:
     md.node_sets["upper_lip_point"] = np.array([up])
     md.node_sets["lower_lip_point"] = np.array([lo])
     md.node_sets["teeth_surface"] = teeth_surface_nodes(md)
-    return FaceModelData(md, muscle, up, lo, z_slit=z_slit)
+    muscles = report = None
+    if (folder / NODE_FILE).exists() or (folder / MACRO_FILE).exists():
+        muscles = read_face_muscles(folder)
+        report = add_face_muscle_sets(md, muscles, muscle_radius)
+    return FaceModelData(md, muscle, up, lo, z_slit=z_slit, muscles=muscles,
+                         muscle_report=report)
