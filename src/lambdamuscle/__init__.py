@@ -69,6 +69,7 @@ _export("lambdamuscle.muscle.lumped", "LumpedMuscle", "pair_equilibrium", "pair_
 _export("lambdamuscle.fem.solid", "SolidProblem", "MaterialRegion", "ModelError")
 _export("lambdamuscle.fem.boundary", "Dirichlet", "fixed", "NodalForce", "Traction",
         "Pressure", "UnilateralSupport", "BoundaryError")
+_export("lambdamuscle.fem.contact", "ContactPair", "ContactError")
 _export("lambdamuscle.fem.dynamics", "Dynamics", "modal_analysis")
 _export("lambdamuscle.fem.probes", "evaluate_at")
 # solvers

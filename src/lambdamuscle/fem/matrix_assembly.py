@@ -14,6 +14,11 @@ sums the ghost-row contributions into the rows of their owners and leaves the ma
 assembled. The result is the matrix of ``dolfinx.fem.petsc.assemble_matrix``, up to the
 order in which the contributions to an entry shared by two ranks are summed. Dirichlet rows
 and columns are zero, with ``diag`` on the diagonal of the owned constrained dofs, as there.
+
+``extra``: entries that are not the form's (the couplings of contact between dofs of no
+common cell): an object with ``coo_pattern()`` -> (rows, cols), global indices, called once,
+and ``coo_values()`` -> their values at each assembly (summed into the matrix; it zeroes its
+own Dirichlet rows and columns). The whole pattern is then given in global indices.
 """
 
 from __future__ import annotations
@@ -32,7 +37,7 @@ class CSRMatrixAssembler:
     same object (a KSP set up on it sees the new values, with the same nonzero pattern).
     """
 
-    def __init__(self, form: dolfinx.fem.Form):
+    def __init__(self, form: dolfinx.fem.Form, extra=None):
         spaces = form.function_spaces
         if len(spaces) != 2 or spaces[0] is not spaces[1]:
             raise ValueError("CSRMatrixAssembler: the form must be bilinear on one space "
@@ -43,13 +48,23 @@ class CSRMatrixAssembler:
         indptr = np.asarray(self.csr.indptr)
         rows = np.repeat(np.arange(len(indptr) - 1), np.diff(indptr)).astype(PETSc.IntType)
         cols = np.asarray(self.csr.indices).astype(PETSc.IntType)
-        self.A.setPreallocationCOOLocal(rows, cols)
+        self.extra = extra
+        if extra is None:
+            self.A.setPreallocationCOOLocal(rows, cols)
+        else:
+            lg = self.A.getLGMap()[0]
+            xr, xc = extra.coo_pattern()
+            self.A.setPreallocationCOO(
+                np.concatenate([lg.apply(rows), xr]).astype(PETSc.IntType),
+                np.concatenate([lg.apply(cols), xc]).astype(PETSc.IntType))
 
     def assemble(self, bcs: Sequence[dolfinx.fem.DirichletBC] = (), diag: float = 1.0
                  ) -> PETSc.Mat:
         values = self.csr.data
         values[:] = 0.0
         dolfinx.fem.assemble_matrix(self.csr, self.form, bcs=list(bcs), diag=diag)
+        if self.extra is not None:
+            values = np.concatenate([values, self.extra.coo_values()])
         self.A.setValuesCOO(values, addv=PETSc.InsertMode.INSERT_VALUES)
         return self.A
 

@@ -78,6 +78,7 @@ class SolidProblem:
         quadrature_degree: int | None = None,
         newton: NewtonOptions | None = None,
         variations: str = "invariant",
+        contacts: Sequence = (),
     ):
         if variations not in VARIATIONS:
             raise ValueError(f"variations = {variations!r}: allowed are {', '.join(VARIATIONS)}")
@@ -108,6 +109,11 @@ class SolidProblem:
         self.dirichlet = list(dirichlet)
         self.loads = list(loads)
         self.surface = SurfaceTerms(fm, self.quadrature_degree, self.loads, supports)
+        #: the contact pairs (:class:`~lambdamuscle.ContactPair`), None without any
+        self.contact = None
+        if contacts:
+            from lambdamuscle.fem.contact import ContactSet
+            self.contact = ContactSet(self, contacts)
         self._solver: NewtonSolver | None = None
         self._schedules: list[tuple[int, str, Callable[[float], float]]] = []
         self.residual_terms: list[Callable] = []
@@ -354,12 +360,27 @@ class SolidProblem:
         self.residual_ufl, self.jacobian_ufl = R, K
         self.residual_form = compile_form(R)
         self.jacobian_form = compile_form(K)
+        add = self.add_nodal_forces if self.conditions.nodal else None
+        if self.contact is not None:  # contact: non-UFL residual and tangent entries
+            self.contact.build()
+            add = self._add_contact_and_nodal_forces
         self._solver = NewtonSolver(self.residual_form, self.jacobian_form, self.w, self.bcs,
-                                    self.newton_options,
-                                    add_to_residual=(self.add_nodal_forces
-                                                     if self.conditions.nodal else None),
-                                    predictor=self._predictor)
+                                    self.newton_options, add_to_residual=add,
+                                    predictor=self._predictor, extra_tangent=self.contact)
         self.set_time(self.time)
+
+    def _add_contact_and_nodal_forces(self, b: np.ndarray) -> None:
+        self.contact.add_residual(b)
+        self.add_nodal_forces(b)
+
+    def contact_results(self) -> dict[str, dict]:
+        """Per contact pair (by name): force_N, max_penetration_m, active_points, ... at the
+        current state (:meth:`ContactSet.results <lambdamuscle.fem.contact.ContactSet.results>`;
+        collective); {} without contact."""
+        if self.contact is None:
+            return {}
+        self.build()
+        return self.contact.results()
 
     def set_time(self, t: float) -> None:
         """Set boundary values, loads, schedules and commands to their values at time t."""

@@ -98,43 +98,7 @@ class SurfaceTerms:
 
     # ------------------------------------------------------------------ supports
     def _locate_support_facets(self, sp: UnilateralSupport):
-        """(local boundary facets of the support, their vertex geometry nodes, their unit
-        reference outward normals, whether their cell has repeated nodes (a degenerate
-        hexahedron), their cells); facets with fewer than 3 distinct vertices are left out."""
-        mesh = self.mesh
-        tdim = mesh.topology.dim
-        fdim = tdim - 1
-        f = dolfinx.mesh.locate_entities_boundary(mesh, fdim, point_marker(self.fm, sp.where))
-        f = np.asarray(f, dtype=np.int32)
-        mesh.topology.create_connectivity(fdim, tdim)
-        geo = dolfinx.mesh.entities_to_geometry(mesh, fdim, f, False).reshape(len(f), -1)
-        X = mesh.geometry.x[geo]
-        nv = geo.shape[1]
-        if len(f) == 0 or nv < 3:
-            n = np.zeros((len(f), 3))
-        elif nv == 4:  # quadrilateral (tensor-product vertex order): the diagonals
-            n = np.cross(X[:, 3] - X[:, 0], X[:, 2] - X[:, 1])
-        else:
-            n = np.cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0])
-        f2c = mesh.topology.connectivity(fdim, tdim)
-        cells = np.array([f2c.links(k)[0] for k in f], dtype=np.int32)
-        cgeo = mesh.geometry.dofmaps[0][cells] if len(f) else np.zeros((0, 1), dtype=np.int32)
-        if len(f):
-            out = X.mean(axis=1) - dolfinx.mesh.compute_midpoints(mesh, tdim, cells)
-            n *= np.sign(np.einsum("ij,ij->i", n, out))[:, None]
-        length = np.linalg.norm(n, axis=1)
-        distinct = np.array([len(np.unique(g)) for g in geo], dtype=int)
-        collapsed = np.array([len(np.unique(g)) < len(g) for g in cgeo], dtype=bool)
-        scale = self.fm.bounding_box_diagonal()
-        keep = (distinct >= 3) & (length > 1e-12 * scale**2)
-        unit = n / np.where(length > 0, length, 1.0)[:, None]
-        if sp.facing is not None:
-            d = np.asarray(sp.facing[0], dtype=float)
-            keep &= unit @ (d / np.linalg.norm(d)) > float(sp.facing[1])
-        if mesh.comm.allreduce(int(keep.sum()), op=MPI.SUM) == 0:
-            raise BoundaryError(f"{sp.name} on {sp.where!r}: no boundary facet has all its "
-                                "nodes there" + (" and faces that way" if sp.facing else ""))
-        return f[keep], geo[keep], unit[keep], collapsed[keep], cells[keep]
+        return locate_facets(self.fm, sp)
 
     def _support_form(self, j: int, sp: UnilateralSupport, data, ds, tag: int, u, v):
         """The penalty term of support j on facet tags ``tag`` (quadrilaterals: the vertex
@@ -205,3 +169,44 @@ class SurfaceTerms:
             self._force_forms[j] = compile_form(self._penalty_forms[j])
         return self.mesh.comm.allreduce(dolfinx.fem.assemble_scalar(self._force_forms[j]),
                                         op=MPI.SUM)
+
+
+def locate_facets(fm: FEMesh, sp):
+    """(local boundary facets of ``sp`` (a support or contact side: ``where``, ``facing``,
+    ``name``), their vertex geometry nodes, their unit
+    reference outward normals, whether their cell has repeated nodes (a degenerate
+    hexahedron), their cells); facets with fewer than 3 distinct vertices are left out."""
+    mesh = fm.mesh
+    tdim = mesh.topology.dim
+    fdim = tdim - 1
+    f = dolfinx.mesh.locate_entities_boundary(mesh, fdim, point_marker(fm, sp.where))
+    f = np.asarray(f, dtype=np.int32)
+    mesh.topology.create_connectivity(fdim, tdim)
+    geo = dolfinx.mesh.entities_to_geometry(mesh, fdim, f, False).reshape(len(f), -1)
+    X = mesh.geometry.x[geo]
+    nv = geo.shape[1]
+    if len(f) == 0 or nv < 3:
+        n = np.zeros((len(f), 3))
+    elif nv == 4:  # quadrilateral (tensor-product vertex order): the diagonals
+        n = np.cross(X[:, 3] - X[:, 0], X[:, 2] - X[:, 1])
+    else:
+        n = np.cross(X[:, 1] - X[:, 0], X[:, 2] - X[:, 0])
+    f2c = mesh.topology.connectivity(fdim, tdim)
+    cells = np.array([f2c.links(k)[0] for k in f], dtype=np.int32)
+    cgeo = mesh.geometry.dofmaps[0][cells] if len(f) else np.zeros((0, 1), dtype=np.int32)
+    if len(f):
+        out = X.mean(axis=1) - dolfinx.mesh.compute_midpoints(mesh, tdim, cells)
+        n *= np.sign(np.einsum("ij,ij->i", n, out))[:, None]
+    length = np.linalg.norm(n, axis=1)
+    distinct = np.array([len(np.unique(g)) for g in geo], dtype=int)
+    collapsed = np.array([len(np.unique(g)) < len(g) for g in cgeo], dtype=bool)
+    scale = fm.bounding_box_diagonal()
+    keep = (distinct >= 3) & (length > 1e-12 * scale**2)
+    unit = n / np.where(length > 0, length, 1.0)[:, None]
+    if sp.facing is not None:
+        d = np.asarray(sp.facing[0], dtype=float)
+        keep &= unit @ (d / np.linalg.norm(d)) > float(sp.facing[1])
+    if mesh.comm.allreduce(int(keep.sum()), op=MPI.SUM) == 0:
+        raise BoundaryError(f"{sp.name} on {sp.where!r}: no boundary facet has all its "
+                            "nodes there" + (" and faces that way" if sp.facing else ""))
+    return f[keep], geo[keep], unit[keep], collapsed[keep], cells[keep]

@@ -159,7 +159,8 @@ class NewtonSolver:
     def __init__(self, residual, jacobian, w: dolfinx.fem.Function,
                  bcs: Sequence[dolfinx.fem.DirichletBC], options: NewtonOptions | None = None,
                  add_to_residual: Callable[[np.ndarray], None] | None = None,
-                 predictor: Callable[[], tuple[np.ndarray, np.ndarray] | None] | None = None):
+                 predictor: Callable[[], tuple[np.ndarray, np.ndarray] | None] | None = None,
+                 extra_tangent=None):
         self.options = options or NewtonOptions()
         #: ``predictor()`` -> (local dofs of w, their predicted values) or None: the starting
         #: guess of a step. The step's tolerance stays relative to |R| at the unpredicted start
@@ -170,7 +171,9 @@ class NewtonSolver:
         self.jacobian = jacobian
         self.add_to_residual = add_to_residual
         self.comm = w.function_space.mesh.comm
-        self._tangent = CSRMatrixAssembler(jacobian)
+        #: ``extra_tangent``: tangent entries that are not the form's (contact couplings;
+        #: ``CSRMatrixAssembler(extra=...)``), with ``add_to_residual`` their residual
+        self._tangent = CSRMatrixAssembler(jacobian, extra=extra_tangent)
         self.A = self._tangent.A
         self.b = dolfinx.fem.petsc.create_vector(w.function_space)
         self.dw = dolfinx.fem.petsc.create_vector(w.function_space)

@@ -1,0 +1,476 @@
+"""Frictionless deformable-deformable contact between two surfaces of one mesh, by a
+two-pass node-to-surface penalty (Wriggers, "Computational Contact Mechanics", 2nd ed.,
+2006, ch. 4 and 9; Laursen 2002, ch. 5).
+
+Pass A->B: every node s of surface A (the slave) finds its closest point on surface B (the
+master; :mod:`.contact_search`) in the current configuration; with n the master's outward
+normal there and N_i its facet's shape functions,
+
+    g_N = (x_s - sum_i N_i x_i) . n           (< 0: penetration)
+    p   = eps <-g_N>                           (Pa; <a> = max(a, 0))
+    Pi  = 1/2 eps w A_s <-g_N>^2              (A_s: the node's share of A's reference area)
+
+and pass B->A the same with the roles swapped; w = 1/2 in each pass (``two_pass``, the
+default: neither surface is master, and the total force is the mean of the two passes) or
+w = 1 with A as the only slave. The residual gains dPi/du:
+
+    R_s += -eps w A_s <-g_N> n,   R_i += eps w A_s <-g_N> N_i n
+
+and the tangent eps w A_s H(-g_N) B B^T, B = [n, -N_1 n, ..., -N_4 n] (the variation of g_N
+with the projection and the normal held: exact to first order, dg_N = (du_s - N_i du_i) . n,
+since x_s - S is normal to the surface at the closest point; the neglected second variation
+is the pressure times the surface's curvature and rotation, p / eps relative to the kept
+part, so Newton converges linearly with that small rate: see the tests).
+
+Penalty eps (Pa/m): ``penalty``, or ``factor * modulus / h`` with h = sqrt(mean facet area)
+of the pair's two surfaces; the penetration is then about p h / (factor E), i.e. h / factor
+times the tissue's strain under the contact pressure.
+
+A point takes part only when its projection lies on the master surface (tangential offset
+below ``tangential_tolerance`` h), the surfaces face each other there (slave nodal normal .
+master normal < 0) and it lies within ``search_radius`` of it.
+
+Parallel: the two surfaces are small; their facets, reference coordinates and global dofs are
+gathered on every rank, every rank evaluates the whole contact, and each adds only the rows
+of the residual and the tangent it owns (the same numbers on any number of ranks, up to the
+order of sums). The tangent's couplings between non-neighbouring dofs go into extra entries
+of the tangent's sparsity: every (node, facet) pair of the two passes whose nearest nodes lie
+within ``search_radius`` in the reference configuration (``CSRMatrixAssembler(extra=...)``).
+A contact outside that set (the surfaces slid further) still enters the residual, but its
+tangent is left out (counted in ``contact_results()['tangent_entries_dropped']``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from lambdamuscle._dolfinx import MPI, PETSc
+from lambdamuscle.fem.boundary import BoundaryError, Where
+from lambdamuscle.fem.contact_search import (
+    candidate_pairs,
+    closest_facets,
+    facet_areas,
+    nodal_normals,
+)
+
+
+class ContactError(BoundaryError):
+    """A contact pair refers to something that does not exist or cannot be meant."""
+
+
+@dataclass
+class ContactPair:
+    """Frictionless penalty contact between the boundary surfaces ``surface_a`` and
+    ``surface_b`` (node-set names or predicates: the boundary facets with all their nodes
+    there; ``facing_a`` / ``facing_b`` = (d, c) keep only the facets whose reference outward
+    normal N has N . d > c). See the module docstring for the law and the penalty."""
+
+    name: str
+    surface_a: Where
+    surface_b: Where
+    penalty: float | None = None
+    modulus: float | None = None
+    factor: float = 100.0
+    facing_a: tuple[tuple[float, float, float], float] | None = None
+    facing_b: tuple[tuple[float, float, float], float] | None = None
+    two_pass: bool = True
+    #: reference distance (m) within which (node, facet) pairs get tangent entries and
+    #: within which a point may touch; None: 3 h
+    search_radius: float | None = None
+    tangential_tolerance: float = 0.25
+    #: check at set-up that the two surfaces face each other at their closest points
+    check_facing: bool = True
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise ContactError(f"contact name = {self.name!r}: a non-empty string")
+        if self.penalty is None:
+            if self.modulus is None or not self.modulus > 0:
+                raise ContactError(f"contact {self.name!r}: penalty = {self.penalty}, "
+                                   f"modulus = {self.modulus}: give penalty (Pa/m) > 0 or "
+                                   "modulus (Pa) > 0")
+        elif not (np.isfinite(self.penalty) and self.penalty > 0):
+            raise ContactError(f"contact {self.name!r}: penalty = {self.penalty} must be a "
+                               "finite number > 0 (Pa/m)")
+        if not (np.isfinite(self.factor) and self.factor > 0):
+            raise ContactError(f"contact {self.name!r}: factor = {self.factor} must be > 0")
+        if self.search_radius is not None and not self.search_radius > 0:
+            raise ContactError(f"contact {self.name!r}: search_radius = {self.search_radius} "
+                               "must be > 0 (m)")
+        if not self.tangential_tolerance >= 0:
+            raise ContactError(f"contact {self.name!r}: tangential_tolerance = "
+                               f"{self.tangential_tolerance} must be >= 0")
+        if isinstance(self.surface_a, str) and self.surface_a == self.surface_b \
+                and self.facing_a == self.facing_b:
+            raise ContactError(f"contact {self.name!r}: surface_a and surface_b are the same "
+                               f"surface {self.surface_a!r}")
+
+
+@dataclass
+class _Side:
+    """Duck type of what :func:`~.surface_terms.locate_facets` reads."""
+
+    where: Where
+    facing: tuple | None
+    name: str
+
+
+class _Surface:
+    """One contact surface gathered on every rank: its nodes (global u dofs, reference
+    coordinates, reference nodal areas) and facets (four node indices, cyclic, outward)."""
+
+    def __init__(self, gdofs: np.ndarray, X: np.ndarray, facets: np.ndarray):
+        self.gdofs = gdofs          # (n, 3) global dofs of u
+        self.X = X                  # (n, 3) reference coordinates
+        self.facets = facets        # (F, 4)
+        areas = facet_areas(X[facets])
+        self.facet_area = areas
+        self.area = np.zeros(len(X))
+        for f, a in zip(facets, areas, strict=True):
+            nodes = np.unique(f)
+            self.area[nodes] += a / len(nodes)
+        self.h = float(np.sqrt(areas.mean()))
+
+
+def _cyclic(geo: np.ndarray) -> np.ndarray:
+    """Facet vertices (F, nv) in DOLFINx order -> (F, 4) cyclic (triangles repeat c)."""
+    if geo.shape[1] == 4:  # tensor-product order of a quadrilateral
+        cyc = geo[:, [0, 1, 3, 2]].copy()
+        for k, row in enumerate(cyc):  # a degenerate hexahedron's facet: drop the repeat
+            u = [v for i, v in enumerate(row) if v != row[i - 1]]
+            if len(u) == 3:
+                cyc[k] = [u[0], u[1], u[2], u[2]]
+        return cyc
+    return np.column_stack([geo[:, 0], geo[:, 1], geo[:, 2], geo[:, 2]])
+
+
+class ContactSet:
+    """The contact pairs of a problem: set-up, residual and tangent contributions, results.
+
+    ``add_residual(b)`` (b: the local residual array, owned and ghost) and
+    ``coo_pattern()`` / ``coo_values()`` (the extra tangent entries, global indices, rows
+    owned here) are what the Newton solver calls; both evaluate the contact at the current
+    state (collective)."""
+
+    def __init__(self, problem, pairs: Sequence[ContactPair]):
+        self.problem = problem
+        self.pairs = list(pairs)
+        names = [p.name for p in self.pairs]
+        if len(set(names)) != len(names):
+            raise ContactError(f"contact names must be unique: {names}")
+        self._built = False
+        self.dropped = 0
+
+    # ------------------------------------------------------------------ set-up
+    def build(self) -> None:
+        if self._built:
+            return
+        from lambdamuscle.fem.surface_terms import locate_facets
+
+        pr = self.problem
+        mesh = pr.mesh
+        self.comm = mesh.comm
+        W = pr.W
+        im = W.dofmap.index_map
+        bs = W.dofmap.index_map_bs
+        self._r0 = im.local_range[0] * bs
+        self._r1 = im.local_range[1] * bs
+        self._nglobal = im.size_global * bs
+        geo_dofs = self._geometry_dofs()
+        n_owned_facets = mesh.topology.index_map(mesh.topology.dim - 1).size_local
+        self.surfaces: list[tuple[_Surface, _Surface]] = []
+        for pair in self.pairs:
+            sides = []
+            for where, facing, tag in ((pair.surface_a, pair.facing_a, "surface_a"),
+                                       (pair.surface_b, pair.facing_b, "surface_b")):
+                try:
+                    f, geo, unit, _, _ = locate_facets(
+                        pr.fm, _Side(where, facing, f"contact {pair.name!r} {tag}"))
+                except BoundaryError as exc:
+                    raise ContactError(str(exc)) from None
+                owned = f < n_owned_facets
+                sides.append(self._gather(geo[owned], unit[owned], geo_dofs, im, bs))
+            self.surfaces.append(tuple(sides))
+        self._eps = []
+        for pair, (a, b) in zip(self.pairs, self.surfaces, strict=True):
+            h = float(np.sqrt(np.concatenate([a.facet_area, b.facet_area]).mean()))
+            eps = float(pair.penalty) if pair.penalty is not None else \
+                pair.factor * float(pair.modulus) / h
+            radius = pair.search_radius if pair.search_radius is not None else 3.0 * h
+            self._eps.append((eps, h, radius))
+            if pair.check_facing:
+                self._check_facing(pair, a, b, radius)
+        self._bc_mask_setup()
+        self._pattern_setup()
+        self._built = True
+        self.update()
+
+    def _geometry_dofs(self) -> np.ndarray:
+        """(n_geometry_nodes, 3) local dofs of w holding u at each local geometry node."""
+        from scipy.spatial import cKDTree
+
+        pr = self.problem
+        V, mapping = pr.displacement_space()
+        x = V.tabulate_dof_coordinates()
+        blocks = np.arange(3 * len(x)).reshape(-1, 3)
+        tol = 1e-9 * pr.fm.bounding_box_diagonal()
+        # through the cells (bodies touching at coincident nodes keep their own dofs): the
+        # first dofs of a cell are its vertices', in the geometry's order
+        gmap = pr.mesh.geometry.dofmaps[0]
+        vmap = V.dofmap.list
+        nn = gmap.shape[1]
+        idx = np.full(len(pr.mesh.geometry.x), -1, dtype=np.int64)
+        if vmap.shape[1] >= nn:
+            idx[gmap.ravel()] = vmap[:, :nn].ravel()
+            ok = idx >= 0
+            if not ok.all() or np.any(np.linalg.norm(x[idx] - pr.mesh.geometry.x, axis=1)
+                                      > tol):
+                idx[:] = -1
+        if np.any(idx < 0):
+            d, idx = cKDTree(x).query(pr.mesh.geometry.x)
+            if np.any(d > tol):
+                raise ContactError("contact: a geometry node carries no displacement dof")
+        return mapping[blocks[idx]]
+
+    def _gather(self, geo, unit, geo_dofs, im, bs) -> _Surface:
+        """The owned facets of every rank, as one :class:`_Surface` (same on all ranks)."""
+        pr = self.problem
+        X = pr.mesh.geometry.x[:, :3]
+        cyc = _cyclic(geo)
+        if len(cyc):
+            Xf = X[cyc]
+            n = np.cross(Xf[:, 2] - Xf[:, 0], Xf[:, 3] - Xf[:, 1])
+            flip = np.einsum("ij,ij->i", n, unit) < 0
+            cyc[flip] = cyc[flip][:, [0, 3, 2, 1]]
+        ldofs = geo_dofs[cyc]  # (F, 4, 3) local dofs of w
+        blocks = ldofs // bs
+        g = im.local_to_global(blocks.ravel().astype(np.int32)).reshape(blocks.shape)
+        gd = g * bs + ldofs % bs
+        parts = self.comm.allgather((gd, X[cyc]))
+        gd = np.concatenate([p[0] for p in parts]).reshape(-1, 4, 3)
+        Xf = np.concatenate([p[1] for p in parts]).reshape(-1, 4, 3)
+        keys, first, inverse = np.unique(gd[:, :, 0].ravel(), return_index=True,
+                                         return_inverse=True)
+        nodes_X = Xf.reshape(-1, 3)[first]
+        nodes_gd = gd.reshape(-1, 3)[first]
+        # a partition-independent order: by reference coordinates
+        order = np.lexsort(nodes_X.T[::-1])
+        rank = np.empty_like(order)
+        rank[order] = np.arange(len(order))
+        facets = rank[inverse].reshape(-1, 4)
+        facets = facets[np.lexsort(np.sort(facets, axis=1).T[::-1])]
+        return _Surface(nodes_gd[order], nodes_X[order], facets)
+
+    def _check_facing(self, pair: ContactPair, a: _Surface, b: _Surface, radius) -> None:
+        """The surfaces must face each other where they are closest: the master normal at
+        the closest points of the nearest nodes against the slave's nodal normal."""
+        na = nodal_normals(a.facets, a.X, len(a.X))
+        f, _, _, _, n, d, _ = closest_facets(a.X, b.facets, b.X)
+        dist = np.linalg.norm(d, axis=1)
+        near = dist <= max(dist.min(), 0.0) + radius
+        cos = np.einsum("ij,ij->i", na[near], n[near])
+        if not np.median(cos) < 0:
+            raise ContactError(
+                f"contact {pair.name!r}: surfaces {pair.surface_a!r} and {pair.surface_b!r} "
+                f"do not face each other: at their {int(near.sum())} closest points the "
+                f"outward normals point the same way (median cos = {np.median(cos):.2f}, "
+                "must be < 0)")
+
+    def _bc_mask_setup(self) -> None:
+        """Per pair and side: which of the surface's dofs are Dirichlet dofs (any rank)."""
+        owned_bc = []
+        for bc in self.problem.bcs:
+            dofs, first_ghost = bc.dof_indices()
+            owned_bc.append(np.asarray(dofs[:first_ghost], dtype=np.int64) + self._r0)
+        owned_bc = np.concatenate(owned_bc) if owned_bc else np.zeros(0, dtype=np.int64)
+        self._bc = []
+        for a, b in self.surfaces:
+            masks = []
+            for s in (a, b):
+                m = np.isin(s.gdofs, owned_bc).astype(np.int32)
+                self.comm.Allreduce(MPI.IN_PLACE, m, op=MPI.MAX)
+                masks.append(m.astype(bool))
+            self._bc.append(tuple(masks))
+
+    def _passes(self, i: int):
+        """(slave, master, slave bc mask, master bc mask, weight) of pair i's passes."""
+        a, b = self.surfaces[i]
+        ma, mb = self._bc[i]
+        if self.pairs[i].two_pass:
+            return [(a, b, ma, mb, 0.5), (b, a, mb, ma, 0.5)]
+        return [(a, b, ma, mb, 1.0)]
+
+    def _pattern_setup(self) -> None:
+        keys = []
+        for i in range(len(self.pairs)):
+            radius = self._eps[i][2]
+            for s, m, _, _, _ in self._passes(i):
+                si, fi = candidate_pairs(s.X, m.facets, m.X, radius)
+                if len(si) == 0:
+                    continue
+                dofs = np.concatenate([s.gdofs[si][:, None, :], m.gdofs[m.facets[fi]]],
+                                      axis=1).reshape(len(si), 15)
+                rows = np.repeat(dofs, 15, axis=1)
+                cols = np.tile(dofs, (1, 15))
+                own = (rows >= self._r0) & (rows < self._r1)
+                keys.append(rows[own].astype(np.int64) * self._nglobal + cols[own])
+        self._keys = np.unique(np.concatenate(keys)) if keys else np.zeros(0, dtype=np.int64)
+
+    # ------------------------------------------------------------------ evaluation
+    def _gather_u(self, s: _Surface) -> np.ndarray:
+        own = (s.gdofs >= self._r0) & (s.gdofs < self._r1)
+        u = np.zeros(s.gdofs.shape)
+        u[own] = self.problem.w.x.array[s.gdofs[own] - self._r0]
+        self.comm.Allreduce(MPI.IN_PLACE, u, op=MPI.SUM)
+        return u
+
+    def update(self) -> None:
+        """Evaluate every pass at the current state (collective)."""
+        self.state = []
+        for i in range(len(self.pairs)):
+            eps, h, radius = self._eps[i]
+            tol = self.pairs[i].tangential_tolerance * h
+            a, b = self.surfaces[i]
+            x = {id(a): a.X + self._gather_u(a), id(b): b.X + self._gather_u(b)}
+            passes = []
+            for s, m, bs_, bm, w in self._passes(i):
+                xs, xm = x[id(s)], x[id(m)]
+                f, _, _, N, n, d, g = closest_facets(xs, m.facets, xm)
+                ns = nodal_normals(s.facets, xs, len(xs))
+                tangential = np.linalg.norm(d - g[:, None] * n, axis=1)
+                valid = (tangential <= tol) & (np.einsum("ij,ij->i", ns, n) < 0) & \
+                    (np.abs(g) <= radius)
+                active = valid & (g < 0)
+                pressure = np.where(active, -eps * g, 0.0)
+                passes.append(dict(slave=s, master=m, bc_s=bs_, bc_m=bm, weight=w,
+                                   facet=f, N=N, n=n, g=g, valid=valid, active=active,
+                                   pressure=pressure, force=pressure * w * s.area))
+            self.state.append(passes)
+
+    def add_residual(self, b: np.ndarray) -> None:
+        """Add the contact forces to the local residual array b (owned rows only)."""
+        self.update()
+        for passes in self.state:
+            for p in passes:
+                act = np.flatnonzero(p["active"])
+                if len(act) == 0:
+                    continue
+                s, m = p["slave"], p["master"]
+                fn = p["force"][act, None] * p["n"][act]           # (k, 3)
+                dofs = np.concatenate([s.gdofs[act][:, None, :],
+                                       m.gdofs[m.facets[p["facet"][act]]]], axis=1)
+                vals = np.concatenate([-fn[:, None, :],
+                                       p["N"][act][:, :, None] * fn[:, None, :]], axis=1)
+                dofs, vals = dofs.ravel(), vals.ravel()
+                own = (dofs >= self._r0) & (dofs < self._r1)
+                np.add.at(b, dofs[own] - self._r0, vals[own])
+
+    def coo_pattern(self) -> tuple[np.ndarray, np.ndarray]:
+        """(rows, cols): global indices of the extra tangent entries (rows owned here)."""
+        rows = (self._keys // self._nglobal).astype(PETSc.IntType)
+        cols = (self._keys % self._nglobal).astype(PETSc.IntType)
+        return rows, cols
+
+    def coo_values(self) -> np.ndarray:
+        """The extra tangent entries at the current state, in :meth:`coo_pattern` order;
+        Dirichlet rows and columns are zero."""
+        self.update()
+        out = np.zeros(len(self._keys))
+        dropped = 0
+        for i, passes in enumerate(self.state):
+            eps = self._eps[i][0]
+            for p in passes:
+                act = np.flatnonzero(p["active"])
+                if len(act) == 0:
+                    continue
+                s, m = p["slave"], p["master"]
+                fac = m.facets[p["facet"][act]]
+                dofs = np.concatenate([s.gdofs[act][:, None, :], m.gdofs[fac]], axis=1)
+                bc = np.concatenate([p["bc_s"][act][:, None, :], p["bc_m"][fac]], axis=1)
+                n = p["n"][act]
+                B = np.concatenate([n[:, None, :], -p["N"][act][:, :, None] * n[:, None, :]],
+                                   axis=1).reshape(len(act), 15)
+                B[bc.reshape(len(act), 15)] = 0.0
+                coef = eps * p["weight"] * s.area[act]
+                K = coef[:, None, None] * B[:, :, None] * B[:, None, :]
+                dofs = dofs.reshape(len(act), 15)
+                rows = np.repeat(dofs, 15, axis=1).ravel()
+                cols = np.tile(dofs, (1, 15)).ravel()
+                K = K.ravel()
+                own = (rows >= self._r0) & (rows < self._r1) & (K != 0.0)
+                keys = rows[own].astype(np.int64) * self._nglobal + cols[own]
+                pos = np.searchsorted(self._keys, keys)
+                pos = np.minimum(pos, max(len(self._keys) - 1, 0))
+                found = self._keys[pos] == keys if len(self._keys) else \
+                    np.zeros(len(keys), dtype=bool)
+                dropped += int((~found).sum())
+                np.add.at(out, pos[found], K[own][found])
+        self.dropped = self.comm.allreduce(dropped, op=MPI.SUM)
+        return out
+
+    # ------------------------------------------------------------------ results
+    def results(self) -> dict[str, dict]:
+        """Per pair: force_N (total normal force between the surfaces), max_penetration_m
+        (>= 0), active_points (node-facet contacts, both passes), min_gap_m (the smallest
+        gap of a point that projects onto the other surface; < 0: penetration), penalty,
+        h, tangent_entries_dropped (collective)."""
+        if not self._built:
+            self.build()
+        self.update()
+        out = {}
+        for i, (pair, passes) in enumerate(zip(self.pairs, self.state, strict=True)):
+            force = float(sum(p["force"].sum() for p in passes))
+            gaps = np.concatenate([p["g"][p["valid"]] for p in passes])
+            min_gap = float(gaps.min()) if len(gaps) else float("inf")
+            out[pair.name] = {
+                "force_N": force,
+                "max_penetration_m": max(0.0, -min_gap),
+                "active_points": int(sum(int(p["active"].sum()) for p in passes)),
+                "min_gap_m": min_gap,
+                "penalty_Pa_per_m": self._eps[i][0],
+                "h_m": self._eps[i][1],
+                "tangent_entries_dropped": int(self.dropped),
+            }
+        return out
+
+    def nodal_fields(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(reference coordinates (n, 3), gap (n,), pressure (n,)) of every contact surface
+        node: the gap of its pass (0 where it projects onto nothing), the pressure eps
+        <-g_N>."""
+        if not self._built:
+            self.build()
+        self.update()
+        X, gap, pres = [], [], []
+        for passes in self.state:
+            for p in passes:
+                X.append(p["slave"].X)
+                gap.append(np.where(p["valid"], p["g"], 0.0))
+                pres.append(p["pressure"])
+        if not X:
+            return np.zeros((0, 3)), np.zeros(0), np.zeros(0)
+        return np.concatenate(X), np.concatenate(gap), np.concatenate(pres)
+
+
+def contact_output_fields(problem, points: np.ndarray) -> dict[str, np.ndarray]:
+    """``contact_gap_m`` and ``contact_pressure_Pa`` at the output mesh's nodes ``points``
+    (n, 3) (0 off the contact surfaces); empty when the problem has no contact."""
+    cs = getattr(problem, "contact", None)
+    if cs is None:
+        return {}
+    from scipy.spatial import cKDTree
+
+    X, gap, pres = cs.nodal_fields()
+    g = np.zeros(len(points))
+    p = np.zeros(len(points))
+    if len(X):
+        d, idx = cKDTree(points).query(X)
+        ok = d <= 1e-9 * max(float(np.ptp(points, axis=0).max()), 1e-300)
+        g[idx[ok]] = gap[ok]
+        p[idx[ok]] = pres[ok]
+    return {"contact_gap_m": g, "contact_pressure_Pa": p}
+
+
+__all__ = ["ContactError", "ContactPair", "ContactSet", "contact_output_fields"]
