@@ -456,13 +456,16 @@ class ContactSet:
 
 def contact_output_fields(problem, points: np.ndarray) -> dict[str, np.ndarray]:
     """``contact_gap_m`` and ``contact_pressure_Pa`` at the output mesh's nodes ``points``
-    (n, 3) (0 off the contact surfaces); empty when the problem has no contact."""
+    (n, 3) (0 off the contact surfaces; nodes matched by reference coordinates); empty when
+    the problem has no contact, and on the ranks whose ``points`` is None. Collective."""
     cs = getattr(problem, "contact", None)
     if cs is None:
         return {}
     from scipy.spatial import cKDTree
 
     X, gap, pres = cs.nodal_fields()
+    if points is None:
+        return {}
     g = np.zeros(len(points))
     p = np.zeros(len(points))
     if len(X):

@@ -11,6 +11,9 @@ VTK's reader crashes on). The mesh keeps the input file's node and cell order an
     von_mises_Pa        (cell)  sqrt(3/2 dev(sigma) : dev(sigma)), Pa
     fibre_stretch       (cell)  |F a0|; NaN on cells without fibres
     fibre_stress_Pa     (cell)  a . sigma a, Pa; NaN on cells without fibres
+    contact_gap_m       (point) with contact pairs: the normal gap g_N of each contact
+                        surface node, m (< 0: penetration; 0 elsewhere)
+    contact_pressure_Pa (point) with contact pairs: eps <-g_N>, Pa (lambdamuscle.fem.contact)
     node_id, cell_id, region, set_NAME, muscle_NAME   (static, see output_mesh)
 
 The XML is rewritten atomically after each step, so a running or killed job's file is
@@ -27,6 +30,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from lambdamuscle.fem.contact import contact_output_fields
 from lambdamuscle.io.atomic import atomic_write_text
 from lambdamuscle.io.fields import FieldSampler
 from lambdamuscle.io.output_mesh import OutputMesh
@@ -34,7 +38,8 @@ from lambdamuscle.io.output_mesh import OutputMesh
 #: sampler field -> (name in the files, unit)
 FIELDS = {"displacement": ("displacement_m", "m"), "J": ("J", "1"),
           "von_mises": ("von_mises_Pa", "Pa"), "fibre_stretch": ("fibre_stretch", "1"),
-          "fibre_stress": ("fibre_stress_Pa", "Pa")}
+          "fibre_stress": ("fibre_stress_Pa", "Pa"),
+          "contact_gap": ("contact_gap_m", "m"), "contact_pressure": ("contact_pressure_Pa", "Pa")}
 STATIC_UNITS = {"node_id": "id", "cell_id": "id", "region": "index"}
 
 
@@ -45,6 +50,8 @@ def sample(layout: OutputMesh, sampler: FieldSampler) -> dict[str, tuple[str, np
     out = {FIELDS["displacement"][0]: ("Node", layout.displacement(sampler))}
     for name in sampler.cell_fields:
         out[FIELDS[name][0]] = ("Cell", layout.cell_values(sampler, name))
+    for name, values in contact_output_fields(sampler.problem, layout.points).items():
+        out[name] = ("Node", values)
     return out if layout.comm.rank == 0 else {}
 
 

@@ -22,7 +22,8 @@ from lambdamuscle.solvers.newton import TANGENT_POLICIES
 from lambdamuscle.solvers.stepping import StepControl
 
 __all__ = [
-    "GENERATORS", "MUSCLE_LAWS", "AnalysisSpec", "BoundarySpec", "MaterialSpec", "MeshSpec",
+    "GENERATORS", "MUSCLE_LAWS", "AnalysisSpec", "BoundarySpec", "ContactSpec", "MaterialSpec",
+    "MeshSpec",
     "ModelSpec", "MuscleSpec", "NewtonSpec", "OutputSpec", "PointMassSpec", "ProbeSpec",
     "SetSpec",
 ]
@@ -209,6 +210,32 @@ class SupportBC(_BC):
         return self
 
 
+class ContactSpec(Strict):
+    """[[contact]]: frictionless penalty contact between two boundary surfaces (node sets:
+    the boundary faces with all their nodes in the set; ``facing_*`` keeps the faces whose
+    outward normal points that way); lambdamuscle.fem.contact."""
+    name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z_][A-Za-z0-9_]*$")]
+    surface_a: Annotated[str, Field(min_length=1)]
+    surface_b: Annotated[str, Field(min_length=1)]
+    facing_a: FacingSpec | None = None
+    facing_b: FacingSpec | None = None
+    method: Literal["penalty"] = "penalty"
+    penalty: Q("stiffness_per_area", gt=0) | None = None
+    modulus: Q("pressure", gt=0) | None = None
+    factor: Q("dimensionless", gt=0) = 100.0
+    two_pass: bool = True
+    search_radius: Q("length", gt=0) | None = None
+
+    @model_validator(mode="after")
+    def _stiffness(self):
+        if (self.penalty is None) == (self.modulus is None):
+            raise custom("give one of penalty (Pa/m) or modulus (Pa, with factor: "
+                         "eps = factor * modulus / h)")
+        if self.surface_a == self.surface_b and self.facing_a == self.facing_b:
+            raise custom(f"surface_a and surface_b are the same surface {self.surface_a!r}")
+        return self
+
+
 BoundarySpec = Annotated[FixedBC | DisplacementBC | NodalForceBC | TractionBC | PressureBC
                          | SupportBC, Field(discriminator="type")]
 BOUNDARY_TYPES = ("fixed", "displacement", "nodal-force", "traction", "pressure", "support")
@@ -333,6 +360,7 @@ class ModelSpec(Strict):
     materials: Annotated[list[MaterialSpec], Field(min_length=1)]
     muscles: list[MuscleSpec] = []
     boundary: list[BoundarySpec] = []
+    contact: list[ContactSpec] = []
     analysis: AnalysisSpec = AnalysisSpec()
     output: OutputSpec = OutputSpec()
     #: ``lambdamuscle inverse``'s table, checked by modelfile.inverse_spec
@@ -340,7 +368,8 @@ class ModelSpec(Strict):
 
     @model_validator(mode="after")
     def _unique_names(self):
-        for what, items in (("muscle", self.muscles), ("probe", self.output.probes)):
+        for what, items in (("muscle", self.muscles), ("probe", self.output.probes),
+                            ("contact", self.contact)):
             seen = set()
             for it in items:
                 if it.name in seen:

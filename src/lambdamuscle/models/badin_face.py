@@ -40,6 +40,7 @@ from lambdamuscle.mesh.fibres import ring_fibres
 from lambdamuscle.mesh.meshdata import MeshData
 from lambdamuscle.mesh.readers import read_ansys, read_id_list
 from lambdamuscle.mesh.sets import boundary_face_normals, cell_set_from_ids, node_set_from_ids
+from lambdamuscle.models.face_contact import lip_contact_surfaces
 
 FIXED_SETS = ("edge", "nose", "zygomatic", "jaw")
 MESH_FILES = ("badinface_oop_csa_midsagittal.node", "badinface_oop_csa_midsagittal.elem")
@@ -153,4 +154,5 @@ def load_badin_face(folder: str | Path, ring: str = "7M") -> FaceModelData:
     md.node_sets["upper_lip_point"] = np.array([up])
     md.node_sets["lower_lip_point"] = np.array([lo])
     md.node_sets["teeth_surface"] = teeth_surface_nodes(md)
+    lip_contact_surfaces(md, folder, z_slit)  # upper_lip_contact, lower_lip_contact
     return FaceModelData(md, muscle, up, lo, z_slit=z_slit)
