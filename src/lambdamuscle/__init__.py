@@ -76,6 +76,7 @@ _export("lambdamuscle.fem.solid", "SolidProblem", "MaterialRegion", "ModelError"
 _export("lambdamuscle.fem.boundary", "Dirichlet", "fixed", "NodalForce", "Traction",
         "Pressure", "UnilateralSupport", "BoundaryError")
 _export("lambdamuscle.fem.rigid_motion", "RigidMotion")
+_export("lambdamuscle.fem.contact", "ContactPair", "ContactError")
 _export("lambdamuscle.fem.dynamics", "Dynamics", "modal_analysis")
 _export("lambdamuscle.fem.probes", "evaluate_at")
 # solvers

@@ -56,6 +56,7 @@ from lambdamuscle.mesh.fibres import ring_fibres
 from lambdamuscle.mesh.meshdata import MeshData
 from lambdamuscle.mesh.readers import read_ansys, read_id_list
 from lambdamuscle.mesh.sets import boundary_face_normals, cell_set_from_ids, node_set_from_ids
+from lambdamuscle.models.face_contact import lip_contact_surfaces
 
 FIXED_SETS = ("edge", "nose", "zygomatic", "jaw")
 MESH_FILES = ("badinface_oop_csa_midsagittal.node", "badinface_oop_csa_midsagittal.elem")
@@ -196,6 +197,7 @@ def load_badin_face(folder: str | Path, ring: str = "7M",
     left, right = commissure_nodes(md, z_slit)
     md.node_sets["commissure_left"] = np.array([left])
     md.node_sets["commissure_right"] = np.array([right])
+    lip_contact_surfaces(md, folder, z_slit)  # upper_lip_contact, lower_lip_contact
     muscles = report = None
     if (folder / NODE_FILE).exists() or (folder / MACRO_FILE).exists():
         muscles = read_face_muscles(folder)
