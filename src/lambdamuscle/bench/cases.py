@@ -11,12 +11,17 @@
   [0, 1], full Newton, dt 0.1 with cut-back, pseudo-transient continuation past the fold near
   a = 0.355); answers: the x-displacement of the lip points at a = 1 and the steps solved by
   continuation.
+- ``face-gesture``: the closure gesture /p/ (``gesture_closure_dfm.toml`` of
+  :mod:`lambdamuscle.experiments.gestures`: DFM OOM, the jaw closing, lip-lip and lip-teeth
+  contact), dynamic, 1 s simulated; the lip measures are read every step (timed as output),
+  nothing is written; answers: the final protrusions, aperture height and width and the
+  largest contact penetration.
 - ``antagonist``: the 3D agonist-antagonist pair to equilibrium (experiments/antagonist,
   default settings); answers: junction displacement / L0 and the wall force.
 
 A warm-up variant of each case (``warmup=True``) compiles the same forms on a small model
 (cube N = 2; antagonist with 2 cells per muscle and 2 steps; face: 2 steps; face-quasistatic:
-one step to a = 0.1).
+one step to a = 0.1; face-gesture: 2 steps).
 """
 
 from __future__ import annotations
@@ -30,19 +35,20 @@ from pathlib import Path
 BADIN_NODE_FILE = "badinface_oop_csa_midsagittal.node"
 FACE_T_END = 0.5
 FACE_DT = 0.005  # the face command's default time step
+GESTURE_T_END = 1.0
 
 
 @dataclass(frozen=True)
 class Case:
     name: str
-    kind: str          # "cube" | "face" | "face-qs" | "antagonist"
+    kind: str          # "cube" | "face" | "face-qs" | "face-gesture" | "antagonist"
     description: str
     n: int = 0         # cube resolution
     model: str = ""    # face muscle law
 
     @property
     def needs_badin(self) -> bool:
-        return self.kind in ("face", "face-qs")
+        return self.kind in ("face", "face-qs", "face-gesture")
 
 
 CASES: dict[str, Case] = {
@@ -58,6 +64,8 @@ CASES: dict[str, Case] = {
     "face-quasistatic": Case("face-quasistatic", "face-qs", "Badin face, Hill orbicularis "
                              "oris, quasi-static to full activation (examples/"
                              "face_quasistatic.toml)", model="hill"),
+    "face-gesture": Case("face-gesture", "face-gesture", "Badin face, closure gesture /p/ "
+                         "(DFM OOM, jaw closing, lip contact), dynamic, 1 s", model="dfm"),
     "antagonist": Case("antagonist", "antagonist", "3D agonist-antagonist pair to "
                        "equilibrium (10 quasi-static steps)"),
 }
@@ -124,7 +132,7 @@ def execute(case: Case, timer, comm=None, warmup: bool = False,
         from lambdamuscle._dolfinx import MPI
         comm = MPI.COMM_WORLD
     runners: dict[str, Callable] = {"cube": _cube, "face": _face, "face-qs": _face_quasistatic,
-                                    "antagonist": _antagonist}
+                                    "face-gesture": _face_gesture, "antagonist": _antagonist}
     return runners[case.kind](case, timer, comm, warmup, t_end)
 
 
@@ -210,6 +218,47 @@ def _face_quasistatic(case, timer, comm, warmup, t_end):
                        {"simulated": f"pseudo-time 0..{t_end:g} (activation)",
                         "model": str(FACE_QS_MODEL), "badin_dir": str(badin_dir())},
                        construct)
+
+
+def _face_gesture(case, timer, comm, warmup, t_end):
+    from lambdamuscle.experiments.gestures import NodeDisplacements, gesture_model, slit_height
+    from lambdamuscle.experiments.lip_measures import lip_landmarks, measure_lips
+    from lambdamuscle.modelfile import prepare
+    from lambdamuscle.modelfile.build import step_control
+
+    missing = badin_missing_message()
+    if missing:
+        raise FileNotFoundError(missing)
+    t_end = GESTURE_T_END if t_end is None else float(t_end)
+    if warmup:
+        t_end = 2 * FACE_DT
+    t0 = time.perf_counter()
+    model = gesture_model("closure", case.model, badin_dir(), t_end=t_end, progress=False)
+    model.spec.output.xdmf_every = 0
+    sim = prepare(model, comm)
+    pr = sim.problem
+    construct = time.perf_counter() - t0
+    marks = lip_landmarks(sim.mesh, slit_height(sim.mesh))
+    nodes = marks.nodes
+    probe = NodeDisplacements(pr, sim.mesh.points[nodes])
+    state = {"m": None, "pen": 0.0}
+
+    def on_step(rec) -> None:
+        pos = dict(zip(nodes.tolist(), sim.mesh.points[nodes] + probe.values(), strict=True))
+        state["m"] = measure_lips(marks, pos)
+        res = pr.contact_results()
+        state["pen"] = max([state["pen"], *(r["max_penetration_m"] for r in res.values())])
+
+    timer.run(pr, step_control(model), on_step=on_step)
+    m = state["m"] or {}
+    return CaseOutcome(pr, {"upper_lip_protrusion_m": m.get("upper_lip_protrusion"),
+                            "lower_lip_protrusion_m": m.get("lower_lip_protrusion"),
+                            "aperture_height_m": m.get("aperture_height"),
+                            "aperture_width_m": m.get("aperture_width"),
+                            "max_penetration_m": state["pen"]},
+                       {"simulated_s": t_end, "dt_s": model.spec.analysis.dt,
+                        "scheme": model.spec.analysis.scheme, "model": str(model.file),
+                        "badin_dir": str(badin_dir())}, construct)
 
 
 def _antagonist(case, timer, comm, warmup, t_end):

@@ -217,7 +217,7 @@ class _Recorder:
             res = contact()
             if res:
                 self.source = "contact"
-                pen = max(float(r["max_penetration"]) for r in _results(res))
+                pen = max(float(r["max_penetration_m"]) for r in res.values())
         return [m["upper_lip_protrusion"], m["lower_lip_protrusion"], m["aperture_height"],
                 m["aperture_width"], max(pen, 0.0)]
 
@@ -237,13 +237,6 @@ class _Recorder:
         if self.everywhere is None:
             self.everywhere = NodeDisplacements(sim.problem, sim.mesh.points)
         return self.everywhere.values()
-
-
-def _results(res) -> list[dict]:
-    """Contact results as a list of per-pair dicts (a dict of pairs or a list)."""
-    if isinstance(res, dict):
-        return [v if isinstance(v, dict) else vars(v) for v in res.values()]
-    return [r if isinstance(r, dict) else vars(r) for r in res]
 
 
 def run_gesture(name: str, mesh_dir: str | Path, model: str = "dfm",

@@ -24,14 +24,14 @@ ramus up to its posterior-superior end, x <= 0.146 m, z <= 0.138 m, at |y| = 0.0
 condyle sits just behind and at the height of that end, below the root of the zygomatic
 arch, whose ligament attachments lie at z = 0.134-0.137 m. The lateral hinge axis through
 both condyles then passes 0.150 m / 0.135 m in x / z. Checks against the literature on the
-mandible's proportions: Bonwill's triangle (condyle to lower incisal point about 10 cm;
-Bonwill 1899, as in Okeson, Management of Temporomandibular Disorders and Occlusion, 2013):
-here 11 cm from the lower incisal edge behind the lips (x = 0.055, z = 0.095 m, the lower
-lip's mucosal surface at the slit) to a condyle at y = +-0.05 m; the Balkwill angle (between
+mandible's proportions: Bonwill's triangle (condyle to lower incisal point about 4 inches,
+10 cm, in the dental anatomy literature): here 11 cm from the lower incisal edge behind the
+lips (x = 0.055, z = 0.095 m, the lower lip's mucosal surface at the slit) to a condyle at
+y = +-0.05 m; the Balkwill angle (between
 Bonwill's triangle and the occlusal plane, about 26 deg): here 21 deg with a horizontal
-occlusal plane. The estimate is good to about 1 cm; speech jaw rotations are a few degrees
-(about 10-15 deg for /a/; Vatikiotis-Bateson & Ostry 1995, J. Phonetics 23: 101-117), so a
-1 cm error of the axis moves the incisors by about 1 cm * theta, under 0.3 mm.
+occlusal plane. The estimate is good to about 1 cm; speech jaw rotations are of the order of
+10 deg or less (Vatikiotis-Bateson & Ostry 1995, J. Phonetics 23: 101-117), so a 1 cm error
+of the axis moves the incisors by about 1 cm * theta, under 2 mm.
 """
 
 from __future__ import annotations
