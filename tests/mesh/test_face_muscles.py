@@ -188,9 +188,9 @@ def test_vertices_outside_warn_with_muscle_node_and_distance(tmp_path, caplog):
              "114013 4.5e-3 -1.5e-3 2e-3\n")
     fm = read_face_muscles(_write(tmp_path, nodes=nodes))
     md = box_mesh(4e-3, 4e-3, 4e-3, 4, 4, 4, origin=(0.0, -3e-3, 0.0))
-    with pytest.warns(FaceMuscleWarning, match=r"face muscle RIS_left: 1 of its 3 fibre "
-                                               r"vertices lie outside the mesh: node 114013 "
-                                               r"at 0.50 mm"):
+    with pytest.warns(FaceMuscleWarning, match=r"face muscles: fibre vertices outside the "
+                                               r"mesh \(distance to its surface\): RIS_left: 1 "
+                                               r"of 3 \(node 114013 at 0.50 mm\); RIS_right"):
         report = add_face_muscle_sets(md, fm, radius=0.0)
     assert "node 114013 at 0.50 mm" in caplog.text
     assert report["RIS_left"]["outside"] == [(114013, pytest.approx(0.5e-3))]
@@ -208,9 +208,8 @@ def test_badin_sets_counts_and_unions():
         warnings.simplefilter("always")
         face = load_badin_face(require_badin())
     md, rep = face.mesh, face.muscle_report
-    outside = [w for w in caught if issubclass(w.category, FaceMuscleWarning)]
-    assert any("BUC_left" in str(w.message) and "node 114021 at 4.05 mm" in str(w.message)
-               for w in outside)
+    outside = [str(w.message) for w in caught if issubclass(w.category, FaceMuscleWarning)]
+    assert len(outside) == 1 and "BUC_left: 7 of 12 (node 114021 at 4.05 mm" in outside[0]
     assert len(rep) == 22
     for m in face.muscles.muscles:
         left, right = md.cell_sets[f"{m}_left"], md.cell_sets[f"{m}_right"]

@@ -79,7 +79,7 @@ CASES = {
                                    "cell_set = \"right_hlf\"\nlaw = \"dfm\"",
                                    ["muscles[0].cell_set = \"right_hlf\"",
                                     "did you mean 'right_half'?",
-                                    "material cell sets: left_half, right_half"]),
+                                    "allowed: all, left_half, right_half"]),
     "set outside the mesh": ("wall = { where = \"x < 1e-9\" }", "wall = { ids = [1, 2, 999] }",
                              ["mesh.node_sets.wall.ids", "not in the mesh: [999]",
                               "ids run from 1 to 20"]),

@@ -221,8 +221,8 @@ def read_fibre_macro(path: str | Path) -> tuple[dict[int, str],
     return names, fibres
 
 
-def _suggest(name: str, known: Iterable[str]) -> str:
-    close = difflib.get_close_matches(name, list(known), n=3, cutoff=0.5)
+def _suggest(name: str, known: Iterable[str], n: int = 3) -> str:
+    close = difflib.get_close_matches(name, list(known), n=n, cutoff=0.5 if n > 1 else 0.6)
     return f" (did you mean {' or '.join(map(repr, close))}?)" if close else ""
 
 
@@ -379,33 +379,36 @@ def read_face_muscles(folder: str | Path | None = None, *, node_file: str | Path
 def union_cell_set(md, name: str | Iterable[str], add: bool = True):
     """(cells, polylines or None) of a cell-set name or union (``"OOP+MENT"``, a list): the
     union of the parts' cells; the parts' fibre polylines (``md.set_polylines``) when every
-    part has them. ``add``: store a union under its ``"A+B"`` name. Unknown part:
+    part has them. A ring is also known by its own name (``"7M"`` for ``"oop_7M"``), with
+    its centroid loop as fibre. ``add``: store the result under the name (``"A+B"``). Unknown part:
     :class:`FaceMuscleError` suggesting the closest names and listing the allowed ones."""
-    parts = split_muscle_names(name)
+    given = split_muscle_names(name)
+    key = "+".join(given)
+    if key in md.cell_sets and (key in md.set_polylines or len(given) == 1
+                                and not key.startswith(RING_PREFIX)):
+        return np.asarray(md.cell_sets[key], dtype=np.int64), md.set_polylines.get(key)
     cells, polys = [], []
-    for i, part in enumerate(parts):
+    for part in given:
         if part not in md.cell_sets and RING_PREFIX + part in md.cell_sets:
             part = RING_PREFIX + part  # a ring by its own name: "7M" is "oop_7M"
         if part.startswith(RING_PREFIX) and part in md.cell_sets \
                 and part not in md.set_polylines:
             _ring_polyline(md, part)
-        parts[i] = part
         if part not in md.cell_sets:
-            muscles = sorted(k for k in md.set_polylines)
+            muscles = sorted(k for k in md.set_polylines if "+" not in k)
             allowed = muscles if muscles else sorted(md.cell_sets)
             raise FaceMuscleError(
-                f"unknown muscle or cell set {part!r}{_suggest(part, md.cell_sets)}; allowed: "
+                f"unknown muscle or cell set {part!r}{_suggest(part, md.cell_sets, 1)}; allowed: "
                 f"{', '.join(allowed)}" + (" (or any cell set of the mesh; a union: 'A+B')"
                                           if muscles else ""))
         cells.append(np.asarray(md.cell_sets[part]))
         polys.append(md.set_polylines.get(part))
     union = np.unique(np.concatenate(cells)).astype(np.int64)
     lines = None if any(p is None for p in polys) else [q for p in polys for q in p]
-    key = "+".join(parts)
-    if add and len(parts) > 1:
-        md.cell_sets[key] = union
+    if add:
+        md.cell_sets.setdefault(key, union)
         if lines is not None:
-            md.set_polylines[key] = lines
+            md.set_polylines.setdefault(key, lines)
     return union, lines
 
 
@@ -436,8 +439,8 @@ def add_face_muscle_sets(md, muscles: FaceMuscles, radius: float = FACE_MUSCLE_R
     face gives its OOP; 3 mm gives 1.8 cm^3, 6 mm (the distance ArtiSynth's
     ``addElementsNearFibres`` uses in BadinFemMuscleFaceDemo) 9.1 cm^3, twice the ring.
 
-    Warns (:class:`FaceMuscleWarning` and a log line) for each muscle with fibre vertices
-    outside the mesh, naming the vertices and their distances to the mesh surface. Returns
+    Warns once (:class:`FaceMuscleWarning` and a log line) when fibre vertices lie outside
+    the mesh, naming for each muscle the vertices and their distances to the mesh surface. Returns
     per side-muscle: cells, cells passed through, vertices outside."""
     from lambdamuscle.mesh.polyline_cells import (
         cells_near_polylines,
@@ -446,6 +449,7 @@ def add_face_muscle_sets(md, muscles: FaceMuscles, radius: float = FACE_MUSCLE_R
     )
 
     report: dict[str, dict] = {}
+    notes: list[str] = []
     for name in muscles.names:
         polys = muscles.fibres[name]
         cells, through = cells_near_polylines(md, polys, radius)
@@ -460,14 +464,16 @@ def add_face_muscle_sets(md, muscles: FaceMuscles, radius: float = FACE_MUSCLE_R
         if len(out):
             dist = distance_to_boundary(md, verts[out])
             outside = [(int(ids[k]), float(d)) for k, d in zip(out, dist, strict=True)]
-            msg = (f"face muscle {name}: {len(out)} of its {len(verts)} fibre vertices lie "
-                   "outside the mesh: " + ", ".join(f"node {i} at {d * 1e3:.2f} mm"
-                                                   for i, d in outside))
-            _log.warning(msg)
-            warnings.warn(msg, FaceMuscleWarning, stacklevel=2)
+            notes.append(f"{name}: {len(out)} of {len(verts)} (" + ", ".join(
+                f"node {i} at {d * 1e3:.2f} mm" for i, d in outside) + ")")
         md.cell_sets[name] = cells
         md.set_polylines[name] = [p.copy() for p in polys]
         report[name] = {"cells": len(cells), "through": len(through), "outside": outside}
+    if notes:
+        msg = ("face muscles: fibre vertices outside the mesh (distance to its surface): "
+               + "; ".join(notes))
+        _log.warning(msg)
+        warnings.warn(msg, FaceMuscleWarning, stacklevel=2)
     for base in muscles.muscles:
         sides = [f"{base}_{s}" for s in SIDES if f"{base}_{s}" in muscles.fibres]
         md.cell_sets[base] = np.unique(np.concatenate([md.cell_sets[s] for s in sides]))

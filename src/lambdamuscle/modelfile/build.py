@@ -18,6 +18,7 @@ from lambdamuscle.fem.fe_mesh import FEMesh, create_fe_mesh
 from lambdamuscle.fem.point_mass import PointMass
 from lambdamuscle.fem.solid import MaterialRegion, SolidProblem
 from lambdamuscle.mesh.meshdata import MeshData
+from lambdamuscle.modelfile.meshbuild import muscle_own_fibres
 from lambdamuscle.modelfile.model import Model
 from lambdamuscle.muscle.fe_muscle import FEMuscle, Muscle
 from lambdamuscle.muscle.params import DFMParams, HillParams
@@ -90,7 +91,9 @@ def build_simulation(model: Model, md: MeshData, comm=MPI.COMM_WORLD) -> Simulat
                                           for i, p in enumerate(a.point_masses)])
     pr = SolidProblem(fm, regions, formulation=a.formulation, dirichlet=dirichlet, loads=loads,
                       supports=supports,
-                      muscles=[Muscle(m.name, m.cell_set, _law(m)) for m in model.muscles],
+                      muscles=[Muscle(m.name, m.cell_set, _law(m),
+                                      fibres=muscle_own_fibres(model, md, m))
+                               for m in model.muscles],
                       dynamics=dynamics, quadrature_degree=a.quadrature_degree,
                       newton=newton_options(model), variations=a.variations)
     return Simulation(model, md, fm, pr, pr.muscles, pr.dynamics)

@@ -31,7 +31,7 @@ from lambdamuscle.modelfile.plausible import check_mesh_size
 from lambdamuscle.modelfile.schema import CELL_TYPES, SetSpec
 from lambdamuscle.modelfile.units import UnitError, parse_quantity
 
-__all__ = ["GENERATOR_PARAMETERS", "build_mesh"]
+__all__ = ["GENERATOR_PARAMETERS", "build_mesh", "muscle_own_fibres"]
 
 MAX_CELLS = 2_000_000
 _REQUIRED = object()
@@ -49,7 +49,7 @@ GENERATOR_PARAMETERS: dict[str, dict[str, tuple[str, object]]] = {
                  "cell_type": ("cell_type", "hexahedron"), "core": ("fraction", 0.5)},
     "lips": {"resolution": ("count", 2), "cell_type": ("cell_type", "hexahedron"),
              **{k: ("length", v) for k, v in _LIPS_LENGTHS.items()}},
-    "badin-face": {"ring": ("name", "7M")},
+    "badin-face": {"ring": ("name", "7M"), "muscle_radius": ("length", 4e-3)},
 }
 
 
@@ -101,15 +101,18 @@ def _length(v, path, dim: str = "length") -> float:
         raise ModelFileError(str(exc), path=path, value=v) from None
 
 
-def _badin_face(folder: Path, ring: str) -> MeshData:
+def _badin_face(folder: Path, ring: str, muscle_radius: float = 4e-3) -> MeshData:
     """The Badin face data in ``folder`` (:mod:`lambdamuscle.models.badin_face`): its sets,
     ring fibres on the orbicularis oris ring ``ring``, whose cells are also the set
-    ``muscle``."""
+    ``muscle``, and the face muscles (``RIS_left``, ``RIS_right``, ``RIS``, ...: cells within
+    ``muscle_radius`` of their fibres, fibre polylines in ``md.set_polylines``)."""
+    from lambdamuscle.mesh.face_muscles import FaceMuscleError
     from lambdamuscle.models.badin_face import FaceDataError, load_badin_face
 
     try:
-        face = load_badin_face(folder, ring)
-    except (FaceDataError, MeshReadError, MeshQualityError, FibreError) as exc:
+        face = load_badin_face(folder, ring, muscle_radius)
+    except (FaceDataError, MeshReadError, MeshQualityError, FibreError,
+            FaceMuscleError) as exc:
         msg = str(exc)
         field = ("mesh", "parameters", "ring") if msg.startswith("ring ") else "data_folder"
         raise ModelFileError(f"the badin-face generator: {msg}", path=field,
@@ -123,7 +126,7 @@ def _generate(gen: str, params: dict, folder: Path = Path(".")) -> MeshData:
     a = _generator_args(gen, params)
     p = ("mesh", "parameters")
     if gen == "badin-face":
-        return _badin_face(folder, a["ring"])
+        return _badin_face(folder, a["ring"], a["muscle_radius"])
     if gen == "box":
         n = a["nx"] * a["ny"] * a["nz"] * (1 if a["cell_type"] == "hexahedron" else 6)
         if n > MAX_CELLS:
@@ -294,6 +297,49 @@ def _need_set(sets: dict, kind: str, name: str, path) -> np.ndarray:
     return sets[name]
 
 
+def _muscle_set(md: MeshData, mu) -> np.ndarray:
+    """A muscle's cells: a cell set, a ring by its own name ("7M") or a union "A+B" (added
+    to the mesh's sets under that name)."""
+    from lambdamuscle.mesh.face_muscles import FaceMuscleError, union_cell_set
+
+    path = ("muscles", mu.index, "cell_set")
+    try:
+        cells, _ = union_cell_set(md, mu.cell_set)
+    except FaceMuscleError as exc:
+        raise ModelFileError(str(exc), path=path, value=mu.cell_set) from None
+    md.cell_sets.setdefault(mu.cell_set, cells)
+    if len(cells) == 0:
+        raise ModelFileError("the cell set is empty", path=path, value=mu.cell_set)
+    return cells
+
+
+def muscle_own_fibres(model: Model, md: MeshData, mu):
+    """The fibres a muscle takes for itself (a fibre field of its own at the quadrature
+    points), or None when it uses the problem's per-cell field:
+
+    - ``fibres = "mesh"`` on a set with fibre polylines (the face muscles, a ring by its
+      name, their unions): the nearest polyline segment's direction;
+    - on a cell set that carries no material of its own: ``{ constant = [...] }`` that
+      vector, ``{ polyline = "file" }`` the nearest segment of that polyline (so that
+      muscles sharing cells keep their own directions)."""
+    from lambdamuscle.mesh.polyline_cells import PolylineFibres
+
+    spec = mu.fibres
+    kind = "mesh" if spec is None else spec.kind
+    if kind == "mesh" and mu.cell_set in md.set_polylines:
+        return PolylineFibres(md.set_polylines[mu.cell_set])
+    if mu.cell_set in {m.cell_set for m in model.materials}:
+        return None
+    if kind == "constant":
+        return tuple(np.asarray(spec.vector) / np.linalg.norm(spec.vector))
+    if kind == "polyline":
+        pts = np.asarray(spec.points) * model.spec.mesh.scale
+        if spec.closed:
+            pts = np.vstack([pts, pts[:1]])
+        return PolylineFibres([pts])
+    return None
+
+
 # ------------------------------------------------------------------------------ fibres
 def _fibres(model: Model, md: MeshData) -> None:
     own = md.cell_fibres
@@ -302,7 +348,8 @@ def _fibres(model: Model, md: MeshData) -> None:
     items = [(("materials", m.index, "fibres"), m.cell_set, m.fibres, m.material.has_fibres,
               f"material law {m.law!r}") for m in model.materials]
     items += [(("muscles", m.index, "fibres"), m.cell_set, m.fibres, True,
-               f"muscle {m.name!r}") for m in model.muscles]
+               f"muscle {m.name!r}") for m in model.muscles
+              if muscle_own_fibres(model, md, m) is None]
     for path, cset, spec, needs, what in items:
         cells = md.cell_sets[cset]
         if spec is None:
@@ -361,7 +408,9 @@ def _build_mesh(model: Model) -> MeshData:
     else:
         md = _generate(m.generator, m.parameters, model.data_folder)
         if m.scale != 1.0:
-            md = md.copy(points=md.points * m.scale)
+            md = md.copy(points=md.points * m.scale,
+                         set_polylines={k: [p * m.scale for p in v]
+                                        for k, v in md.set_polylines.items()})
     if not np.all(np.isfinite(md.points)):
         bad = int(np.flatnonzero(~np.all(np.isfinite(md.points), axis=1))[0])
         raise ModelFileError(f"node {int(md.original_node_ids[bad])} has non-finite "
@@ -392,7 +441,7 @@ def _build_mesh(model: Model) -> MeshData:
                              "(e.g. a cell set { all = true, exclude = [...] })",
                              path="materials")
     for mu in model.muscles:
-        _need_set(md.cell_sets, "cell", mu.cell_set, ("muscles", mu.index, "cell_set"))
+        _muscle_set(md, mu)
     faces = None
     for b in model.boundary:
         path = ("boundary", b.index, "node_set")

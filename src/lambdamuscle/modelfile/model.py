@@ -147,11 +147,7 @@ def _resolve(raw: dict, spec: ModelSpec, file: Path) -> Model:
     muscles = []
     for i, mu in enumerate(spec.muscles):
         path = ("muscles", i)
-        if mu.cell_set not in seen:
-            raise ModelFileError(
-                f"carries no material{suggest(mu.cell_set, seen)}; a muscle acts on the cell "
-                f"set of a [[materials]] entry (material cell sets: {', '.join(seen)})",
-                path=(*path, "cell_set"), value=mu.cell_set)
+        # any cell set or union "A+B" of the mesh (checked with the mesh, meshbuild)
         params = muscle_parameters(mu.law, mu.parameters, path)
         cpath = (*path, "command")
         if is_rc(mu.command):

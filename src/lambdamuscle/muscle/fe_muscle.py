@@ -51,6 +51,8 @@ class Muscle:
 
 
 def _union_cells(fm, name: str, muscle: str) -> np.ndarray:
+    if name in fm.cell_sets:
+        return np.asarray(fm.cell_sets[name], dtype=np.int32)
     parts = [p.strip() for p in str(name).split("+")]
     cells = []
     for part in parts:
