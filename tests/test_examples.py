@@ -16,7 +16,9 @@ EXAMPLES = sorted((REPO / "examples" / "python").glob("[0-9][0-9]_*.py"))
 #: extra command-line arguments (short runs of the long demos)
 ARGS = {"04_lips_protrusion.py": ["0.05"]}
 #: scripts that write files take an output folder (a temporary one here)
-OUT_ARG = {"07_inverse_trajectory.py"}
+OUT_ARG = {"07_inverse_trajectory.py", "08_face_muscles.py"}
+#: files a script writes into its output folder, read back here (unless it was skipped)
+WRITES = {"08_face_muscles.py": ["face_muscles.png"]}
 #: what each script must print (a number where a number is computed)
 EXPECT = {
     "01_box_muscle_dfm.py": r"tip displacement at t = 0\.30 s: -\d\.\d+ mm",
@@ -26,6 +28,7 @@ EXPECT = {
     "05_parallel.py": r"2 rank\(s\): \d+ Newton iterations, end force \d\.\d+ N",
     "06_inverse.py": r"6 mm: reached False, r = 0\.0500",
     "07_inverse_trajectory.py": r"hill: quasi-static inverse within",
+    "08_face_muscles.py": r"RIS_left: \d+ cells|skipped: the Badin face data is not at",
 }
 MPI = {"05_parallel.py": 2}
 
@@ -50,6 +53,12 @@ def test_example_runs(script, tmp_path):
     proc = _run(script, tmp_path)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert re.search(EXPECT[script.name], proc.stdout), proc.stdout
+    if "skipped:" not in proc.stdout:
+        import imageio.v3 as iio
+
+        for name in WRITES.get(script.name, []):
+            image = iio.imread(tmp_path / name)
+            assert image.ndim == 3 and min(image.shape[:2]) > 300, image.shape
 
 
 def test_box_example_is_short():
