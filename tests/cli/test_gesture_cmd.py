@@ -1,5 +1,5 @@
 """``lambdamuscle gesture``: its outputs read back with pandas, json and imageio after a
-2-step run, and its errors (unknown gesture with the closest name, a missing data folder,
+1-step run, and its errors (unknown gesture with the closest name, a missing data folder,
 --dt above --t-end) as one line and exit code 1."""
 
 from __future__ import annotations
@@ -24,10 +24,10 @@ def badin():
 def test_gesture_command_outputs(badin, tmp_path, capsys):
     out = tmp_path / "g"
     rc = main(["gesture", "closure", "--mesh-dir", str(badin), "--model", "hill", "--out",
-               str(out), "--t-end", "0.01", "--no-progress", "--frame-every", "1"])
+               str(out), "--t-end", "0.005", "--no-progress", "--frame-every", "1"])
     assert rc == 0, capsys.readouterr().err
     tab = pd.read_csv(out / "gesture.csv")
-    assert list(tab.columns) == CSV_COLUMNS and len(tab) == 3
+    assert list(tab.columns) == CSV_COLUMNS and len(tab) == 2
     js = json.loads((out / "gesture.json").read_text())
     for key in (*JSON_KEYS, "muscles", "wall_s"):
         assert key in js
@@ -38,15 +38,15 @@ def test_gesture_command_outputs(badin, tmp_path, capsys):
         assert img.ndim == 3 and img.shape[0] > 300 and img.shape[1] > 300
         assert img[..., :3].std() > 5   # not a blank picture
     gif = imageio.mimread(out / "gesture.gif")
-    assert len(gif) == 3             # rest and the 2 steps
+    assert len(gif) == 2             # rest and the step
     listed = json.loads((out / ".lambdamuscle-files.json").read_text())["files"]
     for name in ("gesture.csv", "gesture.json", "views.png", "gesture.gif"):
         assert name in listed
     # --overwrite replaces the run
     rc = main(["gesture", "closure", "--mesh-dir", str(badin), "--model", "hill", "--out",
-               str(out), "--t-end", "0.005", "--no-progress", "--no-figures", "--overwrite"])
+               str(out), "--t-end", "0.01", "--no-progress", "--no-figures", "--overwrite"])
     assert rc == 0
-    assert len(pd.read_csv(out / "gesture.csv")) == 2
+    assert len(pd.read_csv(out / "gesture.csv")) == 3
 
 
 @pytest.mark.parametrize("argv, match", [

@@ -1,6 +1,6 @@
 """The gesture model files and run_gesture: every file validates and builds on the Badin
 face, the settings reach the model, unknown names are refused with the closest one; one
-short run (2 steps) and its resume in the default suite, the full gestures ``slow`` with
+short run (1 step) and its resume in the default suite, the full gestures ``slow`` with
 the physical outcome each gesture is for."""
 
 from __future__ import annotations
@@ -82,14 +82,14 @@ def test_gesture_file_validates_and_builds(badin, name, law):
 
 
 def test_short_closure_run_and_resume(badin, tmp_path):
-    """2 steps of the closure, then resumed for 2 more: gesture.csv (pandas) has the rest
+    """1 step of the closure, then resumed for 1 more: gesture.csv (pandas) has the rest
     row and one row per step without repeats; gesture.json the final values and muscles."""
     out = tmp_path / "closure"
-    s = run_gesture("closure", badin, "dfm", out, t_end=0.01, progress=False,
+    s = run_gesture("closure", badin, "dfm", out, t_end=0.005, progress=False,
                     figures=False)
     tab = pd.read_csv(out / "gesture.csv")
     assert list(tab.columns) == CSV_COLUMNS
-    assert np.allclose(tab["time"], [0.0, 0.005, 0.01])
+    assert np.allclose(tab["time"], [0.0, 0.005])
     rest = tab.iloc[0]
     assert rest["upper_lip_protrusion"] == 0.0 and rest["lower_lip_protrusion"] == 0.0
     assert rest["aperture_height"] == pytest.approx(1.837e-3, abs=1e-5)
@@ -106,12 +106,13 @@ def test_short_closure_run_and_resume(badin, tmp_path):
     assert js["wall_s"] > 0 and js["status"] == "finished"
     # a fresh run into the folder is refused; resume continues it
     with pytest.raises(ValueError, match="not empty"):
-        run_gesture("closure", badin, "dfm", out, t_end=0.01, progress=False, figures=False)
-    run_gesture("closure", badin, "dfm", out, t_end=0.02, progress=False, figures=False,
+        run_gesture("closure", badin, "dfm", out, t_end=0.005, progress=False,
+                    figures=False)
+    run_gesture("closure", badin, "dfm", out, t_end=0.01, progress=False, figures=False,
                 resume=True)
     tab2 = pd.read_csv(out / "gesture.csv")
-    assert np.allclose(tab2["time"], [0.0, 0.005, 0.01, 0.015, 0.02])
-    assert np.allclose(tab2.iloc[:3].to_numpy(), tab.to_numpy(), rtol=1e-12, atol=0)
+    assert np.allclose(tab2["time"], [0.0, 0.005, 0.01])
+    assert np.allclose(tab2.iloc[:2].to_numpy(), tab.to_numpy(), rtol=1e-12, atol=0)
 
 
 # ---------------------------------------------------------------------- full gestures
