@@ -195,3 +195,46 @@ def test_muscle_errors():
                              fibres=A_X)])
     with pytest.raises(MuscleError, match="missing fibre directions"):
         _problem(md, [Muscle("m", "lower", HillParams(sigma_max=1e4, activation=0.5))])
+
+
+def _mpi_problem():
+    md = box_mesh(2 * L, L, L, 6, 3, 3)
+    cell_set_where(md, lambda x: x[:, 0] < L, name="left")
+    cell_set_where(md, lambda x: x[:, 0] > L, name="right")
+    cell_set_where(md, lambda x: x[:, 2] < 0.5 * L, name="lower")
+    fibre = PolylineFibres([np.array([[0.0, 0.0, 0.0], [2 * L, L, 0.5 * L]])])
+    muscles = [Muscle("mx", "left", HillParams(sigma_max=2e4, activation=0.1), fibres=A_X),
+               Muscle("md", "lower", HillParams(sigma_max=2e4, activation=0.15), fibres=fibre)]
+    regions = [MaterialRegion("left", make_material("neo-hookean", mu=1e4, kappa=1e7)),
+               MaterialRegion("right", make_material("neo-hookean", mu=3e4, kappa=1e7))]
+    bcs = [Dirichlet("xmin", c) for c in range(3)]
+    return SolidProblem(create_fe_mesh(md), regions, muscles=muscles, dirichlet=bcs)
+
+
+def test_two_ranks_match_one(tmp_path):
+    from pathlib import Path
+
+    from mpi_script import run_on_ranks  # tests/
+
+    one = run_on_ranks(Path(__file__), 1, tmp_path / "one.json")
+    two = run_on_ranks(Path(__file__), 2, tmp_path / "two.json")
+    assert two["ranks"] == 2
+    np.testing.assert_allclose(two["u"], one["u"], rtol=1e-9, atol=1e-15)
+    assert np.abs(one["u"]).max() > 1e-5   # the muscles moved it
+
+
+if __name__ == "__main__":
+    import json
+    import sys
+    from pathlib import Path
+
+    from mpi4py import MPI
+
+    pr = _mpi_problem()
+    pr.set_time(1.0)
+    assert pr.solve().converged
+    pts = [[2 * L, 0.5 * L, 0.5 * L], [1.5 * L, L, 0.0], [0.7 * L, 0.2 * L, 0.9 * L]]
+    u = pr.displacement_at(pts)
+    if MPI.COMM_WORLD.rank == 0:
+        Path(sys.argv[1]).write_text(json.dumps({"u": u.tolist(),
+                                                 "ranks": MPI.COMM_WORLD.size}))

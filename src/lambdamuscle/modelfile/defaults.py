@@ -28,6 +28,11 @@ orientation = "repair"      # "repair": reverse inverted cells; "check": inverte
 #      oo_front = 0.002, oo_back = 0.012, lip_front_halfwidth = 0.005; cell sets all tissue
 #      orbicularis_oris (with ring fibres), node sets bone outer_edge front upper_lip_front
 #      lower_lip_front upper_lip_point lower_lip_point slit_upper slit_lower
+# badin-face (data_folder: the Badin face data): ring = "7M", muscle_radius = 0.004; cell
+#      sets muscle (the ring) tissue oop_<ring>, the face muscles DAO BUC DLI MENT OOM OOP
+#      LLSAN LAO RIS ZYG LLS, each as <name>_left (y < 0) <name>_right and <name> (both),
+#      with their fibres (fibres = "mesh"); node sets edge nose zygomatic jaw lips
+#      teeth_surface upper_lip_point lower_lip_point
 lx = 0.01
 ly = 0.002
 lz = 0.002
@@ -61,7 +66,7 @@ law = "neo-hookean"         # neo-hookean (mu, kappa), mooney-rivlin (c10, kappa
 parameters = { mu = 5000.0, kappa = 1.0e6 }
 # fibres = ...              # laws with fibres: as for muscles (default: the mesh's own)
 
-[[muscles]]                 # active muscles, on the cell set of a material
+[[muscles]]                 # active muscles, on any cell set or a union "A+B" of them
 name = "muscle"
 cell_set = "all"
 law = "dfm"                 # "dfm" | "hill"
