@@ -54,6 +54,7 @@ _export("lambdamuscle.mesh.lips", "lips_mesh", "LipsGeometry")
 # the face muscles' fibres (Badin data), their cell sets, fibre directions from polylines
 _export("lambdamuscle.mesh.face_muscles", "read_face_muscles", "FaceMuscles",
         "FaceMuscleError", "FaceMuscleWarning", "add_face_muscle_sets", "union_cell_set",
+        "muscle_fibres",
         "FACE_MUSCLE_NAMES", "FACE_MUSCLE_RADIUS")
 _export("lambdamuscle.mesh.polyline_cells", "PolylineFibres", "cells_near_polylines")
 _export("lambdamuscle.models.badin_face", "load_badin_face")

@@ -231,3 +231,10 @@ def test_badin_sets_counts_and_unions():
     with pytest.raises(FaceMuscleError, match=r"unknown muscle or cell set 'RISS' \(did you "
                                               r"mean 'RIS'"):
         union_cell_set(md, "RISS")
+    # the Python way to a muscle's fibre field: lm.muscle_fibres (adds "6S+DLI" to the sets)
+    import lambdamuscle as lm
+
+    f = lm.muscle_fibres(md, "6S+DLI")
+    assert "6S+DLI" in md.cell_sets and len(f.polylines) == 1 + 4
+    with pytest.raises(FaceMuscleError, match="'tissue' has no fibre polylines"):
+        lm.muscle_fibres(md, "tissue")

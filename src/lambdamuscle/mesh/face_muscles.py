@@ -51,6 +51,7 @@ __all__ = [
     "FACE_MUSCLE_RADIUS",
     "FaceMuscleWarning",
     "add_face_muscle_sets",
+    "muscle_fibres",
     "union_cell_set",
     "FaceMuscleError",
     "FaceMuscles",
@@ -410,6 +411,21 @@ def union_cell_set(md, name: str | Iterable[str], add: bool = True):
         if lines is not None:
             md.set_polylines.setdefault(key, lines)
     return union, lines
+
+
+def muscle_fibres(md, name: str | Iterable[str]):
+    """The fibres of a muscle name, union or ring of ``md`` as a fibre field for
+    ``lm.Muscle(name, cell_set, law, fibres=...)``: the nearest segment of its polylines
+    (:class:`~lambdamuscle.mesh.polyline_cells.PolylineFibres`). Call it before
+    ``create_fe_mesh``: it adds a union (``"OOP+MENT"``) or a ring's own name (``"7M"``) to
+    the mesh's cell sets, so that the muscle can be put on it by that name."""
+    from lambdamuscle.mesh.polyline_cells import PolylineFibres
+
+    _, lines = union_cell_set(md, name)
+    if not lines:
+        raise FaceMuscleError(f"cell set {name!r} has no fibre polylines (a face muscle, a "
+                              "ring or a union of them has)")
+    return PolylineFibres(lines)
 
 
 def _ring_polyline(md, name: str) -> None:
