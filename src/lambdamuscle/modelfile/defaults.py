@@ -98,6 +98,19 @@ components = "xyz"          # fixed: "xyz", "x", [0, 2], ["x", "z"]
 #   origin = [x, y, z] (m: a plane obstacle instead), facing = { direction = [1, 0, 0],
 #   min_cos = 0.5 } (only faces whose outward normal points that way)
 
+# [[contact]]               # frictionless contact between two boundary surfaces (node sets:
+#                           # the boundary faces with all their nodes there); several allowed
+# name = "lips"             # unique; the key of the contact results
+# surface_a = "upper"       # node set
+# surface_b = "lower"       # node set
+# facing_a = { direction = [0, 0, -1], min_cos = 0.5 }   # optional face filters
+# facing_b = { direction = [0, 0, 1], min_cos = 0.5 }
+# method = "penalty"        # two-pass node-to-surface penalty (lambdamuscle.fem.contact)
+# modulus = 15000.0         # Pa: eps = factor * modulus / h (h the faces' size), or
+# factor = 100.0            #   penalty = eps (Pa/m)
+# two_pass = true           # false: surface_a is the only slave
+# search_radius = 0.003     # m (default 3 h): pairs within it get tangent entries
+
 [analysis]
 type = "quasi-static"       # "quasi-static" | "dynamic"
 t_end = 1.0                 # s (pseudo-time when quasi-static)
