@@ -108,6 +108,19 @@ components = "xyz"          # fixed: "xyz", "x", [0, 2], ["x", "z"]
 #   positive angle open the jaw with x backwards, z up) through point = [x, y, z] (m) or
 #   "badin-condyles" (the Badin face's estimate), plus translation = [[t, dx, dy, dz], ...]
 
+# [[contact]]               # frictionless contact between two boundary surfaces (node sets:
+#                           # the boundary faces with all their nodes there); several allowed
+# name = "lips"             # unique; the key of the contact results
+# surface_a = "upper"       # node set
+# surface_b = "lower"       # node set
+# facing_a = { direction = [0, 0, -1], min_cos = 0.5 }   # optional face filters
+# facing_b = { direction = [0, 0, 1], min_cos = 0.5 }
+# method = "penalty"        # two-pass node-to-surface penalty (lambdamuscle.fem.contact)
+# modulus = 15000.0         # Pa: eps = factor * modulus / h (h the faces' size), or
+# factor = 100.0            #   penalty = eps (Pa/m)
+# two_pass = true           # false: surface_a is the only slave
+# search_radius = 0.003     # m (default 3 h): pairs within it get tangent entries
+
 [analysis]
 type = "quasi-static"       # "quasi-static" | "dynamic"
 t_end = 1.0                 # s (pseudo-time when quasi-static)
