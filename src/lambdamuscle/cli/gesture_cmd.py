@@ -30,9 +30,10 @@ def add_parser(sub) -> None:
     p.add_argument("name", metavar="NAME",
                    help="the gesture: " + ", ".join(f"{k} ({v})" for k, v in GESTURES.items()))
     p.add_argument("--mesh-dir", required=True, help="folder laid out like the Badin face data")
-    p.add_argument("--model", choices=("dfm", "hill"), required=True,
-                   help="muscle law: dfm (a lambda* command per muscle) or hill (an "
-                        "excitation per muscle)")
+    p.add_argument("--model", choices=("dfm", "hill", "both"), required=True,
+                   help="muscle law: dfm (a lambda* command per muscle), hill (an "
+                        "excitation per muscle), or both (into OUT/dfm and OUT/hill, with "
+                        "OUT/profile_both.png comparing their final lip profiles)")
     p.add_argument("--out", required=True, type=out_folder,
                    help="output folder (created when missing)")
     p.add_argument("--t-end", type=number(0.0, 100.0, low_open=True), default=None,
@@ -60,7 +61,12 @@ def _rank0() -> bool:
 
 
 def run(args: argparse.Namespace) -> int:
-    from lambdamuscle.experiments.gestures import GestureFailedError, check_gesture, run_gesture
+    from lambdamuscle.experiments.gestures import (
+        GestureFailedError,
+        check_gesture,
+        run_gesture,
+        run_gesture_both,
+    )
 
     try:
         check_gesture(args.name)
@@ -74,14 +80,24 @@ def run(args: argparse.Namespace) -> int:
     if args.dt is not None and args.t_end is not None and args.dt > args.t_end:
         raise UsageError(f"--dt {args.dt:g} is larger than --t-end {args.t_end:g}; allowed: "
                          "0 < --dt <= --t-end")
+    kw = {"t_end": args.t_end, "dt": args.dt, "overwrite": args.overwrite,
+          "resume": args.resume, "progress": False if args.no_progress else None,
+          "figures": not args.no_figures, "frame_every": args.frame_every}
     try:
-        s = run_gesture(args.name, mesh, args.model, args.out, t_end=args.t_end, dt=args.dt,
-                        overwrite=args.overwrite, resume=args.resume,
-                        progress=False if args.no_progress else None,
-                        figures=not args.no_figures, frame_every=args.frame_every)
+        if args.model == "both":
+            both = run_gesture_both(args.name, mesh, args.out, **kw)
+            rc = 0
+            for law, s in both.items():
+                rc = max(rc, _report(args, s, f"{args.out}/{law}"))
+            return rc
+        s = run_gesture(args.name, mesh, args.model, args.out, **kw)
     except GestureFailedError as exc:
         print(f"lambdamuscle gesture: {exc}", file=sys.stderr)
         return 3
+    return _report(args, s, args.out)
+
+
+def _report(args, s: dict, out) -> int:
     if s["status"] == "interrupted":
         term = s["signal"] == signal.SIGTERM
         if _rank0():
@@ -91,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
     if _rank0():
         from lambdamuscle.io.progress import print_summary
 
-        print_summary(f"gesture {args.name} ({args.model})", {
+        print_summary(f"gesture {args.name} ({s['model']})", {
             "upper / lower lip protrusion (mm)":
                 f"{1e3 * s['upper_lip_protrusion_m']:.3f} / "
                 f"{1e3 * s['lower_lip_protrusion_m']:.3f}",
@@ -102,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
             "muscles": ", ".join(s["muscles"]) or "none",
             "steps, Newton iterations": f"{s['steps']}, {s['newton_iterations']}",
             "wall time (s)": f"{s['wall_s']:.1f}",
-            "outputs": f"{args.out}/gesture.json, gesture.csv, views.png, profile.png, "
+            "outputs": f"{out}/gesture.json, gesture.csv, views.png, profile.png, "
                        "histories.png, gesture.gif",
         })
     return 0

@@ -56,7 +56,8 @@ from lambdamuscle.modelfile.model import Model, model_from_dict
 from lambdamuscle.modelfile.runner import run_model
 
 __all__ = ["CSV_COLUMNS", "GESTURES", "LAWS", "GestureFailedError", "gesture_model",
-           "gesture_model_dict", "gesture_model_path", "run_gesture", "slit_height"]
+           "gesture_model_dict", "gesture_model_path", "run_gesture", "run_gesture_both",
+           "slit_height"]
 
 #: gesture name -> what it is
 GESTURES = {
@@ -292,3 +293,28 @@ def run_gesture(name: str, mesh_dir: str | Path, model: str = "dfm",
     if res.status == "failed":
         raise GestureFailedError(res.report_text)
     return copy.deepcopy(summary)
+
+
+def run_gesture_both(name: str, mesh_dir: str | Path, out: str | Path = "out/gesture",
+                     **kwargs) -> dict:
+    """The gesture with both laws, into OUT/dfm and OUT/hill (each as :func:`run_gesture`),
+    and OUT/profile_both.png: the midsagittal lip profile at rest and at the end of both;
+    OUT/gesture_both.json holds the two summaries. Returns {law: summary}."""
+    out = Path(out)
+    comm = kwargs.get("comm", MPI.COMM_WORLD)
+    res = {law: run_gesture(name, mesh_dir, law, out / law, **kwargs) for law in LAWS}
+    if comm.rank == 0:
+        from lambdamuscle.experiments.gesture_figures import LAW_LABEL, compare_profiles
+        from lambdamuscle.modelfile.meshbuild import build_mesh
+
+        md = build_mesh(gesture_model(name, "dfm", mesh_dir))
+        runs = [(LAW_LABEL[law], np.load(out / law / "final_state.npz")["displacement"])
+                for law in LAWS]
+        try:
+            compare_profiles(md, runs, out / "profile_both.png",
+                             f"{name} {GESTURES[name].split(':')[0]}, DFM and Hill")
+        except Exception as exc:  # pictures are a convenience
+            print(f"profile_both.png not drawn: {exc}", file=sys.stderr)
+        (out / "gesture_both.json").write_text(json.dumps(clean_json(res), indent=2))
+    comm.Barrier()
+    return res

@@ -52,11 +52,13 @@ class CSRMatrixAssembler:
         if extra is None:
             self.A.setPreallocationCOOLocal(rows, cols)
         else:
-            lg = self.A.getLGMap()[0]
+            # global indices from the CSR's own index maps: its column map holds more
+            # ghosts than the matrix's local-to-global map (columns of ghost rows)
+            gr = self.csr.index_map(0).local_to_global(rows.astype(np.int32))
+            gc = self.csr.index_map(1).local_to_global(cols.astype(np.int32))
             xr, xc = extra.coo_pattern()
-            self.A.setPreallocationCOO(
-                np.concatenate([lg.apply(rows), xr]).astype(PETSc.IntType),
-                np.concatenate([lg.apply(cols), xc]).astype(PETSc.IntType))
+            self.A.setPreallocationCOO(np.concatenate([gr, xr]).astype(PETSc.IntType),
+                                       np.concatenate([gc, xc]).astype(PETSc.IntType))
 
     def assemble(self, bcs: Sequence[dolfinx.fem.DirichletBC] = (), diag: float = 1.0
                  ) -> PETSc.Mat:
