@@ -138,8 +138,11 @@ def _plot(hist, summary, path: Path) -> None:
     for m in ("dfm", "hill"):
         tm, up, lo = hist[m]
         lab = MODEL_LABEL[m]
-        ax.plot(tm, 1e3 * up, color=MODEL_COLOUR[m], label=f"{lab}, upper lip")
-        ax.plot(tm, 1e3 * lo, color=MODEL_COLOUR[m], ls="--", label=f"{lab}, lower lip")
+        # the lower lip wide and pale under the upper one: visible where they coincide
+        ax.plot(tm, 1e3 * up, color=MODEL_COLOUR[m], lw=1.4, zorder=3,
+                label=f"{lab}, upper lip")
+        ax.plot(tm, 1e3 * lo, color=MODEL_COLOUR[m], ls=(0, (4, 3)), lw=3.0, alpha=0.5,
+                zorder=2, label=f"{lab}, lower lip")
         t9 = summary[f"{m}_t90_s"]
         if np.isfinite(t9):
             ax.plot([t9], [1e3 * np.interp(t9, tm, up)], "o", color=MODEL_COLOUR[m], ms=5,
