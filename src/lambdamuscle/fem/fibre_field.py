@@ -74,6 +74,59 @@ class FibreFieldTerm(StressTerm):
     kin: Kinematics | None = None
 
 
+class RegionMeasure:
+    """The problem's volume measure by region: ``dx(tag)`` integrates over region ``tag``'s
+    cells, ``dx.muscles(tag)`` over those of them that hold a muscle on a cell set of its own
+    (:class:`FibreFieldTerm`), where alone such muscles' terms are integrated.
+
+    The cell tags are the region tags t when no such muscle exists (the forms are those of a
+    problem without them); otherwise a region's cells that hold one are tagged t + n (n the
+    number of regions) and ``dx(t)`` is the measure over (t, t + n). Fixed at the first use:
+    muscles come before it."""
+
+    def __init__(self, problem, metadata: dict):
+        self.problem = problem
+        self.metadata = metadata
+        self._measure = None
+        self._split = False
+
+    @property
+    def frozen(self) -> bool:
+        return self._measure is not None
+
+    def _freeze(self):
+        pr = self.problem
+        n = len(pr.regions)
+        tags = pr.cell_tags
+        held = np.zeros(pr.fm.num_local_cells, dtype=bool)
+        for m in pr.muscles:
+            if m.region is None:
+                held[m.cells] = True
+        self._split = bool(pr.fm.comm.allreduce(int(held.any()), op=MPI.MAX))
+        if self._split:
+            values = np.empty(pr.fm.num_local_cells, dtype=np.int32)
+            values[tags.indices] = tags.values
+            values[held] += n
+            cells = np.arange(len(values), dtype=np.int32)
+            tags = dolfinx.mesh.meshtags(pr.mesh, pr.mesh.topology.dim, cells, values)
+        self._measure = ufl.Measure("dx", domain=pr.mesh, subdomain_data=tags,
+                                    metadata=self.metadata)
+
+    def __call__(self, subdomain_id="everywhere", **kwargs):
+        if self._measure is None:
+            self._freeze()
+        if self._split and isinstance(subdomain_id, int | np.integer):
+            t = int(subdomain_id)
+            subdomain_id = (t, t + len(self.problem.regions))
+        return self._measure(subdomain_id, **kwargs)
+
+    def muscles(self, tag: int):
+        """The measure over region ``tag``'s cells that hold a muscle of its own set."""
+        if self._measure is None:
+            self._freeze()
+        return self._measure(int(tag) + len(self.problem.regions) if self._split else tag)
+
+
 def muscle_fibre_field(fm: FEMesh, fibres, quadrature_degree: int, name: str):
     """A muscle's own fibre field at the quadrature points: ``fibres`` a 3-vector or a
     function of the points (n, 3) -> (n, 3) (evaluated on every local cell)."""

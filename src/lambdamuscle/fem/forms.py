@@ -49,20 +49,24 @@ def _region_residual(pr, tag: int, kin, p, dp, v, du):
     dx = pr.dx(tag)
     if pr.variations == "automatic":
         return 0, 0, ufl.inner(pr.first_piola(tag, kin, p), ufl.grad(v)) * dx
-    closed, R, rc, kc = [], 0, 0, 0
+    closed, R, rm, km = [], 0, 0, 0
     for t in material_terms(pr, tag, kin, p, dp):
         own = getattr(t, "kin", None)  # a FibreFieldTerm: varied with its own kinematics
         if own is not None and not depends_outside_invariants(t.s, own, pr.w):
             r_own, k_own = variation_integrands([t], own, ufl.grad(v), ufl.grad(du))
-            rc, kc = rc + r_own, kc + k_own
-        elif own is not None or (t.s_direction is None and (
-                depends_outside_invariants(t.s, kin, pr.w)
-                or depends_outside_invariants(t.phi, kin, pr.w))):
+            rm, km = rm + r_own, km + k_own
+        elif own is not None:
+            R = R + ufl.inner(t.s * ufl.diff(t.phi, kin.F), ufl.grad(v)) * pr.dx.muscles(tag)
+        elif t.s_direction is None and (depends_outside_invariants(t.s, kin, pr.w)
+                                      or depends_outside_invariants(t.phi, kin, pr.w)):
             R = R + ufl.inner(t.s * ufl.diff(t.phi, kin.F), ufl.grad(v)) * dx
         else:
             closed.append(t)
-    r_closed, k_closed = variation_integrands(closed, kin, ufl.grad(v), ufl.grad(du))
-    return (rc + r_closed) * dx, (kc + k_closed) * dx, R
+    rc, kc = variation_integrands(closed, kin, ufl.grad(v), ufl.grad(du))
+    rc, kc = rc * dx, kc * dx
+    if not isinstance(rm, int):   # muscles on sets of their own: on their cells only
+        rc, kc = rc + rm * pr.dx.muscles(tag), kc + km * pr.dx.muscles(tag)
+    return rc, kc, R
 
 
 def residual_forms(pr):

@@ -32,7 +32,7 @@ from lambdamuscle.fem import forms, probes
 from lambdamuscle.fem.boundary import Dirichlet, NodalForce, Pressure, Traction, UnilateralSupport
 from lambdamuscle.fem.conditions import Conditions, collapse, locate_component_dofs
 from lambdamuscle.fem.fe_mesh import FEMesh
-from lambdamuscle.fem.fibre_field import build_fibre_field
+from lambdamuscle.fem.fibre_field import RegionMeasure, build_fibre_field
 from lambdamuscle.fem.jit import compile_form
 from lambdamuscle.fem.parameters import Parameters
 from lambdamuscle.fem.regions import MaterialRegion, ModelError, tag_cells
@@ -95,10 +95,8 @@ class SolidProblem:
         self.time = 0.0
         self.newton_options = newton or NewtonOptions()
         self.cell_tags, self.region_cells = tag_cells(fm, self.regions)
-        self._dx = ufl.Measure(
-            "dx", domain=self.mesh, subdomain_data=self.cell_tags,
-            metadata={"quadrature_degree": self.quadrature_degree},
-        )
+        # by region; split where muscles on sets of their own act (fem.fibre_field)
+        self._dx = RegionMeasure(self, {"quadrature_degree": self.quadrature_degree})
         self.a0 = build_fibre_field(fm, self.regions, fibres, fibre_sampling,
                                     self.quadrature_degree)
         self._constants = [self._material_constants(r.material) for r in self.regions]
@@ -215,6 +213,10 @@ class SolidProblem:
         from lambdamuscle.muscle.fe_muscle import FEMuscle
 
         self._before_build("add_muscle")
+        if self._dx.frozen and (getattr(muscle, "fibres", None) is not None or not any(
+                r.cell_set == muscle.cell_set for r in self.regions)):
+            raise RuntimeError("add_muscle on a cell set of its own must come before the "
+                               "problem's measure is first used (pass muscles=[...])")
         self._realising_muscle = True
         try:
             fe = FEMuscle(self, muscle, dynamic=self.dynamics is not None if dynamic is None
