@@ -9,14 +9,15 @@ Files:
   2 BUC, 3 DLI, 4 MENT, 5 MAS, 6 OOM, 7 OOP, 8 LLSAN, 9 LAO, 10 RIS, 11 ZYG, 12 LLS) and
   ``FIBER(n, f, k) = id`` makes node ``id`` the k-th vertex of fibre f of muscle n. A line
   whose first non-blank character is ``!`` is a comment: the fibres the macro leaves out
-  (e.g. the first DLI fibre 3,2 through 114181...) stay out; text after ``!`` on a line is
-  a comment too.
+  stay out (DLI's fibre 3,2 through 114181...114186 is commented out; the macro's own
+  replacement runs 114182...114186); text after ``!`` on a line is a comment too.
 
 A fibre is the polyline through its vertices in the order of k. Every node id a fibre names
 must be in the node file, except that a muscle none of whose nodes is in the node file is
 *absent* from the data: the Badin data's masseter (MAS, nodes 114061...114096), which
-ArtiSynth's BadinFaceDemo does not use either. Absent muscles are reported
-(:attr:`FaceMuscles.absent`, a warning), not an error; any other unknown id is.
+ArtiSynth's BadinFaceDemo does not use either. Absent muscles are recorded
+(:attr:`FaceMuscles.absent`; asking for one by name is an error that says why), not an error
+when reading; any other unknown id is.
 
 Sides. The macro's fibres lie at y <= 0 (the midline points 134227 / 134228 that close the
 orbicularis oris peripheralis at y = 0). In the face's frame (x posterior, z superior, see the
@@ -24,7 +25,8 @@ data README) with a right-handed basis, the subject's right is anterior x superi
 (-x) x z = +y, so **y < 0 is the subject's left and y > 0 the right**; ArtiSynth's
 BadinFaceDemo names the macro's fibres ``_L`` too. The right side is the mirror image
 y -> -y of the left fibres, as in ArtiSynth (``addRightSideMuscles``); the node file's own
-points at y > 0 (ids + 20000, 134xxx) are not used. A fibre whose vertices all have y >= 0
+points at y > 0 (ids + 20000, 134xxx) are not used (they lie 1.0 mm from the mirror images
+in the median, 9.3 mm at most). A fibre whose vertices all have y >= 0
 would be a right fibre, mirrored to the left. Names: ``<MUSCLE>_left``, ``<MUSCLE>_right``;
 ``<MUSCLE>`` alone means both sides; ``"A+B"`` (or a list) is the union.
 

@@ -56,6 +56,8 @@ def _union_cells(fm, name: str, muscle: str) -> np.ndarray:
     parts = [p.strip() for p in str(name).split("+")]
     cells = []
     for part in parts:
+        if part not in fm.cell_sets and f"oop_{part}" in fm.cell_sets:
+            part = f"oop_{part}"  # a Badin ring by its own name: "7M" is "oop_7M"
         if part not in fm.cell_sets:
             close = difflib.get_close_matches(part, list(fm.cell_sets), n=3, cutoff=0.5)
             hint = f" (did you mean {' or '.join(map(repr, close))}?)" if close else ""
