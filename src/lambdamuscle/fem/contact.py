@@ -26,9 +26,13 @@ Penalty eps (Pa/m): ``penalty``, or ``factor * modulus / h`` with h = sqrt(mean 
 of the pair's two surfaces; the penetration is then about p h / (factor E), i.e. h / factor
 times the tissue's strain under the contact pressure.
 
-A point takes part only when its projection lies on the master surface (tangential offset
-below ``tangential_tolerance`` h), the surfaces face each other there (slave nodal normal .
-master normal < 0) and it lies within ``search_radius`` of it.
+A point takes part (with a share s in [0, 1] of its pressure and stiffness) when its
+projection lies on the master surface (s = 1 for a tangential offset of x_s - S below
+``tangential_tolerance`` h, falling linearly to 0 at twice that: beyond the master's edge),
+the surfaces face each other there (s = 1 for a cosine of the slave's nodal normal with the
+master's below -0.2, falling to 0 at 0) and it lies within ``search_radius`` of it. The
+shares keep the force continuous where a point slides off the other surface's edge (the
+lips' commissures); their own variation is left out of the tangent.
 
 Parallel: the two surfaces are small; their facets, reference coordinates and global dofs are
 gathered on every rank, every rank evaluates the whole contact, and each adds only the rows
@@ -55,6 +59,10 @@ from lambdamuscle.fem.contact_search import (
     facet_areas,
     nodal_normals,
 )
+
+#: a point's share of the contact falls from 1 to 0 as the cosine between its own and the
+#: master's normal goes from -FACING_RAMP to 0
+FACING_RAMP = 0.2
 
 
 class ContactError(BoundaryError):
@@ -341,13 +349,19 @@ class ContactSet:
                 f, _, _, N, n, d, g = closest_facets(xs, m.facets, xm)
                 ns = nodal_normals(s.facets, xs, len(xs))
                 tangential = np.linalg.norm(d - g[:, None] * n, axis=1)
-                valid = (tangential <= tol) & (np.einsum("ij,ij->i", ns, n) < 0) & \
-                    (np.abs(g) <= radius)
+                cos = np.einsum("ij,ij->i", ns, n)
+                # the point's share: 1 on the master surface and facing it, going to 0
+                # continuously beyond its edge (tangential offset tol .. 2 tol) and as the
+                # normals turn (cos -FACING_RAMP .. 0), so no force jumps on or off
+                share = np.clip(2.0 - tangential / max(tol, 1e-300), 0.0, 1.0) * \
+                    np.clip(-cos / FACING_RAMP, 0.0, 1.0) * (np.abs(g) <= radius)
+                valid = share > 0
                 active = valid & (g < 0)
-                pressure = np.where(active, -eps * g, 0.0)
+                pressure = np.where(active, -eps * g * share, 0.0)
                 passes.append(dict(slave=s, master=m, bc_s=bs_, bc_m=bm, weight=w,
                                    facet=f, N=N, n=n, g=g, valid=valid, active=active,
-                                   pressure=pressure, force=pressure * w * s.area))
+                                   share=share, pressure=pressure,
+                                   force=pressure * w * s.area))
             self.state.append(passes)
 
     def add_residual(self, b: np.ndarray) -> None:
@@ -394,7 +408,7 @@ class ContactSet:
                 B = np.concatenate([n[:, None, :], -p["N"][act][:, :, None] * n[:, None, :]],
                                    axis=1).reshape(len(act), 15)
                 B[bc.reshape(len(act), 15)] = 0.0
-                coef = eps * p["weight"] * s.area[act]
+                coef = eps * p["weight"] * s.area[act] * p["share"][act]
                 K = coef[:, None, None] * B[:, :, None] * B[:, None, :]
                 dofs = dofs.reshape(len(act), 15)
                 rows = np.repeat(dofs, 15, axis=1).ravel()
