@@ -8,7 +8,7 @@ steps, Newton iterations and the wall time per step. Every case runs in this one
 (forms compiled once by a first short run that is not timed).
 
     .venv/bin/python benchmarks/contact_study.py [BADIN_DIR] [--laws dfm,hill]
-        [--t-end 1.0] [--factor F] [--json OUT.json]
+        [--t-end 1.0] [--factor F] [--teeth-factor F] [--cases off,on] [--json OUT.json]
 """
 
 from __future__ import annotations
@@ -38,8 +38,9 @@ def _lips_meter(problem):
 
 
 def run_case(setup, law: str, contact: bool, t_end: float, factor: float | None,
-             out: Path) -> dict:
-    s = ProtrusionSettings(model=law, t_end=t_end, show_progress=False)
+             out: Path, teeth_factor: float | None = None) -> dict:
+    s = ProtrusionSettings(model=law, t_end=t_end, show_progress=False,
+                           teeth_penalty_factor=teeth_factor)
     raw = protrusion_model_dict(setup, s)
     if not contact:
         raw.pop("contact", None)
@@ -88,6 +89,8 @@ def main() -> None:
     p.add_argument("--t-end", type=float, default=1.0)
     p.add_argument("--factor", type=float, default=None,
                    help="lip contact penalty factor (default: the model file's)")
+    p.add_argument("--teeth-factor", type=float, default=None,
+                   help="teeth support penalty factor (default: the model file's)")
     p.add_argument("--cases", default="off,on")
     p.add_argument("--json", default=None)
     a = p.parse_args()
@@ -98,7 +101,8 @@ def main() -> None:
         for law in a.laws.split(","):
             for case in a.cases.split(","):
                 r = run_case(setup, law, case == "on", a.t_end, a.factor,
-                             Path(tmp) / f"{law}_{case}")
+                             Path(tmp) / f"{law}_{case}", a.teeth_factor)
+                r["teeth_factor"] = a.teeth_factor
                 print(json.dumps(r), flush=True)
                 rows.append(r)
     if a.json:

@@ -182,7 +182,12 @@ def locate_facets(fm: FEMesh, sp):
     f = dolfinx.mesh.locate_entities_boundary(mesh, fdim, point_marker(fm, sp.where))
     f = np.asarray(f, dtype=np.int32)
     mesh.topology.create_connectivity(fdim, tdim)
-    geo = dolfinx.mesh.entities_to_geometry(mesh, fdim, f, False).reshape(len(f), -1)
+    if len(f):
+        geo = dolfinx.mesh.entities_to_geometry(mesh, fdim, f, False).reshape(len(f), -1)
+    else:  # a rank with none of the facets: the shape of a facet's geometry nodes
+        quad = mesh.topology.cell_type == dolfinx.mesh.CellType.hexahedron
+        geo = np.zeros((0, 4 if quad else (3 if fm.geometry_degree == 1 else 6)),
+                       dtype=np.int32)
     X = mesh.geometry.x[geo]
     nv = geo.shape[1]
     if len(f) == 0 or nv < 3:
