@@ -273,19 +273,8 @@ class ContactSet:
         return _Surface(nodes_gd[order], nodes_X[order], facets)
 
     def _check_facing(self, pair: ContactPair, a: _Surface, b: _Surface, radius) -> None:
-        """The surfaces must face each other where they are closest: the master normal at
-        the closest points of the nearest nodes against the slave's nodal normal."""
-        na = nodal_normals(a.facets, a.X, len(a.X))
-        f, _, _, _, n, d, _ = closest_facets(a.X, b.facets, b.X)
-        dist = np.linalg.norm(d, axis=1)
-        near = dist <= max(dist.min(), 0.0) + radius
-        cos = np.einsum("ij,ij->i", na[near], n[near])
-        if not np.median(cos) < 0:
-            raise ContactError(
-                f"contact {pair.name!r}: surfaces {pair.surface_a!r} and {pair.surface_b!r} "
-                f"do not face each other: at their {int(near.sum())} closest points the "
-                f"outward normals point the same way (median cos = {np.median(cos):.2f}, "
-                "must be < 0)")
+        check_facing(pair.name, pair.surface_a, pair.surface_b, a.X, a.facets, b.X, b.facets,
+                     radius)
 
     def _bc_mask_setup(self) -> None:
         """Per pair and side: which of the surface's dofs are Dirichlet dofs (any rank)."""
@@ -468,6 +457,38 @@ class ContactSet:
         return np.concatenate(X), np.concatenate(gap), np.concatenate(pres)
 
 
+def check_facing(name: str, where_a, where_b, Xa: np.ndarray, facets_a: np.ndarray,
+                 Xb: np.ndarray, facets_b: np.ndarray, radius: float) -> None:
+    """The surfaces (nodes X, facets (F, 4) cyclic, outward) must face each other where they
+    are closest: at the nodes of A within ``radius`` of the closest distance, the median
+    cosine of A's nodal normal with B's normal at the closest point must be < 0."""
+    na = nodal_normals(facets_a, Xa, len(Xa))
+    used = np.unique(facets_a)
+    _, _, _, _, n, d, _ = closest_facets(Xa[used], facets_b, Xb)
+    dist = np.linalg.norm(d, axis=1)
+    near = dist <= dist.min() + radius
+    cos = np.einsum("ij,ij->i", na[used][near], n[near])
+    if not np.median(cos) < 0:
+        raise ContactError(
+            f"contact {name!r}: surfaces {where_a!r} and {where_b!r} do not face each other: "
+            f"at their {int(near.sum())} closest points the outward normals point the same "
+            f"way (median cos = {np.median(cos):.2f}, must be < 0)")
+
+
+def outward_cyclic(facets: np.ndarray, X: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Facets (F, 4) in cyclic order turned so that their diagonal cross product points along
+    ``normals`` (F, 3); a triangle (F, 3) repeats its last node."""
+    f = np.asarray(facets)
+    if f.shape[1] == 3:
+        f = np.column_stack([f, f[:, 2]])
+    f = f.copy()
+    Xf = X[f]
+    n = np.cross(Xf[:, 2] - Xf[:, 0], Xf[:, 3] - Xf[:, 1])
+    flip = np.einsum("ij,ij->i", n, normals) < 0
+    f[flip] = f[flip][:, [0, 3, 2, 1]]
+    return f
+
+
 def contact_output_fields(problem, points: np.ndarray) -> dict[str, np.ndarray]:
     """``contact_gap_m`` and ``contact_pressure_Pa`` at the output mesh's nodes ``points``
     (n, 3) (0 off the contact surfaces; nodes matched by reference coordinates); empty when
@@ -490,4 +511,5 @@ def contact_output_fields(problem, points: np.ndarray) -> dict[str, np.ndarray]:
     return {"contact_gap_m": g, "contact_pressure_Pa": p}
 
 
-__all__ = ["ContactError", "ContactPair", "ContactSet", "contact_output_fields"]
+__all__ = ["ContactError", "ContactPair", "ContactSet", "check_facing", "contact_output_fields",
+           "outward_cyclic"]

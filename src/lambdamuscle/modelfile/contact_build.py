@@ -12,15 +12,16 @@
     search_radius = "3 mm"             # optional; default 3 h
 
 Checked against the mesh before anything runs: the sets must exist and hold whole boundary
-faces (that face the given way). Whether the two surfaces face each other is checked when
-the problem is built (:class:`~lambdamuscle.fem.contact.ContactSet`).
+faces (that face the given way), and the two surfaces must face each other at their closest
+points (checked again on the FE mesh when the problem is built).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from lambdamuscle.fem.contact import ContactPair
+from lambdamuscle.fem.contact import ContactError, ContactPair, check_facing, outward_cyclic
+from lambdamuscle.fem.contact_search import facet_areas
 from lambdamuscle.mesh.meshdata import MeshData
 from lambdamuscle.mesh.sets import boundary_face_normals
 from lambdamuscle.modelfile.errors import ModelFileError, suggest
@@ -33,9 +34,11 @@ def _facing(f):
 
 
 def check_contact_sets(model, md: MeshData) -> None:
-    """Each surface names a node set holding whole boundary faces (facing the given way)."""
+    """Each surface names a node set holding whole boundary faces (facing the given way), and
+    the two surfaces face each other (:func:`~lambdamuscle.fem.contact.check_facing`)."""
     faces = None
     for i, c in enumerate(getattr(model.spec, "contact", [])):
+        sides = []
         for side in ("a", "b"):
             name = getattr(c, f"surface_{side}")
             path = ("contact", i, f"surface_{side}")
@@ -57,6 +60,17 @@ def check_contact_sets(model, md: MeshData) -> None:
                                                               if facing else "")
                                      + "; this set holds no such face", file=model.file,
                                      path=path, value=name)
+            sides.append(outward_cyclic(faces[inside], md.points, normals[inside]))
+        fa, fb = sides
+        h = float(np.sqrt(np.concatenate([facet_areas(md.points[fa]),
+                                          facet_areas(md.points[fb])]).mean()))
+        radius = c.search_radius if c.search_radius is not None else 3.0 * h
+        try:
+            check_facing(c.name, c.surface_a, c.surface_b, md.points, fa, md.points, fb,
+                         radius)
+        except ContactError as exc:
+            raise ModelFileError(str(exc), file=model.file, path=("contact", i),
+                                 value=c.name) from None
 
 
 def contact_pairs(model, md: MeshData) -> list[ContactPair]:

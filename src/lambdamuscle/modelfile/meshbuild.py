@@ -23,6 +23,7 @@ from lambdamuscle.mesh.quality import MeshQualityError, check_and_fix_orientatio
 from lambdamuscle.mesh.readers import MeshReadError, read_ansys, read_id_list, read_meshio
 from lambdamuscle.mesh.sets import boundary_face_nodes, boundary_faces
 from lambdamuscle.modelfile.constraints import check_conflicts, check_rigid_modes
+from lambdamuscle.modelfile.contact_build import check_contact_sets
 from lambdamuscle.modelfile.errors import ModelFileError, suggest
 from lambdamuscle.modelfile.expressions import ExpressionError, parse_predicate
 from lambdamuscle.modelfile.model import Model
@@ -406,6 +407,7 @@ def _build_mesh(model: Model) -> MeshData:
                                      path=path, value=b.node_set)
     for i, pm in enumerate(model.spec.analysis.point_masses):
         _need_set(md.node_sets, "node", pm.node_set, ("analysis", "point_masses", i, "node_set"))
+    check_contact_sets(model, md)
     check_conflicts(model, md)
     check_rigid_modes(model, md)
     check_mesh_size(model, md.points)
