@@ -26,9 +26,13 @@ Penalty eps (Pa/m): ``penalty``, or ``factor * modulus / h`` with h = sqrt(mean 
 of the pair's two surfaces; the penetration is then about p h / (factor E), i.e. h / factor
 times the tissue's strain under the contact pressure.
 
-A point takes part only when its projection lies on the master surface (tangential offset
-below ``tangential_tolerance`` h), the surfaces face each other there (slave nodal normal .
-master normal < 0) and it lies within ``search_radius`` of it.
+A point takes part (with a share s in [0, 1] of its pressure and stiffness) when its
+projection lies on the master surface (s = 1 for a tangential offset of x_s - S below
+``tangential_tolerance`` h, falling linearly to 0 at twice that: beyond the master's edge),
+the surfaces face each other there (s = 1 for a cosine of the slave's nodal normal with the
+master's below -0.2, falling to 0 at 0) and it lies within ``search_radius`` of it. The
+shares keep the force continuous where a point slides off the other surface's edge (the
+lips' commissures); their own variation is left out of the tangent.
 
 Parallel: the two surfaces are small; their facets, reference coordinates and global dofs are
 gathered on every rank, every rank evaluates the whole contact, and each adds only the rows
@@ -55,6 +59,10 @@ from lambdamuscle.fem.contact_search import (
     facet_areas,
     nodal_normals,
 )
+
+#: a point's share of the contact falls from 1 to 0 as the cosine between its own and the
+#: master's normal goes from -FACING_RAMP to 0
+FACING_RAMP = 0.2
 
 
 class ContactError(BoundaryError):
@@ -265,19 +273,8 @@ class ContactSet:
         return _Surface(nodes_gd[order], nodes_X[order], facets)
 
     def _check_facing(self, pair: ContactPair, a: _Surface, b: _Surface, radius) -> None:
-        """The surfaces must face each other where they are closest: the master normal at
-        the closest points of the nearest nodes against the slave's nodal normal."""
-        na = nodal_normals(a.facets, a.X, len(a.X))
-        f, _, _, _, n, d, _ = closest_facets(a.X, b.facets, b.X)
-        dist = np.linalg.norm(d, axis=1)
-        near = dist <= max(dist.min(), 0.0) + radius
-        cos = np.einsum("ij,ij->i", na[near], n[near])
-        if not np.median(cos) < 0:
-            raise ContactError(
-                f"contact {pair.name!r}: surfaces {pair.surface_a!r} and {pair.surface_b!r} "
-                f"do not face each other: at their {int(near.sum())} closest points the "
-                f"outward normals point the same way (median cos = {np.median(cos):.2f}, "
-                "must be < 0)")
+        check_facing(pair.name, pair.surface_a, pair.surface_b, a.X, a.facets, b.X, b.facets,
+                     radius)
 
     def _bc_mask_setup(self) -> None:
         """Per pair and side: which of the surface's dofs are Dirichlet dofs (any rank)."""
@@ -341,13 +338,19 @@ class ContactSet:
                 f, _, _, N, n, d, g = closest_facets(xs, m.facets, xm)
                 ns = nodal_normals(s.facets, xs, len(xs))
                 tangential = np.linalg.norm(d - g[:, None] * n, axis=1)
-                valid = (tangential <= tol) & (np.einsum("ij,ij->i", ns, n) < 0) & \
-                    (np.abs(g) <= radius)
+                cos = np.einsum("ij,ij->i", ns, n)
+                # the point's share: 1 on the master surface and facing it, going to 0
+                # continuously beyond its edge (tangential offset tol .. 2 tol) and as the
+                # normals turn (cos -FACING_RAMP .. 0), so no force jumps on or off
+                share = np.clip(2.0 - tangential / max(tol, 1e-300), 0.0, 1.0) * \
+                    np.clip(-cos / FACING_RAMP, 0.0, 1.0) * (np.abs(g) <= radius)
+                valid = share > 0
                 active = valid & (g < 0)
-                pressure = np.where(active, -eps * g, 0.0)
+                pressure = np.where(active, -eps * g * share, 0.0)
                 passes.append(dict(slave=s, master=m, bc_s=bs_, bc_m=bm, weight=w,
                                    facet=f, N=N, n=n, g=g, valid=valid, active=active,
-                                   pressure=pressure, force=pressure * w * s.area))
+                                   share=share, pressure=pressure,
+                                   force=pressure * w * s.area))
             self.state.append(passes)
 
     def add_residual(self, b: np.ndarray) -> None:
@@ -394,7 +397,7 @@ class ContactSet:
                 B = np.concatenate([n[:, None, :], -p["N"][act][:, :, None] * n[:, None, :]],
                                    axis=1).reshape(len(act), 15)
                 B[bc.reshape(len(act), 15)] = 0.0
-                coef = eps * p["weight"] * s.area[act]
+                coef = eps * p["weight"] * s.area[act] * p["share"][act]
                 K = coef[:, None, None] * B[:, :, None] * B[:, None, :]
                 dofs = dofs.reshape(len(act), 15)
                 rows = np.repeat(dofs, 15, axis=1).ravel()
@@ -454,6 +457,38 @@ class ContactSet:
         return np.concatenate(X), np.concatenate(gap), np.concatenate(pres)
 
 
+def check_facing(name: str, where_a, where_b, Xa: np.ndarray, facets_a: np.ndarray,
+                 Xb: np.ndarray, facets_b: np.ndarray, radius: float) -> None:
+    """The surfaces (nodes X, facets (F, 4) cyclic, outward) must face each other where they
+    are closest: at the nodes of A within ``radius`` of the closest distance, the median
+    cosine of A's nodal normal with B's normal at the closest point must be < 0."""
+    na = nodal_normals(facets_a, Xa, len(Xa))
+    used = np.unique(facets_a)
+    _, _, _, _, n, d, _ = closest_facets(Xa[used], facets_b, Xb)
+    dist = np.linalg.norm(d, axis=1)
+    near = dist <= dist.min() + radius
+    cos = np.einsum("ij,ij->i", na[used][near], n[near])
+    if not np.median(cos) < 0:
+        raise ContactError(
+            f"contact {name!r}: surfaces {where_a!r} and {where_b!r} do not face each other: "
+            f"at their {int(near.sum())} closest points the outward normals point the same "
+            f"way (median cos = {np.median(cos):.2f}, must be < 0)")
+
+
+def outward_cyclic(facets: np.ndarray, X: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """Facets (F, 4) in cyclic order turned so that their diagonal cross product points along
+    ``normals`` (F, 3); a triangle (F, 3) repeats its last node."""
+    f = np.asarray(facets)
+    if f.shape[1] == 3:
+        f = np.column_stack([f, f[:, 2]])
+    f = f.copy()
+    Xf = X[f]
+    n = np.cross(Xf[:, 2] - Xf[:, 0], Xf[:, 3] - Xf[:, 1])
+    flip = np.einsum("ij,ij->i", n, normals) < 0
+    f[flip] = f[flip][:, [0, 3, 2, 1]]
+    return f
+
+
 def contact_output_fields(problem, points: np.ndarray) -> dict[str, np.ndarray]:
     """``contact_gap_m`` and ``contact_pressure_Pa`` at the output mesh's nodes ``points``
     (n, 3) (0 off the contact surfaces; nodes matched by reference coordinates); empty when
@@ -476,4 +511,5 @@ def contact_output_fields(problem, points: np.ndarray) -> dict[str, np.ndarray]:
     return {"contact_gap_m": g, "contact_pressure_Pa": p}
 
 
-__all__ = ["ContactError", "ContactPair", "ContactSet", "contact_output_fields"]
+__all__ = ["ContactError", "ContactPair", "ContactSet", "check_facing", "contact_output_fields",
+           "outward_cyclic"]
