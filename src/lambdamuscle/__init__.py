@@ -79,6 +79,9 @@ _export("lambdamuscle.io.xdmf", "XdmfSeries")
 _export("lambdamuscle.io.csv_table", "CsvTable")
 # model files
 _export("lambdamuscle.modelfile", "load_model", "run_model", "Model", "ModelFileError")
+# sweeps (Dask distributed) and mesh refinement
+_export("lambdamuscle.sweep", "run_sweep", "parse_grid", "SweepError")
+_export("lambdamuscle.mesh.refine", "refine_hexahedra")
 
 __all__ = sorted(_EXPORTS) + ["__version__"]
 

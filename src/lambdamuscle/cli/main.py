@@ -16,6 +16,7 @@ from lambdamuscle.cli import (
     material_test_cmd,
     motor_tasks_cmd,
     run_cmd,
+    sweep_cmd,
     unloading_cmd,
 )
 from lambdamuscle.cli.checks import document_defaults
@@ -40,6 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
     run_cmd.add_parser(sub)
     bench_cmd.add_parser(sub)
     inverse_cmd.add_parser(sub)
+    sweep_cmd.add_parser(sub)
     document_defaults(parser)
     return parser
 

@@ -1,0 +1,221 @@
+"""Run a grid of model runs on Dask distributed and tabulate them.
+
+By default a :class:`distributed.LocalCluster` of ``workers`` processes (default: the core
+count), each one thread and one MPI rank, with the BLAS/OpenMP thread counts set to 1
+(:data:`~lambdamuscle.sweep.task.THREAD_ENV`) so that ``workers`` runs use ``workers``
+cores. With ``scheduler`` (an address such as ``tcp://10.0.0.5:8786``) the runs go to the
+workers of an existing cluster, e.g. SLURM or PBS jobs started by ``dask-jobqueue`` (README:
+"Sweeps"); the model file and ``out`` must then be on a file system the workers share.
+
+``DIR/sweep.csv`` holds one row per point (run number, folder, status ``ok``/``failed``,
+the error's first line, wall time, steps, the swept values and the final probe values),
+rewritten atomically after each run that finishes, so a killed sweep keeps what it did.
+Points whose folder holds a finished run of the same overrides are not run again
+(:func:`~lambdamuscle.sweep.task.completed_row`). ``DIR`` is locked for one sweep at a time.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import logging
+import os
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from lambdamuscle.io.atomic import atomic_write_text
+from lambdamuscle.io.run_folder import FolderError, RunFolder
+from lambdamuscle.sweep.grid import GridAxis, SweepError, SweepPoint, expand_grid
+from lambdamuscle.sweep.task import THREAD_ENV, completed_row, run_point
+
+__all__ = ["SweepResult", "SweepTable", "run_sweep"]
+
+HEAD = ["run", "folder", "status", "error", "wall_s", "steps", "time_s", "newton_iterations"]
+
+
+def _cell(v):
+    if isinstance(v, float):
+        return f"{v:.12g}"
+    if isinstance(v, list | dict | tuple):
+        return json.dumps(v)
+    return v
+
+
+class SweepTable:
+    """``sweep.csv``: the rows by run number; columns HEAD, the swept keys, then the probe
+    columns in the order first seen."""
+
+    def __init__(self, path: Path, keys: Sequence[str]):
+        self.path = Path(path)
+        self.keys = list(keys)
+        self.rows: dict[int, dict] = {}
+
+    def add(self, row: dict, params: dict) -> None:
+        self.rows[int(row["run"])] = {**row, **params}
+
+    def columns(self) -> list[str]:
+        cols = HEAD + self.keys
+        for run in sorted(self.rows):
+            cols += [c for c in self.rows[run] if c not in cols]
+        return cols
+
+    def text(self) -> str:
+        cols = self.columns()
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(cols)
+        for run in sorted(self.rows):
+            r = self.rows[run]
+            w.writerow([_cell(r.get(c, "")) for c in cols])
+        return buf.getvalue()
+
+    def write(self) -> None:
+        atomic_write_text(self.path, self.text())
+
+
+@dataclass
+class SweepResult:
+    out: Path
+    table: Path
+    rows: list[dict]
+    ran: int = 0
+    skipped: int = 0
+    failed: int = 0
+    points: list[SweepPoint] = field(default_factory=list)
+
+
+def _client(scheduler: str | None, workers: int | None):
+    """A Dask client: to ``scheduler``, else a LocalCluster of single-threaded processes."""
+    import dask
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        try:
+            return Client(scheduler, timeout="30s"), None
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise SweepError(f"--scheduler {scheduler!r}: cannot connect ({exc}); allowed: "
+                             "the address of a running Dask scheduler, e.g. "
+                             "tcp://HOST:8786") from None
+    n = workers if workers is not None else (os.cpu_count() or 1)
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise SweepError(f"--workers = {workers!r}: allowed: a whole number >= 1")
+    with dask.config.set({"distributed.scheduler.allowed-failures": 1,
+                          "distributed.nanny.pre-spawn-environ": dict(THREAD_ENV)}):
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                               dashboard_address=None, silence_logs=logging.ERROR,
+                               env=dict(THREAD_ENV))
+    return Client(cluster), cluster
+
+
+def _progress(show: bool):
+    if not show:
+        return None
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TextColumn,
+        TimeElapsedColumn,
+    )
+
+    from lambdamuscle.io.progress import console
+
+    return Progress(TextColumn("[bold]sweep"), BarColumn(), MofNCompleteColumn(),
+                    TextColumn("runs, {task.fields[failed]} failed"), TimeElapsedColumn(),
+                    console=console)
+
+
+def run_sweep(model_file: str | Path, axes: Sequence[GridAxis], out: str | Path, *,
+              overrides: Sequence[str] = (), scheduler: str | None = None,
+              workers: int | None = None, progress: bool | None = None,
+              client=None, on_row: Callable[[dict], None] | None = None) -> SweepResult:
+    """Run every point of the grid ``axes`` (each with ``overrides`` first) into
+    ``out/<point name>`` and write ``out/sweep.csv``; see the module docstring.
+
+    ``client``: an existing :class:`distributed.Client` to use (then ``scheduler`` and
+    ``workers`` are not used). ``on_row(row)`` is called as each run finishes."""
+    model_file = Path(model_file).resolve()
+    if not model_file.is_file():
+        raise SweepError(f"MODEL.toml = {str(model_file)!r}: no such file")
+    out = Path(out).resolve()
+    points = expand_grid(axes)
+    table = SweepTable(out / "sweep.csv", [ax.key for ax in axes])
+    lock = RunFolder(out)
+    try:
+        lock.acquire(" ".join(sys.argv) or "lambdamuscle sweep")
+    except FolderError as exc:
+        raise SweepError(f"--out {str(out)!r}: {exc}") from None
+    try:
+        atomic_write_text(out / "sweep.json", json.dumps(
+            {"model": str(model_file), "set": list(overrides),
+             "grid": {ax.key: list(ax.texts) for ax in axes},
+             "runs": [p.name for p in points]}, indent=1))
+        todo, skipped = [], 0
+        for p in points:
+            row = completed_row(out / p.name, [*overrides, *p.overrides])
+            if row is None:
+                todo.append(p)
+            else:
+                table.add(row, p.params)
+                skipped += 1
+        table.write()
+        result = SweepResult(out, table.path, [], skipped=skipped, points=points)
+        if todo:
+            _run(model_file, todo, out, list(overrides), table, result, scheduler, workers,
+                 progress, client, on_row)
+        result.rows = [table.rows[r] for r in sorted(table.rows)]
+        result.failed = sum(r.get("status") != "ok" for r in result.rows)
+        return result
+    finally:
+        lock.release()
+
+
+def _run(model_file: Path, todo: list[SweepPoint], out: Path, overrides: list[str],
+         table: SweepTable, result: SweepResult, scheduler, workers, progress, client,
+         on_row) -> None:
+    from distributed import as_completed
+
+    own = client is None
+    cluster = None
+    if own:
+        client, cluster = _client(scheduler, workers)
+    show = (sys.stderr.isatty() if progress is None else progress)
+    bar = _progress(show)
+    try:
+        futures = {}
+        for p in todo:
+            fut = client.submit(run_point, str(model_file), [*overrides, *p.overrides],
+                                str(out / p.name), p.index, p.params, pure=False,
+                                key=f"lambdamuscle-sweep-{p.index}-{os.getpid()}-{id(out)}")
+            futures[fut] = p
+        failed = 0
+        if bar is not None:
+            bar.start()
+            task = bar.add_task("sweep", total=len(todo), failed=0)
+        for fut in as_completed(futures):
+            p = futures[fut]
+            try:
+                row = fut.result()
+            except Exception as exc:  # the worker died (a crash, memory): the run failed
+                first = (str(exc).splitlines() or [""])[0]
+                row = {"run": p.index, "folder": p.name, "status": "failed",
+                       "error": f"the worker running it was lost ({type(exc).__name__}: "
+                                f"{first})", "wall_s": float("nan")}
+            table.add(row, p.params)
+            table.write()
+            result.ran += 1
+            failed += row.get("status") != "ok"
+            if bar is not None:
+                bar.update(task, advance=1, failed=failed)
+            if on_row is not None:
+                on_row(row)
+    finally:
+        if bar is not None:
+            bar.stop()
+        if own:
+            client.close()
+            if cluster is not None:
+                cluster.close()
