@@ -49,7 +49,7 @@ GENERATOR_PARAMETERS: dict[str, dict[str, tuple[str, object]]] = {
                  "cell_type": ("cell_type", "hexahedron"), "core": ("fraction", 0.5)},
     "lips": {"resolution": ("count", 2), "cell_type": ("cell_type", "hexahedron"),
              **{k: ("length", v) for k, v in _LIPS_LENGTHS.items()}},
-    "badin-face": {"ring": ("name", "7M")},
+    "badin-face": {"ring": ("name", "7M"), "refine": ("count", 1)},
 }
 
 
@@ -101,14 +101,14 @@ def _length(v, path, dim: str = "length") -> float:
         raise ModelFileError(str(exc), path=path, value=v) from None
 
 
-def _badin_face(folder: Path, ring: str) -> MeshData:
+def _badin_face(folder: Path, ring: str, refine: int = 1) -> MeshData:
     """The Badin face data in ``folder`` (:mod:`lambdamuscle.models.badin_face`): its sets,
     ring fibres on the orbicularis oris ring ``ring``, whose cells are also the set
     ``muscle``."""
     from lambdamuscle.models.badin_face import FaceDataError, load_badin_face
 
     try:
-        face = load_badin_face(folder, ring)
+        face = load_badin_face(folder, ring, refine)
     except (FaceDataError, MeshReadError, MeshQualityError, FibreError) as exc:
         msg = str(exc)
         field = ("mesh", "parameters", "ring") if msg.startswith("ring ") else "data_folder"
@@ -123,7 +123,11 @@ def _generate(gen: str, params: dict, folder: Path = Path(".")) -> MeshData:
     a = _generator_args(gen, params)
     p = ("mesh", "parameters")
     if gen == "badin-face":
-        return _badin_face(folder, a["ring"])
+        if a["refine"] not in (1, 2, 4):  # mesh.refine: each cell edge into refine parts
+            raise ModelFileError("allowed: 1 (the face as read), 2 or 4 (each cell edge split "
+                                 "into 2 or 4: 8 or 64 times the cells)",
+                                 path=(*p, "refine"), value=a["refine"])
+        return _badin_face(folder, a["ring"], a["refine"])
     if gen == "box":
         n = a["nx"] * a["ny"] * a["nz"] * (1 if a["cell_type"] == "hexahedron" else 6)
         if n > MAX_CELLS:

@@ -39,6 +39,7 @@ import numpy as np
 from lambdamuscle.mesh.fibres import ring_fibres
 from lambdamuscle.mesh.meshdata import MeshData
 from lambdamuscle.mesh.readers import read_ansys, read_id_list
+from lambdamuscle.mesh.refine import refine_by_factor
 from lambdamuscle.mesh.sets import boundary_face_normals, cell_set_from_ids, node_set_from_ids
 
 FIXED_SETS = ("edge", "nose", "zygomatic", "jaw")
@@ -115,7 +116,10 @@ def teeth_surface_nodes(md: MeshData) -> np.ndarray:
     return np.unique(fn[keep])
 
 
-def load_badin_face(folder: str | Path, ring: str = "7M") -> FaceModelData:
+def load_badin_face(folder: str | Path, ring: str = "7M", refine: int = 1) -> FaceModelData:
+    """The face in ``folder`` (module notes); ``refine`` > 1 splits every cell edge into that
+    many parts (a power of 2), sets, fibres and lip points carried over
+    (:mod:`lambdamuscle.mesh.refine`)."""
     folder = Path(folder)
     if not folder.is_dir():
         raise FaceDataError(f"face model folder {folder} does not exist")
@@ -153,4 +157,4 @@ def load_badin_face(folder: str | Path, ring: str = "7M") -> FaceModelData:
     md.node_sets["upper_lip_point"] = np.array([up])
     md.node_sets["lower_lip_point"] = np.array([lo])
     md.node_sets["teeth_surface"] = teeth_surface_nodes(md)
-    return FaceModelData(md, muscle, up, lo, z_slit=z_slit)
+    return FaceModelData(refine_by_factor(md, refine), muscle, up, lo, z_slit=z_slit)
