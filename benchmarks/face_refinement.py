@@ -25,6 +25,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 REPO = Path(__file__).resolve().parents[1]
 RESULTS = REPO / "benchmarks" / "results"
 LAWS = ("dfm", "hill")
@@ -61,11 +63,16 @@ def history(out: Path) -> dict:
     from lambdamuscle.experiments.fig3 import t90
 
     df = pd.read_csv(out / "results.csv")
-    s = json.loads((out / "summary.json").read_text())
+    try:  # a run still going (or killed) has no summary yet: its history so far
+        s = json.loads((out / "summary.json").read_text())
+    except (OSError, ValueError):
+        s = {"status": "unfinished", "steps": int(df["step"].iloc[-1]),
+             "newton_iterations_this_run": int(df["iterations"].sum()),
+             "wall_s": (out / "results.csv").stat().st_mtime - out.stat().st_ctime}
     t = df["time_s"].to_numpy()
     up, lo = -df["upper_lip_ux_m"].to_numpy(), -df["lower_lip_ux_m"].to_numpy()
-    return {"status": s["status"], "cells": s["cells"], "dofs": s["dofs"],
-            "ranks": s["ranks"], "steps": s["steps"],
+    return {"status": s["status"], "cells": s.get("cells"), "dofs": s.get("dofs"),
+            "ranks": s.get("ranks"), "steps": s["steps"],
             "newton_iterations": s["newton_iterations_this_run"],
             "wall_s": round(s["wall_s"], 1), "t_end_s": float(t[-1]),
             "final_upper_lip_protrusion_m": float(up[-1]),
@@ -82,13 +89,23 @@ def analyse(work: Path, refine: int) -> dict:
     for law in LAWS:
         for r in (1, refine):
             d = work / f"{law}_refine{r}"
-            if (d / "summary.json").is_file() and (d / "results.csv").is_file():
+            if (d / "results.csv").is_file():
                 hist[(law, r)] = history(d)
                 out["runs"][f"{law}_refine{r}"] = {k: v for k, v in hist[(law, r)].items()
                                                    if not k.startswith("_")}
         if (law, 1) in hist and (law, refine) in hist:
             b, f = hist[(law, 1)], hist[(law, refine)]
-            ch = {}
+            ch = {"compared_at_time_s": min(b["t_end_s"], f["t_end_s"])}
+            if f["status"] != "finished" or b["status"] != "finished":
+                # a run cut short: the lips at its last time; no t90 (no final value)
+                tc = ch["compared_at_time_s"]
+                for k, key in (("_up", "upper_lip"), ("_lo", "lower_lip")):
+                    vb = float(np.interp(tc, b["_t"], b[k]))
+                    vf = float(np.interp(tc, f["_t"], f[k]))
+                    ch[f"{key}_protrusion_relative"] = (vf - vb) / vb
+                    ch[f"{key}_protrusion_difference_m"] = vf - vb
+                out["change"][law] = ch
+                continue
             for k in ("final_upper_lip_protrusion_m", "final_lower_lip_protrusion_m",
                       "upper_lip_t90_s", "lower_lip_t90_s"):
                 ch[k.replace("_m", "").replace("_s", "") + "_relative"] = \
@@ -112,7 +129,8 @@ def _plot(hist: dict, refine: int, path: Path) -> None:
             h = hist.get((law, r))
             if h is None:
                 continue
-            mesh = f"base ({h['cells']} cells)" if r == 1 else f"refined ({h['cells']} cells)"
+            cells = h["cells"] or "?"
+            mesh = f"base ({cells} cells)" if r == 1 else f"refined ({cells} cells)"
             ax.plot(h["_t"], 1e3 * h["_up"], ls, color=MODEL_COLOUR[law], lw=1.6,
                     label=f"upper lip, {mesh}")
             ax.plot(h["_t"], 1e3 * h["_lo"], ls, color="0.35", lw=1.2,
