@@ -107,7 +107,7 @@ def _prism(pattern: str) -> MeshData:
 @pytest.mark.parametrize("pattern", ["top-bottom", "front-back"])
 def test_a_wedge_into_eight_wedges_of_its_pattern_and_volume(pattern):
     md = _prism(pattern)
-    r = refine_hexahedra(md)
+    r = refine_hexahedra(md, wedges="wedges")
     assert r.num_cells == 8
     has_rep, is_wedge = valid_wedge_mask(r.cells)
     assert has_rep.all() and is_wedge.all()
@@ -123,16 +123,51 @@ def test_a_wedge_into_eight_wedges_of_its_pattern_and_volume(pattern):
     np.testing.assert_array_equal(r.cell_sets["w"], np.arange(8))
 
 
-def test_a_right_prism_keeps_its_closed_form_volume():
+@pytest.mark.parametrize("pattern", ["top-bottom", "front-back"])
+def test_a_wedge_into_six_hexahedra_by_default(pattern):
+    md = _prism(pattern)
+    r = refine_hexahedra(md)
+    assert r.num_cells == 6 and not valid_wedge_mask(r.cells)[0].any()
+    # 6 corners + 9 edge midpoints + 3 side-face centres + 2 triangle centroids + 1 centre
+    assert r.num_nodes == 21
+    np.testing.assert_allclose(_vol(r).sum(), _vol(md)[0], rtol=1e-13)
+    assert _vol(r).min() > 0
+    centroid = r.points[r.node_sets["bottom"]]  # 3 corners, 3 midpoints, the centroid
+    assert len(centroid) == 7
+    assert np.any(np.all(np.isclose(centroid, md.points[:3].mean(axis=0)), axis=1))
+    np.testing.assert_array_equal(r.cell_fibres, np.repeat(md.cell_fibres, 6, axis=0))
+    np.testing.assert_array_equal(r.cell_sets["w"], np.arange(6))
+
+
+@pytest.mark.parametrize("wedges, cells", [("wedges", 64), ("hexahedra", 6 * 8)])
+def test_a_right_prism_keeps_its_closed_form_volume(wedges, cells):
     pts = np.array([[0.0, 0.0, 0.0], [3.0, 0.0, 0.0], [0.0, 2.0, 0.0],
                     [0.0, 0.0, 5.0], [3.0, 0.0, 5.0], [0.0, 2.0, 5.0]])
     md = MeshData(pts, np.array([[0, 1, 2, 2, 3, 4, 5, 5]]), "hexahedron")
-    r = refine_hexahedra(md, 2)
-    assert r.num_cells == 64 and valid_wedge_mask(r.cells)[1].all()
+    r = refine_hexahedra(md, 2, wedges)
+    assert r.num_cells == cells
     assert _vol(r).sum() == pytest.approx(0.5 * 3.0 * 2.0 * 5.0, rel=1e-13)
 
 
-def test_a_wedge_beside_a_hexahedron_stays_conforming():
+def test_a_refined_fan_of_wedges_cannot_be_arranged_for_dolfinx():
+    # 5 prisms around the z axis: as 8 wedges each, 20 columns on 16 vertical lines
+    from lambdamuscle.mesh.wedges import WedgeArrangementError, arrange_wedges
+
+    ang = 2 * np.pi * np.arange(5) / 5
+    ring = np.c_[np.cos(ang), np.sin(ang), np.zeros(5)]
+    pts = np.vstack([[0, 0, 0], ring, [0, 0, 1], ring + [0, 0, 1]])
+    cells = [[0, 1 + i, 1 + (i + 1) % 5, 1 + (i + 1) % 5, 6, 7 + i, 7 + (i + 1) % 5,
+              7 + (i + 1) % 5] for i in range(5)]
+    md = MeshData(pts, np.array(cells), "hexahedron")
+    arrange_wedges(md)  # the base fan can be arranged
+    with pytest.raises(WedgeArrangementError):
+        arrange_wedges(refine_hexahedra(md, wedges="wedges"))
+    fine = refine_hexahedra(md)
+    assert fine.num_cells == 30 and not valid_wedge_mask(fine.cells)[0].any()
+
+
+@pytest.mark.parametrize("wedges, new", [("wedges", 2 + 5 + 2), ("hexahedra", 2 + 5 + 2 + 2 + 1)])
+def test_a_wedge_beside_a_hexahedron_stays_conforming(wedges, new):
     # a unit cube and a prism on its x = 1 face (the face (1, 2, 6, 5) shared)
     cube = lm.box_mesh(1.0, 1.0, 1.0, 1, 1, 1)
     pts = np.vstack([cube.points, [[2.0, 0.0, 0.0], [2.0, 0.0, 1.0]]])
@@ -142,15 +177,19 @@ def test_a_wedge_beside_a_hexahedron_stays_conforming():
     md = MeshData(pts, np.vstack([cube.cells, prism]), "hexahedron")
     if _vol(md)[1] < 0:
         md.cells[1] = md.cells[1][[4, 5, 6, 7, 0, 1, 2, 3]]
-    r = refine_hexahedra(md)
+    r = refine_hexahedra(md, wedges=wedges)
     assert len(np.unique(np.round(r.points, 12), axis=0)) == r.num_nodes
-    assert r.num_nodes == 27 + 3 + 2 + 3 + 1  # the cube's lattice + the prism's new nodes
+    # the cube's lattice + the prism's 2 corners, 5 edge midpoints, 2 side-face centres
+    # (+ 2 triangle centroids and its centre when split into hexahedra)
+    assert r.num_nodes == 27 + new
     np.testing.assert_allclose(_vol(r).sum(), 1.5, rtol=1e-13)
 
 
 def test_bad_input_is_a_clear_error(rng):
     with pytest.raises(ValueError, match="refine = 3; allowed: 1"):
         refine_by_factor(lm.box_mesh(1, 1, 1, 1, 1, 1), 3)
+    with pytest.raises(ValueError, match="wedges = 'prisms'"):
+        refine_hexahedra(lm.box_mesh(1, 1, 1, 1, 1, 1), wedges="prisms")
     with pytest.raises(ValueError, match="levels = -1"):
         refine_hexahedra(lm.box_mesh(1, 1, 1, 1, 1, 1), -1)
     with pytest.raises(ValueError, match="cell_type = 'tetra'"):
@@ -172,18 +211,22 @@ def test_badin_face_refined():
     base = load_badin_face(folder)
     fine = load_badin_face(folder, refine=2)
     b, f = base.mesh, fine.mesh
-    assert f.num_cells == 8 * b.num_cells == 50736
-    np.testing.assert_allclose(_vol(f).reshape(-1, 8).sum(axis=1), _vol(b), rtol=1e-12)
-    assert _vol(f).min() > 0
-    assert valid_wedge_mask(f.cells)[1].sum() == 8 * valid_wedge_mask(b.cells)[1].sum()
+    wedge = valid_wedge_mask(b.cells)[1]
+    assert wedge.sum() == 318
+    assert f.num_cells == 8 * (b.num_cells - 318) + 6 * 318 == 50100
+    counts = np.where(wedge, 6, 8)
+    parent = np.repeat(np.arange(b.num_cells), counts)
+    np.testing.assert_allclose(np.bincount(parent, _vol(f)), _vol(b), rtol=1e-12)
+    assert _vol(f).min() > 0 and not valid_wedge_mask(f.cells)[0].any()
     for name, ids in b.cell_sets.items():
-        assert len(f.cell_sets[name]) == 8 * len(ids)
+        np.testing.assert_array_equal(np.unique(parent[f.cell_sets[name]]), ids)
+        assert len(f.cell_sets[name]) == counts[ids].sum()
     for name, ids in b.node_sets.items():
         assert np.isin(ids, f.node_sets[name]).all()
         assert len(f.node_sets[name]) >= len(ids)
     assert (fine.upper_lip_node, fine.lower_lip_node) == (base.upper_lip_node,
                                                           base.lower_lip_node)
-    np.testing.assert_array_equal(f.cell_fibres, np.repeat(b.cell_fibres, 8, axis=0))
+    np.testing.assert_array_equal(f.cell_fibres, b.cell_fibres[parent])
     # the fixed sets stay free of lip nodes
     for name in base.fixed_sets:
         assert not np.isin(f.node_sets[name], f.node_sets["lips"]).any()
@@ -197,8 +240,8 @@ def test_generator_parameter_refine(tmp_path):
     path = bundled_model_path("badin_face_dfm")
     base = build_mesh(load_model(path, [f'data_folder="{folder}"']))
     md = build_mesh(load_model(path, [f'data_folder="{folder}"', "mesh.parameters.refine=2"]))
-    assert md.num_cells == 8 * base.num_cells == 50736
-    assert len(md.cell_sets["muscle"]) == 8 * len(base.cell_sets["muscle"]) > 0
+    assert md.num_cells == 50100
+    assert len(md.cell_sets["muscle"]) >= 6 * len(base.cell_sets["muscle"]) > 0
     assert len(md.node_sets["teeth_surface"]) > len(base.node_sets["teeth_surface"])
     bad = load_model(path, [f'data_folder="{folder}"', "mesh.parameters.refine=3"])
     with pytest.raises(ModelFileError, match=r"mesh.parameters.refine = 3: allowed: 1"):
