@@ -17,6 +17,7 @@ from lambdamuscle.cli import (
     material_test_cmd,
     motor_tasks_cmd,
     run_cmd,
+    sweep_cmd,
     unloading_cmd,
 )
 from lambdamuscle.cli.checks import document_defaults
@@ -42,6 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench_cmd.add_parser(sub)
     inverse_cmd.add_parser(sub)
     gesture_cmd.add_parser(sub)
+    sweep_cmd.add_parser(sub)
     document_defaults(parser)
     return parser
 

@@ -55,6 +55,7 @@ from lambdamuscle.mesh.face_muscles import (
 from lambdamuscle.mesh.fibres import ring_fibres
 from lambdamuscle.mesh.meshdata import MeshData
 from lambdamuscle.mesh.readers import read_ansys, read_id_list
+from lambdamuscle.mesh.refine import refine_by_factor
 from lambdamuscle.mesh.sets import boundary_face_normals, cell_set_from_ids, node_set_from_ids
 from lambdamuscle.models.face_contact import lip_contact_surfaces
 
@@ -156,7 +157,10 @@ def teeth_surface_nodes(md: MeshData) -> np.ndarray:
 
 
 def load_badin_face(folder: str | Path, ring: str = "7M",
-                    muscle_radius: float = FACE_MUSCLE_RADIUS) -> FaceModelData:
+                    muscle_radius: float = FACE_MUSCLE_RADIUS, refine: int = 1) -> FaceModelData:
+    """The face in ``folder`` (module notes); ``refine`` > 1 splits every cell edge into that
+    many parts (a power of 2), sets, fibres, muscle polylines and lip points carried over
+    (:mod:`lambdamuscle.mesh.refine`)."""
     folder = Path(folder)
     if not folder.is_dir():
         raise FaceDataError(f"face model folder {folder} does not exist")
@@ -202,5 +206,5 @@ def load_badin_face(folder: str | Path, ring: str = "7M",
     if (folder / NODE_FILE).exists() or (folder / MACRO_FILE).exists():
         muscles = read_face_muscles(folder)
         report = add_face_muscle_sets(md, muscles, muscle_radius)
-    return FaceModelData(md, muscle, up, lo, z_slit=z_slit, muscles=muscles,
-                         muscle_report=report)
+    return FaceModelData(refine_by_factor(md, refine), muscle, up, lo, z_slit=z_slit,
+                         muscles=muscles, muscle_report=report)
