@@ -361,7 +361,8 @@ def test_attach_checks():
         _bar(dynamics=Dynamics({"nowhere": 1000.0}))
     with pytest.raises(ValueError):
         Dynamics(RHO, rayleigh_alpha=-1.0)
-    with pytest.raises(ValueError, match="predictor = 'linear': allowed velocity, none"):
+    with pytest.raises(ValueError,
+                       match="predictor = 'linear': allowed velocity, acceleration, none"):
         Dynamics(RHO, predictor="linear")
     with pytest.raises(TypeError, match="pass the dynamics to the problem"):
         Dynamics(_bar(), RHO)

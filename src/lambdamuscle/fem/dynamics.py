@@ -75,8 +75,12 @@ Predictor (``predictor="velocity"``, the default): each step's Newton iteration 
 u_{n+1}^0 = u_n + dt v_n instead of u_n. Newton's tolerance stays relative to |R| at u_n, so
 the converged state meets the same test as without a predictor and the better guess saves
 iterations (benchmarks/README.md). A guess whose residual is not
-finite (it would invert elements) is dropped for that step. ``predictor="none"`` starts
-from u_n.
+finite (it would invert elements) is dropped for that step. ``predictor="acceleration"``
+adds the committed acceleration, u_{n+1}^0 = u_n + dt v_n + c dt^2 a_n: the Taylor term
+(c = 1/2) for ``newmark`` and ``generalized-alpha``, whose v_n, a_n are the state at t_n;
+c = 1 for ``backward-euler``, whose u_{n+1} = u_n + dt v_{n+1} with v_{n+1} = v_n + dt a_{n+1}
+(exact for a constant backward-Euler acceleration, a_{n+1} = a_n). ``predictor="none"``
+starts from u_n.
 
 Quasi-static runs are unchanged when no Dynamics is attached; ``active = False`` switches
 the inertia and damping off (quasi-static steps that commit the body at rest, e.g. to
@@ -100,7 +104,7 @@ from lambdamuscle.materials.base import volumetric_energy
 SCHEMES = ("newmark", "generalized-alpha", "backward-euler")
 #: the scheme of a Dynamics (and of a model file) that names none (see the module notes)
 DEFAULT_SCHEME = "backward-euler"
-PREDICTORS = ("velocity", "none")
+PREDICTORS = ("velocity", "acceleration", "none")
 
 
 @dataclass(frozen=True)
@@ -271,7 +275,7 @@ class Dynamics:
         problem.add_time_hook(self._on_time)
         problem.add_commit_hook(self._on_commit)
         problem.add_state_holder(self)
-        if self.predictor == "velocity":
+        if self.predictor != "none":
             problem.set_predictor(self._predict)
         self.initialize(v0, initial_acceleration)
 
@@ -457,12 +461,16 @@ class Dynamics:
         return dt if dt > 1e-14 * max(1.0, abs(self.t_n)) else 0.0
 
     def _predict(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """u_{n+1}^0 = u_n + dt v_n on the displacement dofs of w (None at dt = 0 or while
-        inactive)."""
+        """u_{n+1}^0 = u_n + dt v_n (+ c dt^2 a_n with ``predictor="acceleration"``) on the
+        displacement dofs of w (None at dt = 0 or while inactive)."""
         dt = self._step_from_committed(self.problem.time)
         if not self.active or dt == 0.0:
             return None
-        return self.dofs, self.u_n.x.array + dt * self.v_n.x.array
+        guess = self.u_n.x.array + dt * self.v_n.x.array
+        if self.predictor == "acceleration":
+            c = 1.0 if self.scheme.kind == "backward-euler" else 0.5
+            guess += (c * dt * dt) * self.a_n.x.array
+        return self.dofs, guess
 
     def _on_commit(self, t: float) -> None:
         u1 = self.displacement_array()

@@ -120,7 +120,8 @@ variations = "invariant"    # material tangents in closed form through the invar
 # rayleigh_alpha = 0.0      # 1/s (mass-proportional damping)
 # rayleigh_beta = 0.0       # s (stiffness-proportional damping)
 # initial_acceleration = "consistent"   # "consistent" | "zero"
-# predictor = "velocity"    # Newton starts each step at u_n + dt v_n | "none": at u_n
+# predictor = "velocity"    # Newton starts each step at u_n + dt v_n | "acceleration":
+                            # + c dt^2 a_n | "none": at u_n
 # point_masses = [{ node_set = "right", mass = "5 g" }]   # masses (kg) on node sets, each
                             # shared equally by the set's nodes (a tip load, an attached body)
 
@@ -136,6 +137,12 @@ tangent = "full"            # "full" (fresh every iteration) | "lagged" (keep it
 lag_ratio = 0.5             # "lagged": refresh when |R| falls by less than this per iteration
 max_secant_updates = 20     # "broyden": secant steps kept before the memory restarts
 linear_system = "condensed" # without the Dirichlet dofs, p and J condensed out | "free" | "full"
+convergence = "residual"    # |R| <= rtol |R_ref| | "increment": ||du|| <= dtol ||u - u_n|| and
+                            # |du . R| <= etol |du_1 . R_0| (FEBio's tests)
+dtol = 1e-3                 # "increment": displacement increment tolerance
+etol = 1e-2                 # "increment": energy tolerance
+linearised_step = false     # accept a step after one update when |R_1| <= linearised_rtol |R_0|
+linearised_rtol = 1e-2
 continuation = "none"       # "pseudo-transient": a step Newton fails at dt <= dt / 8 is redone
                             # by pseudo-transient continuation (past limit points of the path)
 petsc_options = { ksp_type = "preonly", pc_type = "lu", pc_factor_mat_solver_type = "mumps" }

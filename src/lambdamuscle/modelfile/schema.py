@@ -230,6 +230,11 @@ class NewtonSpec(Strict):
     lag_ratio: Q("dimensionless", gt=0, lt=1) = 0.5
     max_secant_updates: Annotated[int, Field(ge=1, le=1000)] = 20
     linear_system: Annotated[str, _choice(LINEAR_SYSTEMS, "Newton linear system")] = "condensed"
+    convergence: Literal["residual", "increment"] = "residual"
+    dtol: Q("dimensionless", gt=0) = 1e-3
+    etol: Q("dimensionless", gt=0) = 1e-2
+    linearised_step: bool = False
+    linearised_rtol: Q("dimensionless", gt=0) = 1e-2
     #: a failed Newton step at or below dt / 8 is redone by pseudo-transient continuation
     continuation: Literal["none", "pseudo-transient"] = "none"
     petsc_options: dict[str, PetscValue] = {

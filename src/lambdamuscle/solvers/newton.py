@@ -41,6 +41,27 @@ Tangent policy (``NewtonOptions.tangent``):
   search step (alpha < 1), when the denominator falls below 0.1 in magnitude, after
   ``max_secant_updates`` steps, and with a fresh K0.
 
+Convergence tests (``NewtonOptions.convergence``):
+
+- ``"residual"`` (the default): the residual test above;
+- ``"increment"``: the displacement-increment and energy tests (FEBio's, with its default
+  tolerances ``dtol`` = 1e-3, ``etol`` = 1e-2), in place of the residual test: after the
+  update du_k (x alpha) of iteration k,
+
+      ||du_k|| <= dtol ||u_k - u_n||          (2-norms over the displacement dofs; u_n the
+                                               converged state the step started from)
+      |du_k . R(w_k)| <= etol |du_1 . R(w_0)| (the work of the update against the
+                                               out-of-balance force, J)
+
+  both, once the Dirichlet values hold (``atol`` still accepts a residual that is
+  already zero). No residual at the unpredicted start is needed for a reference.
+
+Linearised step (``NewtonOptions.linearised_step``, opt-in; as ArtiSynth steps the face): a
+step is accepted after its first update when |R(w_1)| <= ``linearised_rtol`` |R(w_0)| (w_0
+the predicted start: the residual the update was solved for, so no extra assembly), the
+error estimate of taking the linear(ised) solution; otherwise Newton goes on to the
+convergence test. ``NewtonResult.linearised`` says which steps were taken so.
+
 Lifting: the Dirichlet values g enter the free rows as -K_fD (g - w_D) (``apply_lifting``,
 which runs the tangent kernel on every cell with a Dirichlet dof). Once w_D = g to round-off
 (max |w_D - g| <= 16 eps max |w_D|: after any full update of the Dirichlet rows) that term is
@@ -74,6 +95,7 @@ from lambdamuscle.solvers.linear import (
 SOLVE_RAISED = -1000
 
 TANGENT_POLICIES = ("full", "lagged", "broyden")
+CONVERGENCE_TESTS = ("residual", "increment")
 
 DEFAULT_PETSC_OPTIONS = {
     "ksp_type": "preonly",
@@ -105,6 +127,16 @@ class NewtonOptions:
     #: p, J of a Q1/P0/P0 space (solvers/linear.py; the same updates to round-off); "free":
     #: only drop the Dirichlet dofs; "full": factorise the whole tangent
     linear_system: str = "condensed"
+    #: "residual" (|R| <= max(rtol R_ref, atol)) or "increment" (the displacement-increment
+    #: and energy tests, dtol and etol; module docstring)
+    convergence: str = "residual"
+    #: with "increment": ||du_k|| <= dtol ||u_k - u_n|| over the displacement dofs
+    dtol: float = 1e-3
+    #: with "increment": |du_k . R(w_k)| <= etol |du_1 . R(w_0)|
+    etol: float = 1e-2
+    #: accept a step after one update when |R(w_1)| <= linearised_rtol |R(w_0)|
+    linearised_step: bool = False
+    linearised_rtol: float = 1e-2
 
     def __post_init__(self) -> None:
         if self.tangent not in TANGENT_POLICIES:
@@ -112,6 +144,13 @@ class NewtonOptions:
                              f"{', '.join(TANGENT_POLICIES)}")
         if not 0.0 < self.lag_ratio < 1.0:
             raise ValueError(f"NewtonOptions.lag_ratio = {self.lag_ratio} must lie in (0, 1)")
+        if self.convergence not in CONVERGENCE_TESTS:
+            raise ValueError(f"NewtonOptions.convergence = {self.convergence!r}: allowed "
+                             f"{', '.join(CONVERGENCE_TESTS)}")
+        for name in ("dtol", "etol", "linearised_rtol"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0.0):
+                raise ValueError(f"NewtonOptions.{name} = {v} must be finite and > 0")
         for name in ("rtol", "atol", "stol"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
@@ -149,6 +188,8 @@ class NewtonResult:
     #: norm |alpha dw . R(w_k)| (J: force times displacement, pressure times volume)
     update_norms: list[float] = field(default_factory=list)
     energy_norms: list[float] = field(default_factory=list)
+    #: the step was accepted after one update by the linearised-step test
+    linearised: bool = False
 
 
 class NewtonSolver:
@@ -420,15 +461,16 @@ class NewtonSolver:
         self.timings["solve"] += time.perf_counter() - t0
         return reason
 
-    def _predict(self) -> _Prediction | None:
-        """Apply the predictor; returns what undoes it, or None. |R| before the prediction
-        is the step's reference: the same tolerance as without a predictor, so a better guess
-        saves iterations instead of tightening the tolerance."""
+    def _predict(self, reference: bool = True) -> _Prediction | None:
+        """Apply the predictor; returns what undoes it, or None. With ``reference``, |R|
+        before the prediction is the step's reference: the same tolerance as without a
+        predictor, so a better guess saves iterations instead of tightening the tolerance
+        (without, the reference is 0 and no residual is assembled for it)."""
         guess = self.predictor() if self.predictor is not None else None
         if guess is None:
             return None
         dofs, values = guess
-        before, _ = self.assemble_residual()
+        before = self.assemble_residual()[0] if reference else 0.0
         if not math.isfinite(before):
             return None
         x = self.w.x
@@ -445,6 +487,12 @@ class NewtonSolver:
         if self.options.report is not None and self.comm.rank == 0:
             self.options.report(msg)
 
+    def _displacement_norm(self, values: np.ndarray) -> float:
+        """2-norm of ``values`` (owned displacement dofs of w) over all ranks."""
+        local = float(np.square(values).sum())
+        return math.sqrt(self.comm.allreduce(local, op=MPI.SUM) if self.comm.size > 1
+                         else local)
+
     def solve(self) -> NewtonResult:
         o = self.options
         for key in self.timings:
@@ -452,6 +500,7 @@ class NewtonSolver:
         factorisations0 = self.factorisations
         lagged = o.tangent in ("lagged", "broyden")
         broyden = o.tangent == "broyden"
+        increment = o.convergence == "increment"
         self._reset_secant()
         x = self.w.x.petsc_vec
         norms: list[float] = []
@@ -459,14 +508,31 @@ class NewtonSolver:
 
         updates: list[float] = []
         energies: list[float] = []
+        u_dofs = self._fields[0]
+        u_start = self.w.x.array[u_dofs].copy() if increment else None  # u_n, unpredicted
+        # the increment test's figures after the last update: ||du||, ||u - u_n||,
+        # |du . R(w_k)| and the first update's work |du_1 . R(w_0)|
+        inc = {"du": math.inf, "total": 0.0, "energy": math.inf, "energy0": 0.0}
 
-        def result(converged: bool, it: int, reason: str) -> NewtonResult:
+        def result(converged: bool, it: int, reason: str,
+                   linearised: bool = False) -> NewtonResult:
             if not converged:
                 self._refresh_next = True  # the stepper restores another state
             return NewtonResult(converged, it, norms, alphas, reason, dict(self.timings),
-                                self.factorisations - factorisations0, updates, energies)
+                                self.factorisations - factorisations0, updates, energies,
+                                linearised)
 
-        prediction = self._predict()
+        def converged_now(free: float, fixed: float, ref: float) -> bool:
+            if not self._dirichlet_ok(fixed):
+                return False
+            if free <= o.atol:
+                return True
+            if not increment:
+                return free <= o.rtol * ref
+            return (inc["du"] <= o.dtol * inc["total"]
+                    and inc["energy"] <= o.etol * inc["energy0"])
+
+        prediction = self._predict(reference=not increment and not o.linearised_step)
         free, fixed = self.assemble_residual()
         if prediction is not None and not (math.isfinite(free) and math.isfinite(fixed)):
             self._undo_prediction(prediction)  # the guess inverts elements: start from w_n
@@ -481,7 +547,7 @@ class NewtonSolver:
         self._factor_fresh = False  # w (or the time) changed since the last factorisation
         self._log(f"  newton 0: |R| = {free:.3e}  |R_dirichlet| = {fixed:.3e}")
         for it in range(1, o.max_iterations + 1):
-            if self._dirichlet_ok(fixed) and free <= max(o.rtol * ref, o.atol):
+            if converged_now(free, fixed, ref):
                 return result(True, it - 1, "converged")
             failed = self._new_direction(
                 not lagged or self._refresh_next or not self._have_factor)
@@ -503,6 +569,7 @@ class NewtonSolver:
                 failed = self._new_direction(True)
                 if failed:
                     return result(False, it, failed)
+                work = self.dw.dot(self.b)
                 x.axpy(-alpha, self.dw)
                 x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
                 free, fixed = self.assemble_residual()
@@ -518,7 +585,7 @@ class NewtonSolver:
                 merit = math.hypot(free, fixed)
             if lagged and not (alpha == 1.0 and merit <= o.lag_ratio * merit0):
                 self._refresh_next = True
-            elif lagged and merit > 0.0 and not self._factor_fresh:
+            elif lagged and merit > 0.0 and not self._factor_fresh and not increment:
                 # at this rate, would the kept tangent reach the tolerance in the iterations
                 # left? If not, refresh it now rather than fail the step
                 rate = merit / merit0
@@ -537,6 +604,12 @@ class NewtonSolver:
             norms.append(free)
             updates.append(alpha * self.displacement_update_norm())
             energies.append(abs(alpha * work))
+            if increment and math.isfinite(merit):
+                inc["du"] = alpha * self._displacement_norm(self.dw.array_r[u_dofs])
+                inc["total"] = self._displacement_norm(self.w.x.array[u_dofs] - u_start)
+                inc["energy"] = abs(alpha * self.dw.dot(self.b))
+                if it == 1:
+                    inc["energy0"] = abs(alpha * work)
             step_norm = alpha * self.dw.norm()
             at_roundoff = step_norm <= o.stol * x.norm() and self._dirichlet_ok(fixed)
             self._log(f"  newton {it}: |R| = {free:.3e}  |R_dirichlet| = {fixed:.3e}"
@@ -548,14 +621,20 @@ class NewtonSolver:
                 return result(False, it, f"residual diverged (|R| = {free:.3e} > "
                               f"{o.divergence_factor:g} x {norms[1]:.3e} after the first "
                               "update)")
+            if (o.linearised_step and it == 1 and alpha == 1.0 and self._dirichlet_ok(fixed)
+                    and free <= o.linearised_rtol * norms[0]):
+                return result(True, 1, "converged (linearised step)", linearised=True)
             ref = max(ref, free)
             if at_roundoff and math.isfinite(free):
                 return result(True, it, "converged (update at round-off level)")
-        if self._dirichlet_ok(fixed) and free <= max(o.rtol * ref, o.atol):
+        if converged_now(free, fixed, ref):
             return result(True, o.max_iterations, "converged")
+        target = (f"target {max(o.rtol * ref, o.atol):.3e}" if not increment else
+                  f"||du|| = {inc['du']:.3e} against {o.dtol:g} x {inc['total']:.3e}, "
+                  f"energy {inc['energy']:.3e} against {o.etol:g} x {inc['energy0']:.3e}")
         return result(False, o.max_iterations,
                       f"no convergence in {o.max_iterations} iterations "
-                      f"(|R| = {free:.3e}, target {max(o.rtol * ref, o.atol):.3e})")
+                      f"(|R| = {free:.3e}, {target})")
 
     def rank_deficiency(self) -> int | None:
         """Null pivots of the tangent at the current w (the matrix the linear solves

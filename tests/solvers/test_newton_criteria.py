@@ -1,0 +1,140 @@
+"""Newton's convergence tests with a physical meaning (displacement increment and energy,
+FEBio's), the opt-in linearised step with its error control, and the acceleration
+predictor of the dynamics."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lambdamuscle.fem.boundary import Dirichlet
+from lambdamuscle.fem.dynamics import Dynamics
+from lambdamuscle.fem.fe_mesh import create_fe_mesh
+from lambdamuscle.fem.solid import MaterialRegion, SolidProblem
+from lambdamuscle.materials import make_material
+from lambdamuscle.mesh.generators import box_mesh
+from lambdamuscle.solvers.newton import NewtonOptions
+from lambdamuscle.solvers.stepping import StepControl, run_steps
+
+
+def _block(newton):
+    """A 1 x 1 x 3 mm neo-Hookean block clamped at z = 0, its top sheared and pulled."""
+    fm = create_fe_mesh(box_mesh(1e-3, 1e-3, 3e-3, 2, 2, 4))
+    mat = make_material("neo-hookean", mu=1e4, kappa=1e7)
+    bcs = [Dirichlet("zmin", i) for i in range(3)] + [
+        Dirichlet("zmax", 0, lambda t: 1e-3 * t), Dirichlet("zmax", 1, 0.0),
+        Dirichlet("zmax", 2, lambda t: 0.6e-3 * t)]
+    return SolidProblem(fm, [MaterialRegion("all", mat)], dirichlet=bcs, newton=newton)
+
+
+def _solve_block(newton):
+    pr = _block(newton)
+    pr.set_time(0.5)
+    res = pr.solve()
+    assert res.converged, res.reason
+    return pr, res
+
+
+def test_increment_tests_stop_where_the_update_and_its_work_are_small():
+    """convergence = "increment": the converged state meets ||du|| <= dtol ||u - u_n|| and
+    |du . R| <= etol |du_1 . R_0| at its last update, takes fewer iterations than a tight
+    residual test, and lies within a small multiple of dtol of the tight answer (Newton's
+    error after an update is far below the update itself)."""
+    tight, res_t = _solve_block(NewtonOptions(rtol=1e-13, atol=1e-20))
+    loose, res_l = _solve_block(NewtonOptions(convergence="increment", dtol=1e-3,
+                                              etol=1e-2, atol=1e-20))
+    assert res_l.iterations < res_t.iterations
+    u_t, u_l = tight.w.x.array[tight.solver._fields[0]], loose.w.x.array[
+        loose.solver._fields[0]]
+    err = np.linalg.norm(u_l - u_t) / np.linalg.norm(u_t)
+    assert err < 1e-3, err
+    # tightening the tolerances tightens the answer
+    tighter, _ = _solve_block(NewtonOptions(convergence="increment", dtol=1e-8, etol=1e-12,
+                                            atol=1e-20))
+    err2 = np.linalg.norm(tighter.w.x.array[tighter.solver._fields[0]] - u_t) \
+        / np.linalg.norm(u_t)
+    assert err2 < 1e-2 * err or err2 < 1e-10, (err, err2)
+
+
+def test_increment_test_reports_its_figures_when_it_fails():
+    pr = _block(NewtonOptions(convergence="increment", dtol=1e-14, etol=1e-30, atol=0.0,
+                              max_iterations=2, stol=0.0))
+    pr.set_time(0.5)
+    res = pr.solve()
+    assert not res.converged
+    assert "||du||" in res.reason and "energy" in res.reason
+
+
+@pytest.mark.parametrize("field,value", [("convergence", "energy"), ("dtol", 0.0),
+                                         ("etol", float("nan")), ("linearised_rtol", -1.0)])
+def test_bad_options_name_the_field(field, value):
+    with pytest.raises(ValueError, match=f"NewtonOptions.{field}"):
+        NewtonOptions(**{field: value})
+
+
+L, B, RHO = 0.04, 0.01, 1000.0
+
+
+def _bar(newton, predictor="velocity", scheme="backward-euler"):
+    """A 40 x 10 x 10 mm bar fixed at x = 0, its end pulled along x over time."""
+    fm = create_fe_mesh(box_mesh(L, B, B, 4, 1, 1))
+    mat = make_material("neo-hookean", mu=1e4, kappa=1e6)
+    bcs = [Dirichlet("xmin", i) for i in range(3)] + [
+        Dirichlet("xmax", 0, lambda t: 2e-3 * np.sin(60.0 * t))]
+    return SolidProblem(fm, [MaterialRegion("all", mat)], dirichlet=bcs, newton=newton,
+                        dynamics=Dynamics(RHO, scheme, predictor=predictor))
+
+
+def _run_bar(newton, **kw):
+    pr = _bar(newton, **kw)
+    summary = run_steps(pr, StepControl(t_end=0.03, dt=1e-3, grow=1.0))
+    return pr, summary
+
+
+def test_linearised_step_is_error_controlled():
+    """Steps accepted after one update meet |R_1| <= linearised_rtol |R_0|; the others go on
+    to the residual test; the states stay close to full Newton's; with a test no step can
+    meet, the run is Newton's exactly."""
+    ref, s_ref = _run_bar(NewtonOptions(rtol=1e-12, atol=1e-20))
+    u_ref = ref.dynamics.u_n.x.array
+    errors = []
+    for lin_rtol in (1e-1, 1e-3):
+        pr, s = _run_bar(NewtonOptions(rtol=1e-12, atol=1e-20, linearised_step=True,
+                                       linearised_rtol=lin_rtol))
+        lin = [st.newton for st in s.steps if st.newton.linearised]
+        assert lin, "no step was taken as a linearised step"
+        for r in lin:
+            assert r.iterations == 1
+            assert r.residual_norms[1] <= lin_rtol * r.residual_norms[0]
+        for st in s.steps:
+            if not st.newton.linearised:
+                assert st.newton.residual_norms[-1] <= 1e-12 * max(
+                    st.newton.residual_norms) or st.newton.residual_norms[-1] <= 1e-20 \
+                    or "round-off" in st.newton.reason
+        assert s.newton_iterations < s_ref.newton_iterations
+        errors.append(np.abs(pr.dynamics.u_n.x.array - u_ref).max() / np.abs(u_ref).max())
+    assert max(errors) < 1e-4, errors  # measured: 3.4e-6 and 4.0e-6
+    pr, s = _run_bar(NewtonOptions(rtol=1e-12, atol=1e-20, linearised_step=True,
+                                   linearised_rtol=1e-30))
+    assert not any(st.newton.linearised for st in s.steps)
+    np.testing.assert_allclose(pr.dynamics.u_n.x.array, u_ref, rtol=0,
+                               atol=1e-9 * np.abs(u_ref).max())
+
+
+@pytest.mark.parametrize("scheme,c", [("backward-euler", 1.0), ("newmark", 0.5)])
+def test_acceleration_predictor_is_the_taylor_guess(scheme, c):
+    """predictor = "acceleration": u_n + dt v_n + c dt^2 a_n (c = 1 for backward Euler, 1/2
+    for Newmark), and the run converges to the same states as without a predictor."""
+    newton = NewtonOptions(rtol=1e-11, atol=1e-20)
+    pr, _ = _run_bar(newton, predictor="acceleration", scheme=scheme)
+    dyn = pr.dynamics
+    dt = 1e-3
+    pr.set_time(dyn.t_n + dt)
+    dofs, guess = dyn._predict()
+    expect = dyn.u_n.x.array + dt * dyn.v_n.x.array + c * dt * dt * dyn.a_n.x.array
+    np.testing.assert_allclose(guess, expect, rtol=1e-14, atol=1e-20)
+    assert np.abs(dyn.a_n.x.array).max() > 0.0
+    none, _ = _run_bar(newton, predictor="none", scheme=scheme)
+    pr.set_time(dyn.t_n)
+    np.testing.assert_allclose(dyn.u_n.x.array, none.dynamics.u_n.x.array, rtol=0,
+                               atol=1e-8 * np.abs(none.dynamics.u_n.x.array).max())
