@@ -48,7 +48,7 @@ CASES = {
                                           "allowed: invariant, automatic"]),
     "misspelt predictor": ("[analysis]\ntype", "[analysis]\npredictor = \"velocities\"\ntype",
                            ["analysis.predictor = \"velocities\"", "did you mean 'velocity'?",
-                            "allowed: velocity, none"]),
+                            "allowed: velocity, acceleration, none"]),
     "misspelt linear system": ("dt = 0.005\n", "dt = 0.005\n[analysis.newton]\n"
                                "linear_system = \"condenced\"\n",
                                ["analysis.newton.linear_system = \"condenced\"",

@@ -44,7 +44,8 @@ def newton_options(model: Model) -> NewtonOptions:
                          min_alpha=n.min_alpha, divergence_factor=n.divergence_factor,
                          tangent=n.tangent, lag_ratio=n.lag_ratio,
                          max_secant_updates=n.max_secant_updates,
-                         linear_system=n.linear_system, convergence=n.convergence,
+                         linear_system=n.linear_system, symmetric=n.symmetric,
+                         convergence=n.convergence,
                          dtol=n.dtol, etol=n.etol, linearised_step=n.linearised_step,
                          linearised_rtol=n.linearised_rtol,
                          petsc_options=dict(n.petsc_options))

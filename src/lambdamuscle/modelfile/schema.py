@@ -230,6 +230,7 @@ class NewtonSpec(Strict):
     lag_ratio: Q("dimensionless", gt=0, lt=1) = 0.5
     max_secant_updates: Annotated[int, Field(ge=1, le=1000)] = 20
     linear_system: Annotated[str, _choice(LINEAR_SYSTEMS, "Newton linear system")] = "condensed"
+    symmetric: Literal["auto", "off"] = "auto"
     convergence: Literal["residual", "increment"] = "residual"
     dtol: Q("dimensionless", gt=0) = 1e-3
     etol: Q("dimensionless", gt=0) = 1e-2

@@ -23,6 +23,19 @@ drops the Dirichlet dofs.
   other), so D^-1 is exact and cheap. This is block Gaussian elimination in an order a direct
   solver could have chosen too.
 
+**Symmetric factorisation** (``symmetric = "auto"``, the default): where the KSP is a MUMPS
+LU (the default options) and the matrix to factorise (K or S) is symmetric, it is factorised
+as LDL^T instead (``pc_type = cholesky`` with MUMPS on a matrix flagged symmetric and not
+positive definite: MUMPS's SYM = 2, general symmetric with 2 x 2 pivots, so indefinite
+tangents are fine). About half the factor's entries, memory and flops of LU. The test, at
+every factorisation: ||M x - M^T x|| <= 1e-10 ||M x|| for a fixed x with entries sin(1 +
+0.7 i) (two products; a non-symmetric M passes with probability zero). The tangents of the
+hyperelastic laws, inertia and Rayleigh damping, and of the DFM and Hill laws (their stress
+depends on the fibre stretch and its rate, both functions of u: the second variation of
+a function stays symmetric) are symmetric to round-off (4e-16 on the cube and the face); a
+tangent that is not (a follower load, a force-velocity term of another form) falls back to
+LU at that factorisation. ``symmetric = "off"`` keeps the user's preconditioner as given.
+
 ``benchmarks/linear_system.py`` compares the three on the same tangent (figures in
 benchmarks/README.md).
 
@@ -117,6 +130,61 @@ def diagnose_failure(ksp: PETSc.KSP, rank: bool = False) -> str:
     return text
 
 
+SYMMETRIC_MODES = ("auto", "off")
+#: ||M x - M^T x|| <= SYMMETRY_RTOL ||M x||: symmetric for the factorisation
+SYMMETRY_RTOL = 1e-10
+
+
+def asymmetry(M: PETSc.Mat) -> float:
+    """||M x - M^T x|| / ||M x|| for x_i = sin(1 + 0.7 i) (global index i): 0 for a
+    symmetric M, round-off (~1e-16) for one assembled symmetric; collective."""
+    x = M.createVecRight()
+    r0, r1 = x.getOwnershipRange()
+    x.array[:] = np.sin(1.0 + 0.7 * np.arange(r0, r1))
+    y, z = M.createVecLeft(), M.createVecLeft()
+    try:
+        M.mult(x, y)
+        M.multTranspose(x, z)
+        ny = y.norm()
+        z.axpy(-1.0, y)
+        return z.norm() / ny if ny > 0.0 else 0.0
+    finally:
+        for v in (x, y, z):
+            v.destroy()
+
+
+class FactorChoice:
+    """LU or LDL^T (MUMPS) for the KSP of a direct solve, chosen at each factorisation from
+    the symmetry of the matrix (module docstring). ``symmetric`` says what the last one
+    used; ``asymmetry`` the measured figure."""
+
+    def __init__(self, ksp: PETSc.KSP, mode: str = "auto"):
+        if mode not in SYMMETRIC_MODES:
+            raise ValueError(f"symmetric = {mode!r}: allowed {', '.join(SYMMETRIC_MODES)}")
+        pc = ksp.getPC()
+        kind = pc.getType()
+        solver = pc.getFactorSolverType() if kind in ("lu", "cholesky") else None
+        self.ksp = ksp
+        #: the KSP is a MUMPS LU the choice may turn into LDL^T
+        self.active = mode == "auto" and kind == "lu" and solver == "mumps"
+        self.symmetric = kind == "cholesky"
+        self.asymmetry: float | None = None
+
+    def choose(self, M: PETSc.Mat) -> None:
+        if not self.active:
+            return
+        self.asymmetry = asymmetry(M)
+        sym = self.asymmetry <= SYMMETRY_RTOL
+        M.setOption(PETSc.Mat.Option.SYMMETRIC, sym)
+        if sym:
+            M.setOption(PETSc.Mat.Option.SPD, False)
+        if sym != self.symmetric:
+            pc = self.ksp.getPC()
+            pc.setType("cholesky" if sym else "lu")
+            pc.setFactorSolverType("mumps")
+            self.symmetric = sym
+
+
 def _new_ksp(comm, prefix: str, operator: PETSc.Mat | None = None) -> PETSc.KSP:
     """A KSP with the options under ``prefix`` (read now, so none is left unused)."""
     ksp = PETSc.KSP().create(comm)
@@ -132,13 +200,19 @@ class FullSolve:
 
     condensed = False
 
-    def __init__(self, A: PETSc.Mat, prefix: str):
+    def __init__(self, A: PETSc.Mat, prefix: str, symmetric: str = "auto"):
         self.A = A
         self.ksp = _new_ksp(A.getComm(), prefix, A)
+        self.factor_choice = FactorChoice(self.ksp, symmetric)
+
+    @property
+    def operator(self) -> PETSc.Mat:
+        return self.A
 
     def factorise(self) -> None:
         """Set the KSP up on the current K (a direct solver factorises it); PETSc.Error
         when that fails."""
+        self.factor_choice.choose(self.A)
         self.ksp.setUp()
         self.ksp.getPC().setUp()
 
@@ -182,7 +256,7 @@ class ReducedSolve:
     in S; ``dirichlet``: the owned Dirichlet dofs (local indices)."""
 
     def __init__(self, A: PETSc.Mat, n_owned: int, pairs: np.ndarray | None,
-                 dirichlet: np.ndarray, prefix: str):
+                 dirichlet: np.ndarray, prefix: str, symmetric: str = "auto"):
         comm = A.getComm()
         self.A = A
         start = A.getOwnershipRange()[0]
@@ -203,6 +277,7 @@ class ReducedSolve:
         self.S = self.Krc = self.Kcr = self.Kcc = None
         self.Dinv = self.T = None
         self.ksp = _new_ksp(comm, prefix)  # its operator S is set at the first factorisation
+        self.factor_choice = FactorChoice(self.ksp, symmetric)
         self._operator_set = False  # (not S is None: a first factorise may fail after S is made)
         self._axpy_structure = None
         #: seconds the last factorise() took to form S (blocks, D^-1, the triple product)
@@ -211,6 +286,11 @@ class ReducedSolve:
         # solve; _work: vectors for the intermediate results
         self._r = self._c = self._d = None
         self._work: list[PETSc.Vec] = []
+
+    @property
+    def operator(self) -> PETSc.Mat | None:
+        """The matrix the KSP factorises (S; None before the first factorisation)."""
+        return self.S
 
     def _take_blocks(self) -> None:
         A = self.A
@@ -284,6 +364,7 @@ class ReducedSolve:
         if not self._operator_set:
             self.ksp.setOperators(self.S)
             self._operator_set = True
+        self.factor_choice.choose(self.S)
         self.ksp.setUp()
         self.ksp.getPC().setUp()
 

@@ -82,6 +82,7 @@ from lambdamuscle._dolfinx import MPI, PETSc, dolfinx
 from lambdamuscle.fem.matrix_assembly import CSRMatrixAssembler
 from lambdamuscle.solvers.linear import (
     LINEAR_SYSTEMS,
+    SYMMETRIC_MODES,
     FullSolve,
     ReducedSolve,
     cellwise_pairs,
@@ -127,6 +128,9 @@ class NewtonOptions:
     #: p, J of a Q1/P0/P0 space (solvers/linear.py; the same updates to round-off); "free":
     #: only drop the Dirichlet dofs; "full": factorise the whole tangent
     linear_system: str = "condensed"
+    #: "auto": a MUMPS LU becomes LDL^T where the matrix factorised is symmetric (checked at
+    #: each factorisation; solvers/linear.py); "off": the PETSc options as given
+    symmetric: str = "auto"
     #: "residual" (|R| <= max(rtol R_ref, atol)) or "increment" (the displacement-increment
     #: and energy tests, dtol and etol; module docstring)
     convergence: str = "residual"
@@ -144,6 +148,9 @@ class NewtonOptions:
                              f"{', '.join(TANGENT_POLICIES)}")
         if not 0.0 < self.lag_ratio < 1.0:
             raise ValueError(f"NewtonOptions.lag_ratio = {self.lag_ratio} must lie in (0, 1)")
+        if self.symmetric not in SYMMETRIC_MODES:
+            raise ValueError(f"NewtonOptions.symmetric = {self.symmetric!r}: allowed "
+                             f"{', '.join(SYMMETRIC_MODES)}")
         if self.convergence not in CONVERGENCE_TESTS:
             raise ValueError(f"NewtonOptions.convergence = {self.convergence!r}: allowed "
                              f"{', '.join(CONVERGENCE_TESTS)}")
@@ -240,9 +247,10 @@ class NewtonSolver:
         if self.comm.size > 1:
             n_fixed = self.comm.allreduce(n_fixed, op=MPI.SUM)
         if self.options.linear_system == "full" or (pairs is None and n_fixed == 0):
-            self.linear = FullSolve(self.A, prefix)
+            self.linear = FullSolve(self.A, prefix, self.options.symmetric)
         else:
-            self.linear = ReducedSolve(self.A, self._n_owned, pairs, self._bc_dofs, prefix)
+            self.linear = ReducedSolve(self.A, self._n_owned, pairs, self._bc_dofs, prefix,
+                                       self.options.symmetric)
 
     @property
     def ksp(self) -> PETSc.KSP:
