@@ -23,7 +23,7 @@ RUN_KEYS = {
     "overhead_ratio_numeric_factor", "cpu_s", "cpu_s_per_wall_s_per_rank", "case_process_s",
     "run_and_answers_s", "peak_rss_mib", "peak_rss_mib_all_ranks", "load_average_start",
     "load_average_end", "petsc_version", "mpi_library", "thread_environment",
-    "process_wall_s", "command", "iterations_per_step", "newton_options",
+    "process_wall_s", "command", "iterations_per_step", "newton_options", "memory",
 }
 MACHINE_KEYS = {"cpu_model", "logical_cpus", "usable_cpus", "memory_gib", "versions",
                 "load_average_start", "load_average_end", "petsc_version", "mpi_library"}
@@ -76,6 +76,30 @@ def test_split_within_wall_and_ratio_positive(tiny):
     assert all(v >= 0 for v in run["split_total_s"].values())
     assert run["overhead_ratio"] > 0 and run["overhead_ratio_numeric_factor"] > 0
     assert run["peak_rss_mib"] > 0
+
+
+def test_memory_report_fields_exist_and_are_positive(tiny):
+    """The breakdown of where the memory goes: the kept matrices (K, its CSR copy, S and the
+    blocks that form it), MUMPS's factor (estimated and allocated, LDL^T on the symmetric
+    cube: half the entries of LU), the resident memory around the build and the run's peak
+    (before the bench's reference factorisations)."""
+    run = tiny["cases"]["cube-3"]["runs"]["1"]
+    mem = run["memory"]
+    assert set(mem["matrices_mib"]) >= {"K", "K_csr", "S", "Krc", "Kcr", "Kcc", "Dinv", "T"}
+    assert all(v > 0 for v in mem["matrices_mib"].values())
+    assert mem["matrices_total_mib"] == pytest.approx(sum(mem["matrices_mib"].values()))
+    # the CSR copy and K hold the same entries (values + indices)
+    assert mem["matrices_mib"]["K_csr"] == pytest.approx(mem["matrices_mib"]["K"], rel=0.2)
+    m = mem["mumps"]
+    assert m["factorisation"] == "LDL^T" and run["reference"]["factorisation"] == "LDL^T"
+    for key in ("estimated_mb_max_rank", "estimated_mb_all_ranks", "factor_mb_max_rank",
+                "factor_mb_all_ranks", "factor_entries"):
+        assert m[key] > 0, key
+    assert 0.0 <= mem["asymmetry"] < 1e-12
+    assert 0 < mem["rss_mib_before_build"] <= mem["rss_mib_after_build"]
+    assert 0 < mem["peak_rss_mib_run"] <= run["peak_rss_mib"]
+    assert mem["peak_rss_mib_run_per_dof_kib"] == pytest.approx(
+        mem["peak_rss_mib_run_all_ranks"] * 1024.0 / run["dofs"])
 
 
 def test_unknown_case_is_refused_with_the_known_names(tmp_path):

@@ -14,6 +14,8 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
+import numpy as np
+
 from lambdamuscle._dolfinx import MPI, PETSc
 from lambdamuscle.solvers.stepping import StepSummary, run_steps
 
@@ -36,6 +38,10 @@ class RunTimer:
         self.tangent_assemblies = 0
         self.build_s = 0.0
         self.wall_s = 0.0
+        #: resident memory (MiB) before and after the problem's build (forms compiled and
+        #: loaded, spaces, the solver's matrices created)
+        self.rss_before_build_mib = 0.0
+        self.rss_after_build_mib = 0.0
         self.problem = None
         self.summary: StepSummary | None = None
 
@@ -93,9 +99,11 @@ class RunTimer:
     def run(self, pr, control, on_step: Callable | None = None, **kwargs) -> StepSummary:
         """``run_steps`` with the timers: builds the problem first (timed apart), times
         ``on_step`` as output. Same signature as run_steps, so it can stand in for it."""
+        self.rss_before_build_mib = current_rss_mib()
         t0 = time.perf_counter()
         pr.build()
         self.build_s += time.perf_counter() - t0
+        self.rss_after_build_mib = current_rss_mib()
         self.instrument(pr)
         timed_step = self._timed(on_step, "output") if on_step is not None else None
         comm = pr.mesh.comm
@@ -115,12 +123,75 @@ class RunTimer:
         return out
 
 
+def current_rss_mib() -> float:
+    """This process's resident set now (MiB; /proc/self/statm, else the peak)."""
+    try:
+        import os
+        from pathlib import Path
+
+        pages = int(Path("/proc/self/statm").read_text().split()[1])
+        return pages * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except (OSError, ValueError, IndexError):
+        import resource
+
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _matrix_mib(M: PETSc.Mat | None) -> float:
+    """Bytes of an assembled AIJ matrix on this rank (values + column indices + row
+    offsets, from its allocated nonzeros), in MiB; 0 for None."""
+    if M is None:
+        return 0.0
+    info = M.getInfo(PETSc.Mat.InfoType.LOCAL)
+    idx = np.dtype(PETSc.IntType).itemsize
+    rows = M.getLocalSize()[0]
+    return (info["nz_allocated"] * (8 + idx) + (rows + 1) * idx) / 2**20
+
+
+def memory_report(pr) -> dict:
+    """Where the memory of a built problem's Newton solver goes (MiB): the kept matrices
+    (the tangent K, DOLFINx's CSR copy it is assembled in, the condensed S and the blocks
+    K_rc, K_cr, K_cc, D^-1 and the triple product T kept to form it), summed over ranks; the
+    MUMPS factorisation (INFOG(16/17): estimated after the analysis, INFOG(18/19): allocated
+    by the factorisation, the most consuming rank / all ranks, MB = 10^6 bytes; INFOG(29):
+    factor entries; LU or LDL^T). Collective."""
+    solver = pr._solver
+    comm = pr.mesh.comm
+    lin = solver.linear
+    mats = {"K": solver.A}
+    for name in ("S", "Krc", "Kcr", "Kcc", "Dinv", "T"):
+        mats[name] = getattr(lin, name, None)
+    local = {k: _matrix_mib(m) for k, m in mats.items() if m is not None}
+    csr = solver._tangent.csr
+    local["K_csr"] = (np.asarray(csr.data).nbytes + np.asarray(csr.indices).nbytes
+                      + np.asarray(csr.indptr).nbytes) / 2**20
+    matrices = {k: float(comm.allreduce(v, op=MPI.SUM)) for k, v in local.items()}
+    out: dict = {"matrices_mib": matrices, "matrices_total_mib": sum(matrices.values())}
+    pc = lin.ksp.getPC()
+    if pc.getType() in ("lu", "cholesky") and pc.getFactorSolverType() == "mumps":
+        try:
+            F = pc.getFactorMatrix()
+            out["mumps"] = {"factorisation": "LDL^T" if pc.getType() == "cholesky" else "LU",
+                            "estimated_mb_max_rank": int(F.getMumpsInfog(16)),
+                            "estimated_mb_all_ranks": int(F.getMumpsInfog(17)),
+                            "factor_mb_max_rank": int(F.getMumpsInfog(18)),
+                            "factor_mb_all_ranks": int(F.getMumpsInfog(19)),
+                            "factor_entries": int(F.getMumpsInfog(29)),
+                            "ordering": int(F.getMumpsInfog(7))}
+        except PETSc.Error:
+            pass
+    choice = getattr(lin, "factor_choice", None)
+    if choice is not None and choice.asymmetry is not None:
+        out["asymmetry"] = float(choice.asymmetry)
+    return out
+
+
 def _max(comm, x: float) -> float:
     return float(comm.allreduce(float(x), op=MPI.MAX))
 
 
 def _fresh_ksp_times(M: PETSc.Mat, rhs: PETSc.Vec, petsc_options: dict, repeats: int,
-                     comm, tag: str) -> dict:
+                     comm, tag: str, symmetric: bool = False) -> dict:
     """On copies of M: a fresh KSP's setUp (symbolic + numeric factorisation for a direct
     solver) + one solve, best of ``repeats``; and the numeric-only refactorisation."""
     opts = PETSc.Options()
@@ -136,6 +207,11 @@ def _fresh_ksp_times(M: PETSc.Mat, rhs: PETSc.Vec, petsc_options: dict, repeats:
             opts[prefix + key] = value
         ksp.setFromOptions()
         ksp.setOperators(A)
+        if symmetric:  # the LDL^T Newton uses (solvers/linear.py FactorChoice)
+            A.setOption(PETSc.Mat.Option.SYMMETRIC, True)
+            A.setOption(PETSc.Mat.Option.SPD, False)
+            ksp.getPC().setType("cholesky")
+            ksp.getPC().setFactorSolverType("mumps")
         comm.Barrier()
         t0 = time.perf_counter()
         ksp.setUp()
@@ -185,18 +261,23 @@ def factor_solve_reference(pr, repeats: int = 3) -> dict:
     tangent_s = _max(comm, time.perf_counter() - t0)
     options = solver.options.petsc_options
     lin = solver.linear
+    choice = getattr(lin, "factor_choice", None)
     if not isinstance(lin, ReducedSolve):
-        out = _fresh_ksp_times(solver.A, solver.b, options, repeats, comm, "ref")
-        return out | {"matrix": "full", "tangent_assembly_s": tangent_s}
+        lin.factorise()
+        sym = bool(choice is not None and choice.symmetric)
+        out = _fresh_ksp_times(solver.A, solver.b, options, repeats, comm, "ref", sym)
+        return out | {"matrix": "full", "tangent_assembly_s": tangent_s,
+                      "factorisation": "LDL^T" if sym else "LU"}
     lin.factorise()  # forms S at the final state (and factorises it, as Newton would)
+    sym = bool(choice is not None and choice.symmetric)
     reduction_s = _max(comm, lin.last_reduction_s)
     rhs = lin.S.createVecLeft()
     scatter = PETSc.Scatter().create(solver.b, lin.is_r, rhs, None)
     scatter.scatter(solver.b, rhs, PETSc.InsertMode.INSERT_VALUES, PETSc.ScatterMode.FORWARD)
-    out = _fresh_ksp_times(lin.S, rhs, options, repeats, comm, "ref")
-    full = _fresh_ksp_times(solver.A, solver.b, options, 1, comm, "ref_full")
+    out = _fresh_ksp_times(lin.S, rhs, options, repeats, comm, "ref", sym)
+    full = _fresh_ksp_times(solver.A, solver.b, options, 1, comm, "ref_full", sym)
     for obj in (scatter, rhs):
         obj.destroy()
     return out | {"matrix": solver.options.linear_system, "tangent_assembly_s": tangent_s,
-                  "reduction_s": reduction_s,
+                  "reduction_s": reduction_s, "factorisation": "LDL^T" if sym else "LU",
                   "full_tangent": full}

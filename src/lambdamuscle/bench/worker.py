@@ -33,6 +33,7 @@ from lambdamuscle.bench.instrument import (  # noqa: E402
     SPLIT_KEYS,
     RunTimer,
     factor_solve_reference,
+    memory_report,
 )
 
 _IMPORT_S = time.perf_counter() - _T_START
@@ -97,8 +98,24 @@ def run_case(name: str, warmup: bool = False, t_end: float | None = None, repeat
                            "lag_ratio": pr.newton_options.lag_ratio,
                            "max_secant_updates": pr.newton_options.max_secant_updates,
                            "linear_system": pr.newton_options.linear_system,
+                           "symmetric": pr.newton_options.symmetric,
+                           "convergence": pr.newton_options.convergence,
+                           "linearised_step": pr.newton_options.linearised_step,
                            "petsc_options": dict(pr.newton_options.petsc_options)},
     })
+    # memory of the run itself, before the reference factorisations below add theirs
+    rss_run = comm.gather(_peak_rss_mib(), root=0)
+    memory = memory_report(pr)
+    rss_build = comm.gather((timer.rss_before_build_mib, timer.rss_after_build_mib), root=0)
+    if comm.rank == 0:
+        memory |= {"peak_rss_mib_run": max(rss_run), "peak_rss_mib_run_all_ranks": sum(rss_run),
+                   "rss_mib_before_build": max(r[0] for r in rss_build),
+                   "rss_mib_after_build": max(r[1] for r in rss_build),
+                   "rss_mib_before_build_all_ranks": sum(r[0] for r in rss_build),
+                   "rss_mib_after_build_all_ranks": sum(r[1] for r in rss_build)}
+        memory["peak_rss_mib_run_per_dof_kib"] = memory["peak_rss_mib_run_all_ranks"] \
+            * 1024.0 / max(res["dofs"], 1)
+    res["memory"] = memory
     if not warmup:
         ref = factor_solve_reference(pr, repeats)
         res["reference"] = ref
