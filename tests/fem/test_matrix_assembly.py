@@ -80,6 +80,27 @@ def test_matches_petsc_assembly_on_one_rank(formulation):
     assert res["nonzeros"][0] == res["nonzeros"][1]
 
 
+def test_one_rank_matrix_shares_the_csr_arrays():
+    """On one rank K is made on the CSR's arrays: the assembly writes K's values (one copy
+    of the entries), and a new assembly is seen by K."""
+    if MPI.COMM_WORLD.size > 1:
+        pytest.skip("one rank only")
+    pr = _problem("mixed")
+    asm = CSRMatrixAssembler(pr.jacobian_form)
+    assert asm.shared
+    A = asm.assemble(pr.bcs, diag=1.0)
+    _, _, vals = A.getValuesCSR()
+    np.testing.assert_array_equal(vals, asm.csr.data)
+    state = A.stateGet()
+    pr.w.x.array[:] *= 0.5
+    A = asm.assemble(pr.bcs, diag=1.0)
+    assert A.stateGet() > state
+    _, _, vals2 = A.getValuesCSR()
+    np.testing.assert_array_equal(vals2, asm.csr.data)
+    assert not np.array_equal(vals, vals2)
+    asm.destroy()
+
+
 def test_refuses_a_form_on_two_spaces():
     import ufl
 

@@ -11,9 +11,12 @@ expanded to scalar entries, ghost rows included and not scattered. Its value arr
 PETSc in one call through the COO interface: ``MatSetPreallocationCOOLocal`` once, with the
 CSR's (row, column) pairs in local numbering; ``MatSetValuesCOO`` at each assembly, which
 sums the ghost-row contributions into the rows of their owners and leaves the matrix
-assembled. The result is the matrix of ``dolfinx.fem.petsc.assemble_matrix``, up to the
-order in which the contributions to an entry shared by two ranks are summed. Dirichlet rows
-and columns are zero, with ``diag`` on the diagonal of the owned constrained dofs, as there.
+assembled. On one rank (no ghosts) the PETSc matrix is made on the CSR's own index and value
+arrays instead (``MatCreateSeqAIJWithArrays``): the kernels assemble into K itself, and the
+entries are stored once. The result is the matrix of ``dolfinx.fem.petsc.assemble_matrix``,
+up to the order in which the contributions to an entry shared by two ranks are summed.
+Dirichlet rows and columns are zero, with ``diag`` on the diagonal of the owned constrained
+dofs, as there.
 """
 
 from __future__ import annotations
@@ -39,6 +42,24 @@ class CSRMatrixAssembler:
                              "(test and trial space the same)")
         self.form = form
         self.csr = dolfinx.fem.create_matrix(form, dolfinx.la.BlockMode.expanded)
+        imap = self.csr.index_map(0)
+        #: on one rank K is a PETSc matrix on the CSR's own column and value arrays: one copy
+        #: of the entries, no COO maps (a second copy and 16 bytes an entry otherwise)
+        self.shared = imap.comm.size == 1 and imap.num_ghosts == 0
+        if self.shared:
+            n = imap.size_local
+            indptr = np.asarray(self.csr.indptr).astype(PETSc.IntType)
+            indices = np.asarray(self.csr.indices)
+            values = self.csr.data
+            if indices.dtype != np.dtype(PETSc.IntType) or values.dtype != np.float64:
+                self.shared = False
+        if self.shared:
+            bs = spaces[0].dofmap.index_map_bs
+            self.A = PETSc.Mat().createAIJWithArrays((n, n), (indptr, indices, values),
+                                                     comm=PETSc.COMM_SELF)
+            self.A.setBlockSize(bs)
+            self.A.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
+            return
         self.A = dolfinx.fem.petsc.create_matrix(form)
         indptr = np.asarray(self.csr.indptr)
         rows = np.repeat(np.arange(len(indptr) - 1), np.diff(indptr)).astype(PETSc.IntType)
@@ -50,6 +71,9 @@ class CSRMatrixAssembler:
         values = self.csr.data
         values[:] = 0.0
         dolfinx.fem.assemble_matrix(self.csr, self.form, bcs=list(bcs), diag=diag)
+        if self.shared:  # the values are K's already: mark K changed (a KSP refactorises)
+            self.A.stateIncrease()
+            return self.A
         self.A.setValuesCOO(values, addv=PETSc.InsertMode.INSERT_VALUES)
         return self.A
 
