@@ -85,11 +85,11 @@ def test_memory_report_fields_exist_and_are_positive(tiny):
     (before the bench's reference factorisations)."""
     run = tiny["cases"]["cube-3"]["runs"]["1"]
     mem = run["memory"]
-    assert set(mem["matrices_mib"]) >= {"K", "K_csr", "S", "Krc", "Kcr", "Kcc", "Dinv", "T"}
+    assert set(mem["matrices_mib"]) >= {"K", "S", "Krc", "Kcr", "Kcc", "Dinv", "T"}
     assert all(v > 0 for v in mem["matrices_mib"].values())
     assert mem["matrices_total_mib"] == pytest.approx(sum(mem["matrices_mib"].values()))
-    # the CSR copy and K hold the same entries (values + indices)
-    assert mem["matrices_mib"]["K_csr"] == pytest.approx(mem["matrices_mib"]["K"], rel=0.2)
+    # one rank: K is stored in the CSR's arrays, no second copy
+    assert mem["K_in_csr_arrays"] and "K_csr" not in mem["matrices_mib"]
     m = mem["mumps"]
     assert m["factorisation"] == "LDL^T" and run["reference"]["factorisation"] == "LDL^T"
     for key in ("estimated_mb_max_rank", "estimated_mb_all_ranks", "factor_mb_max_rank",

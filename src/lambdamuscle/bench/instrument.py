@@ -150,7 +150,8 @@ def _matrix_mib(M: PETSc.Mat | None) -> float:
 
 def memory_report(pr) -> dict:
     """Where the memory of a built problem's Newton solver goes (MiB): the kept matrices
-    (the tangent K, DOLFINx's CSR copy it is assembled in, the condensed S and the blocks
+    (the tangent K, DOLFINx's CSR copy it is assembled in unless K lives in the CSR's arrays
+    (one rank: ``K_in_csr_arrays``), the condensed S and the blocks
     K_rc, K_cr, K_cc, D^-1 and the triple product T kept to form it), summed over ranks; the
     MUMPS factorisation (INFOG(16/17): estimated after the analysis, INFOG(18/19): allocated
     by the factorisation, the most consuming rank / all ranks, MB = 10^6 bytes; INFOG(29):
@@ -163,10 +164,13 @@ def memory_report(pr) -> dict:
         mats[name] = getattr(lin, name, None)
     local = {k: _matrix_mib(m) for k, m in mats.items() if m is not None}
     csr = solver._tangent.csr
-    local["K_csr"] = (np.asarray(csr.data).nbytes + np.asarray(csr.indices).nbytes
-                      + np.asarray(csr.indptr).nbytes) / 2**20
+    shared = bool(getattr(solver._tangent, "shared", False))
+    if not shared:  # else K lives in the CSR's arrays (fem/matrix_assembly.py)
+        local["K_csr"] = (np.asarray(csr.data).nbytes + np.asarray(csr.indices).nbytes
+                          + np.asarray(csr.indptr).nbytes) / 2**20
     matrices = {k: float(comm.allreduce(v, op=MPI.SUM)) for k, v in local.items()}
-    out: dict = {"matrices_mib": matrices, "matrices_total_mib": sum(matrices.values())}
+    out: dict = {"matrices_mib": matrices, "matrices_total_mib": sum(matrices.values()),
+                 "K_in_csr_arrays": shared}
     pc = lin.ksp.getPC()
     if pc.getType() in ("lu", "cholesky") and pc.getFactorSolverType() == "mumps":
         try:
