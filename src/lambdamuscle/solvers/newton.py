@@ -60,7 +60,9 @@ Linearised step (``NewtonOptions.linearised_step``, opt-in; as ArtiSynth steps t
 step is accepted after its first update when |R(w_1)| <= ``linearised_rtol`` |R(w_0)| (w_0
 the predicted start: the residual the update was solved for, so no extra assembly), the
 error estimate of taking the linear(ised) solution; otherwise Newton goes on to the
-convergence test. ``NewtonResult.linearised`` says which steps were taken so.
+convergence test. ``NewtonResult.linearised`` says which steps were taken so. With the
+linearised step or the increment tests, no residual is assembled at the unpredicted start
+(one residual a step saved); a residual test falling back then is relative to |R(w_0)|.
 
 Lifting: the Dirichlet values g enter the free rows as -K_fD (g - w_D) (``apply_lifting``,
 which runs the tangent kernel on every cell with a Dirichlet dof). Once w_D = g to round-off
