@@ -1,7 +1,12 @@
 """The benchmark cases: how each is built, run (through a :class:`RunTimer`) and answered.
 
-- ``cube-N`` (N = 3, 10, 20, 30): the muscle cube (:mod:`lambdamuscle.bench.cube`), 10 equal
-  quasi-static steps to stretch 1.5; answers: reaction on x = 1, average P11.
+- ``cube-N`` (N = 3, 10, 20, 30, 40, 50, 60): the muscle cube (:mod:`lambdamuscle.bench.cube`),
+  10 equal quasi-static steps to stretch 1.5; answers: reaction on x = 1, average P11, the
+  L2 norm of the displacement. ``cube-N-iter``: the same with Newton's iterative linear solve
+  (GMRES + fieldsplit Schur / GAMG, solvers/krylov.py), ``cube-N-gamg``: GMRES + GAMG on the
+  condensed displacement system; their info holds the Krylov iterations. Every cube case
+  records the peak memory of each rank at the end of the run (before the reference
+  factorisation).
 - ``face-dfm``, ``face-hill``: the Badin face, dynamic lip protrusion (experiments/protrusion
   building blocks, backward Euler, the face command's dt = 0.005 s) to t_end = 0.5 s; the
   lip probe is read every step (timed as output), nothing is written; answers: the final
@@ -39,6 +44,7 @@ class Case:
     description: str
     n: int = 0         # cube resolution
     model: str = ""    # face muscle law
+    solver: str = "direct"  # cube: Newton's linear solve, "direct" | "iterative" | "gamg"
 
     @property
     def needs_badin(self) -> bool:
@@ -51,6 +57,14 @@ CASES: dict[str, Case] = {
     "cube-10": Case("cube-10", "cube", "muscle cube, 10^3 hex, 10 quasi-static steps", n=10),
     "cube-20": Case("cube-20", "cube", "muscle cube, 20^3 hex, 10 quasi-static steps", n=20),
     "cube-30": Case("cube-30", "cube", "muscle cube, 30^3 hex, 10 quasi-static steps", n=30),
+    **{f"cube-{n}": Case(f"cube-{n}", "cube", f"muscle cube, {n}^3 hex, 10 quasi-static "
+                         "steps", n=n) for n in (40, 50, 60)},
+    **{f"cube-{n}-iter": Case(f"cube-{n}-iter", "cube", f"muscle cube, {n}^3 hex, 10 "
+                              "quasi-static steps, GMRES + fieldsplit Schur (GAMG on u)",
+                              n=n, solver="iterative") for n in (10, 20, 30, 40, 50, 60)},
+    **{f"cube-{n}-gamg": Case(f"cube-{n}-gamg", "cube", f"muscle cube, {n}^3 hex, 10 "
+                              "quasi-static steps, GMRES + GAMG on the condensed S",
+                              n=n, solver="gamg") for n in (10, 20)},
     "face-dfm": Case("face-dfm", "face", "Badin face, DFM orbicularis oris, dynamic "
                      "protrusion", model="dfm"),
     "face-hill": Case("face-hill", "face", "Badin face, Hill orbicularis oris, dynamic "
@@ -129,14 +143,35 @@ def execute(case: Case, timer, comm=None, warmup: bool = False,
 
 
 def _cube(case, timer, comm, warmup, t_end):
+    import resource
+
     from lambdamuscle.bench.cube import cube_answers, cube_control, cube_problem
 
     t0 = time.perf_counter()
-    pr = cube_problem(2 if warmup else case.n, comm)
+    linear = "iterative" if case.solver in ("iterative", "gamg") else case.solver
+    pr = cube_problem(2 if warmup else case.n, comm, linear_solver=linear,
+                      petsc_options={"pc_type": "gamg"} if case.solver == "gamg" else None)
     construct = time.perf_counter() - t0
     timer.run(pr, cube_control())
-    return CaseOutcome(pr, cube_answers(pr), {"simulated": "pseudo-time 0..1, stretch 1.5"},
-                       construct)
+    info = {"simulated": "pseudo-time 0..1, stretch 1.5", "solver": case.solver}
+    lin = pr._solver.linear
+    if getattr(lin, "iterative", False):
+        summary = lin.krylov_summary()
+        its = max(timer.newton_iterations_all, 1)
+        summary["krylov_per_newton_iteration"] = summary["krylov_iterations"] / its
+        info["krylov"] = {k: float(comm.allreduce(float(v), op=_max_op()))
+                          for k, v in summary.items()}
+        info["krylov"]["method"] = type(lin).__name__
+    # KiB on Linux; every rank's peak before the bench's reference factorisation
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    info["peak_rss_mib_per_rank"] = comm.allgather(rss)
+    return CaseOutcome(pr, cube_answers(pr), info, construct)
+
+
+def _max_op():
+    from lambdamuscle._dolfinx import MPI
+
+    return MPI.MAX
 
 
 def _face(case, timer, comm, warmup, t_end):

@@ -24,14 +24,19 @@ FEBIO = {
 }
 
 
-def cube_problem(n: int, comm=None):
-    """The cube of n^3 hexahedra (a SolidProblem, not yet built)."""
+def cube_problem(n: int, comm=None, linear_solver: str = "direct",
+                 petsc_options: dict | None = None):
+    """The cube of n^3 hexahedra (a SolidProblem, not yet built); ``linear_solver``: Newton's
+    ("direct", "iterative" or "auto", :class:`~lambdamuscle.solvers.newton.NewtonOptions`),
+    ``petsc_options``: added to Newton's (e.g. {"pc_type": "gamg"}: GAMG on the condensed
+    displacement system)."""
     from lambdamuscle._dolfinx import MPI
     from lambdamuscle.fem.boundary import Dirichlet
     from lambdamuscle.fem.fe_mesh import create_fe_mesh
     from lambdamuscle.fem.solid import MaterialRegion, SolidProblem
     from lambdamuscle.materials.blemker import Blemker
     from lambdamuscle.mesh.generators import box_mesh
+    from lambdamuscle.solvers.newton import NewtonOptions
 
     comm = MPI.COMM_WORLD if comm is None else comm
     md = box_mesh(L, L, L, n, n, n)
@@ -41,10 +46,13 @@ def cube_problem(n: int, comm=None):
     def at(y):
         return lambda x: (np.abs(x[0]) < tol) & (np.abs(x[1] - y) < tol) & (np.abs(x[2]) < tol)
 
+    newton = NewtonOptions(linear_solver=linear_solver)
+    newton.petsc_options.update(petsc_options or {})
     bcs = [Dirichlet("xmin", 0), Dirichlet(at(0.0), 1), Dirichlet(at(0.0), 2),
            Dirichlet(at(L), 2), Dirichlet("xmax", 0, lambda t: (STRETCH - 1.0) * L * t)]
     return SolidProblem(fm, [MaterialRegion("all", Blemker(**PARAMS))],
-                        fibres=(1.0, 0.0, 0.0), dirichlet=bcs)
+                        fibres=(1.0, 0.0, 0.0), dirichlet=bcs,
+                        newton=newton)
 
 
 def cube_control():
@@ -55,9 +63,15 @@ def cube_control():
 
 
 def cube_answers(pr) -> dict:
-    """Reaction on x = 1 (N) and the volume-average P11 (Pa) with its closed form."""
+    """Reaction on x = 1 (N), the volume-average P11 (Pa) with its closed form, and the
+    Euclidean norm of the nodal displacements (m; to compare linear solvers)."""
     from lambdamuscle import analytic
+    from lambdamuscle._dolfinx import MPI
+    from lambdamuscle.solvers.krylov import displacement_dofs
 
+    u_dofs, _ = displacement_dofs(pr.W)
+    u2 = pr.mesh.comm.allreduce(float(np.square(pr.w.x.array[u_dofs]).sum()), op=MPI.SUM)
     return {"reaction_x_N": float(pr.reaction_force("xmax")[0]),
             "P11_Pa": float(pr.average_first_piola()[0, 0]),
+            "u_nodal_norm_m": float(np.sqrt(u2)),
             "P11_closed_form_Pa": float(analytic.uniaxial("blemker", PARAMS, STRETCH).P11)}

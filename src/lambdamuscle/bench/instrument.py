@@ -185,6 +185,8 @@ def factor_solve_reference(pr, repeats: int = 3) -> dict:
     tangent_s = _max(comm, time.perf_counter() - t0)
     options = solver.options.petsc_options
     lin = solver.linear
+    if getattr(lin, "iterative", False):  # a Krylov solve: its own set-up and one solve
+        return lin.reference_times(solver.b, solver.dw) | {"tangent_assembly_s": tangent_s}
     if not isinstance(lin, ReducedSolve):
         out = _fresh_ksp_times(solver.A, solver.b, options, repeats, comm, "ref")
         return out | {"matrix": "full", "tangent_assembly_s": tangent_s}

@@ -44,7 +44,8 @@ def newton_options(model: Model) -> NewtonOptions:
                          min_alpha=n.min_alpha, divergence_factor=n.divergence_factor,
                          tangent=n.tangent, lag_ratio=n.lag_ratio,
                          max_secant_updates=n.max_secant_updates,
-                         linear_system=n.linear_system, petsc_options=dict(n.petsc_options))
+                         linear_system=n.linear_system, linear_solver=n.linear_solver,
+                         petsc_options=dict(n.petsc_options))
 
 
 def step_control(model: Model, t_start: float = 0.0, dt: float | None = None) -> StepControl:

@@ -136,6 +136,7 @@ tangent = "full"            # "full" (fresh every iteration) | "lagged" (keep it
 lag_ratio = 0.5             # "lagged": refresh when |R| falls by less than this per iteration
 max_secant_updates = 20     # "broyden": secant steps kept before the memory restarts
 linear_system = "condensed" # without the Dirichlet dofs, p and J condensed out | "free" | "full"
+linear_solver = "direct"    # "iterative": GMRES + fieldsplit Schur (GAMG) | "auto": by size
 continuation = "none"       # "pseudo-transient": a step Newton fails at dt <= dt / 8 is redone
                             # by pseudo-transient continuation (past limit points of the path)
 petsc_options = { ksp_type = "preonly", pc_type = "lu", pc_factor_mat_solver_type = "mumps" }

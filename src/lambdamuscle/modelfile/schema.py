@@ -17,6 +17,7 @@ from lambdamuscle.fem.solid import VARIATIONS
 from lambdamuscle.materials.registry import MATERIALS
 from lambdamuscle.modelfile.errors import suggest
 from lambdamuscle.modelfile.units import UnitError, parse_quantity
+from lambdamuscle.solvers.krylov import LINEAR_SOLVERS
 from lambdamuscle.solvers.linear import LINEAR_SYSTEMS
 from lambdamuscle.solvers.newton import TANGENT_POLICIES
 from lambdamuscle.solvers.stepping import StepControl
@@ -230,6 +231,7 @@ class NewtonSpec(Strict):
     lag_ratio: Q("dimensionless", gt=0, lt=1) = 0.5
     max_secant_updates: Annotated[int, Field(ge=1, le=1000)] = 20
     linear_system: Annotated[str, _choice(LINEAR_SYSTEMS, "Newton linear system")] = "condensed"
+    linear_solver: Annotated[str, _choice(LINEAR_SOLVERS, "Newton linear solver")] = "direct"
     #: a failed Newton step at or below dt / 8 is redone by pseudo-transient continuation
     continuation: Literal["none", "pseudo-transient"] = "none"
     petsc_options: dict[str, PetscValue] = {

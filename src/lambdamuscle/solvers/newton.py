@@ -59,6 +59,12 @@ import numpy as np
 
 from lambdamuscle._dolfinx import MPI, PETSc, dolfinx
 from lambdamuscle.fem.matrix_assembly import CSRMatrixAssembler
+from lambdamuscle.solvers.krylov import (
+    LINEAR_SOLVERS,
+    choose_iterative,
+    iterative_possible,
+    iterative_solve,
+)
 from lambdamuscle.solvers.linear import (
     LINEAR_SYSTEMS,
     FullSolve,
@@ -105,6 +111,10 @@ class NewtonOptions:
     #: p, J of a Q1/P0/P0 space (solvers/linear.py; the same updates to round-off); "free":
     #: only drop the Dirichlet dofs; "full": factorise the whole tangent
     linear_system: str = "condensed"
+    #: "direct" (the KSP of petsc_options, MUMPS LU by default), "iterative" (CG + GAMG on
+    #: the condensed displacement system, solvers/krylov.py) or "auto" (iterative from
+    #: krylov.AUTO_MIN_UNKNOWNS unknowns on, where the space allows it)
+    linear_solver: str = "direct"
 
     def __post_init__(self) -> None:
         if self.tangent not in TANGENT_POLICIES:
@@ -119,6 +129,9 @@ class NewtonOptions:
         if self.linear_system not in LINEAR_SYSTEMS:
             raise ValueError(f"NewtonOptions.linear_system = {self.linear_system!r}: allowed "
                              f"{', '.join(LINEAR_SYSTEMS)}")
+        if self.linear_solver not in LINEAR_SOLVERS:
+            raise ValueError(f"NewtonOptions.linear_solver = {self.linear_solver!r}: allowed "
+                             f"{', '.join(LINEAR_SOLVERS)}")
         if int(self.max_secant_updates) < 1:
             raise ValueError(f"NewtonOptions.max_secant_updates = {self.max_secant_updates} "
                              "must be >= 1")
@@ -198,7 +211,11 @@ class NewtonSolver:
         n_fixed = len(self._bc_dofs)
         if self.comm.size > 1:
             n_fixed = self.comm.allreduce(n_fixed, op=MPI.SUM)
-        if self.options.linear_system == "full" or (pairs is None and n_fixed == 0):
+        if choose_iterative(self.options.linear_solver, self.A.getSize()[0],
+                            iterative_possible(V, pairs, self.options.linear_system)):
+            self.linear = iterative_solve(self.A, V, pairs, self._bc_dofs, prefix,
+                                          self.options.petsc_options)
+        elif self.options.linear_system == "full" or (pairs is None and n_fixed == 0):
             self.linear = FullSolve(self.A, prefix)
         else:
             self.linear = ReducedSolve(self.A, self._n_owned, pairs, self._bc_dofs, prefix)
@@ -346,6 +363,8 @@ class NewtonSolver:
             return None
         what = self._linear_error if reason == SOLVE_RAISED else \
             f"KSP reason {reason}, {ksp_reason_name(reason)}"
+        if getattr(self.linear, "failure_detail", ""):  # an iterative solve: how far it got
+            what += f": {self.linear.failure_detail}"
         return self._failure_text(f"linear solver failed ({what})")
 
     def _failure_text(self, head: str) -> str:

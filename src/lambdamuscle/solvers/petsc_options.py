@@ -92,6 +92,21 @@ _FIXED: dict[str, _Rule] = {
     "pc_gamg_agg_nsmooths": _Rule("int", low=0, high=10),
     "pc_gamg_levels": _Rule("int", low=1, high=50),
     "pc_jacobi_type": _Rule("choice", ("diagonal", "rowmax", "rowsum")),
+    # the iterative path (solvers/krylov.py): GAMG, its smoothers, the Schur fieldsplit
+    "ksp_pc_side": _Rule("choice", ("left", "right", "symmetric")),
+    "pc_gamg_coarse_eq_limit": _Rule("int", low=1, high=10_000_000),
+    "mg_levels_ksp_type": _Rule("choice", ("chebyshev", "richardson", "gmres", "cg")),
+    "mg_levels_pc_type": _Rule("choice", ("jacobi", "sor", "pbjacobi", "none")),
+    "mg_levels_ksp_max_it": _Rule("int", low=1, high=100),
+    "pc_fieldsplit_schur_fact_type": _Rule("choice", ("diag", "lower", "upper", "full")),
+    "pc_fieldsplit_schur_precondition": _Rule("choice", ("self", "selfp", "a11")),
+    "fieldsplit_u_pc_gamg_threshold": _Rule("float", low=-1.0, high=1.0),
+    "fieldsplit_u_pc_gamg_coarse_eq_limit": _Rule("int", low=1, high=10_000_000),
+    "fieldsplit_u_mg_levels_ksp_type": _Rule("choice", ("chebyshev", "richardson", "gmres",
+                                                        "cg")),
+    "fieldsplit_u_mg_levels_pc_type": _Rule("choice", ("jacobi", "sor", "pbjacobi", "none")),
+    "fieldsplit_u_mg_levels_ksp_max_it": _Rule("int", low=1, high=100),
+    "fieldsplit_c_pc_type": _Rule("choice", ("pbjacobi", "jacobi", "bjacobi", "sor")),
 }
 _MUMPS = re.compile(r"^mat_mumps_(icntl|cntl)_(\d+)$")
 

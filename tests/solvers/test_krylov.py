@@ -1,0 +1,266 @@
+"""The iterative linear solves of Newton (solvers/krylov.py): the direct answer to Newton's
+tolerance, the rigid-body near-nullspace, the forcing term, the selection by size, and a
+Krylov failure reported as a failed Newton iteration."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lambdamuscle._dolfinx import PETSc
+from lambdamuscle.bench.cube import cube_answers, cube_control, cube_problem
+from lambdamuscle.fem.fe_mesh import create_fe_mesh
+from lambdamuscle.fem.solid import MaterialRegion, SolidProblem
+from lambdamuscle.materials.blemker import Blemker
+from lambdamuscle.mesh.generators import box_mesh
+from lambdamuscle.solvers import krylov
+from lambdamuscle.solvers.krylov import (
+    AUTO_MIN_UNKNOWNS,
+    FieldSplitSolve,
+    ForcingTerm,
+    IterativeSolve,
+    choose_iterative,
+    iterative_petsc_options,
+)
+from lambdamuscle.solvers.linear import ReducedSolve, cellwise_pairs
+from lambdamuscle.solvers.newton import NewtonOptions
+from lambdamuscle.solvers.stepping import run_steps
+
+HERE = Path(__file__).resolve().parent
+
+
+def _run_cube(n, linear_solver, petsc_options=None):
+    pr = cube_problem(n, linear_solver=linear_solver, petsc_options=petsc_options)
+    pr.build()
+    summary = run_steps(pr, cube_control())
+    return pr, summary
+
+
+@pytest.fixture(scope="module")
+def direct_cube():
+    pr, summary = _run_cube(3, "direct")
+    return cube_answers(pr), pr.w.x.array.copy(), summary
+
+
+def _u_dofs(pr):
+    return krylov.displacement_dofs(pr.W)[0]
+
+
+@pytest.mark.parametrize("extra, method", [(None, FieldSplitSolve),
+                                           ({"pc_type": "gamg"}, IterativeSolve)])
+def test_iterative_gives_the_direct_answer(direct_cube, extra, method):
+    ref, w_ref, _ = direct_cube
+    pr, summary = _run_cube(3, "iterative", extra)
+    lin = pr._solver.linear
+    assert isinstance(lin, method)
+    got = cube_answers(pr)
+    # Newton's tolerance: |R| <= 1e-9 |R_ref| on both paths
+    for key in ("reaction_x_N", "P11_Pa", "u_nodal_norm_m"):
+        assert got[key] == pytest.approx(ref[key], rel=1e-7), key
+    u = _u_dofs(pr)
+    diff = np.linalg.norm(pr.w.x.array[u] - w_ref[u]) / np.linalg.norm(w_ref[u])
+    assert diff < 1e-7
+    s = lin.krylov_summary()
+    assert s["krylov_iterations"] > 0 and s["solves"] == len(lin.iterations)
+    assert min(lin.etas) >= lin.forcing.eta_min and max(lin.etas) <= lin.forcing.eta_max
+
+
+def test_newton_still_reaches_its_tolerance_with_inexact_solves():
+    pr = cube_problem(3, linear_solver="iterative")
+    pr.build()
+    pr.set_time(0.1)
+    res = pr.solve()
+    assert res.converged
+    norms = res.residual_norms
+    ref = max(norms[:2])
+    assert norms[-1] <= pr.newton_options.rtol * max(norms)
+    # the last two iterations contract faster than the fixed eta_max would (superlinear)
+    assert norms[-1] / norms[-2] < krylov.ForcingTerm().eta_max or norms[-1] < 1e-12 * ref
+
+
+def _unconstrained_solve(n=2, method="gamg"):
+    """A cube without Dirichlet conditions at the reference state: the tangent is linear
+    elasticity (K z = 0 for every rigid-body mode z)."""
+    fm = create_fe_mesh(box_mesh(1e-3, 1e-3, 1e-3, n, n, n))
+    pr = SolidProblem(fm, [MaterialRegion("all", Blemker(g1=500.0, g2=500.0, p1=0.05,
+                                                         p2=6.6, lofl=1.0, lam_max=1.4,
+                                                         smax=3e5, activation=0.0,
+                                                         kappa=1e7))],
+                      fibres=(1.0, 0.0, 0.0))
+    pr.build()
+    s = pr._solver
+    s.assemble_residual()
+    s.assemble_tangent()
+    pairs = cellwise_pairs(pr.W)
+    none = np.zeros(0, dtype=np.int64)
+    if method == "gamg":
+        lin = IterativeSolve(s.A, pr.W, pairs, none, "test_krylov_unconstrained_")
+    else:
+        lin = FieldSplitSolve(s.A, pr.W, pairs, none, "test_krylov_unconstrained_fs_")
+    return pr, lin
+
+
+def test_rigid_body_modes_are_the_near_nullspace_and_null_vectors_of_S():
+    pr, lin = _unconstrained_solve()
+    lin.factorise()
+    S = lin.S
+    assert S.getBlockSize() == 3
+    nns = S.getNearNullSpace()
+    vecs = nns.getVecs()
+    assert len(vecs) == 6
+    gram = np.array([[a.dot(b) for b in vecs] for a in vecs])
+    assert np.allclose(gram, np.eye(6), atol=1e-12)
+    y = vecs[0].duplicate()
+    scale = S.norm(PETSc.NormType.INFINITY)
+    for z in vecs:
+        S.mult(z, y)
+        assert y.norm() <= 1e-9 * scale * z.norm()
+    # a translation and a rotation about z, as closed forms of the node coordinates
+    X = krylov.displacement_dofs(pr.W)[1]
+    rot = np.column_stack([-(X[:, 1] - X[:, 1].mean()), X[:, 0] - X[:, 0].mean(),
+                           np.zeros(len(X))]).ravel()
+    span = np.array([v.array_r for v in vecs]).T
+    for mode in (np.tile([1.0, 0.0, 0.0], len(X)), rot):
+        coef, *_ = np.linalg.lstsq(span, mode, rcond=None)
+        assert np.linalg.norm(span @ coef - mode) <= 1e-10 * np.linalg.norm(mode)
+    # a non-rigid field (a stretch) is not a null vector
+    stretch = y.duplicate()
+    stretch.array[:] = np.column_stack([X[:, 0], 0 * X[:, 0], 0 * X[:, 0]]).ravel()
+    S.mult(stretch, y)
+    assert y.norm() > 1e-3 * scale * stretch.norm()
+    lin.destroy()
+
+
+def test_fieldsplit_carries_the_modes_on_the_displacement_split():
+    pr, lin = _unconstrained_solve(method="fieldsplit")
+    nns = lin.is_u.query("nearnullspace")
+    assert nns is not None and len(nns.getVecs()) == 6
+    assert lin.is_u.getBlockSize() == 3 and lin.is_c.getBlockSize() == 2
+    lin.destroy()
+
+
+def test_the_condensed_tangent_is_symmetric():
+    pr = cube_problem(3)
+    pr.build()
+    pr.set_time(0.3)
+    assert pr.solve().converged
+    s = pr._solver
+    s.assemble_residual()
+    s.assemble_tangent()
+    assert isinstance(s.linear, ReducedSolve)
+    s.linear.factorise()
+    S = s.linear.S
+    St = S.copy()
+    St.transpose()
+    St.axpy(-1.0, S)
+    assert St.norm() <= 1e-12 * S.norm()
+
+
+def test_forcing_term_eisenstat_walker():
+    f = ForcingTerm(eta_max=1e-2, eta_min=1e-8, gamma=0.9, alpha=2.0)
+    assert f.next(1.0, None, None) == 1e-2            # a first solve
+    assert f.next(2.0, 1.0, 1e-3) == 1e-2             # the residual grew: a new start
+    assert f.next(0.01, 1.0, 1e-3) == pytest.approx(0.9 * 1e-4)   # gamma (r_k/r_k-1)^alpha
+    assert f.next(1e-9, 1.0, 1e-3) == 1e-8            # floor eta_min
+    g = ForcingTerm(eta_max=0.9, eta_min=1e-8)
+    # safeguard: gamma eta_{k-1}^alpha = 0.9 * 0.5^2 > 0.1 keeps eta from dropping
+    assert g.next(0.01, 1.0, 0.5) == pytest.approx(0.9 * 0.25)
+    assert ForcingTerm(fixed=1e-5).next(0.1, 1.0, 1e-3) == 1e-5
+    with pytest.raises(ValueError, match="eta_min"):
+        ForcingTerm(eta_min=0.0)
+    with pytest.raises(ValueError, match="fixed"):
+        ForcingTerm(fixed=2.0)
+
+
+def test_petsc_options_merge_replaces_the_direct_defaults():
+    out = iterative_petsc_options({"ksp_type": "preonly", "pc_type": "lu",
+                                   "pc_factor_mat_solver_type": "mumps",
+                                   "pc_gamg_threshold": 0.05})
+    assert out["ksp_type"] == "gmres" and out["pc_type"] == "gamg"
+    assert "pc_factor_mat_solver_type" not in out
+    assert out["pc_gamg_threshold"] == 0.05
+
+
+def test_auto_selection_picks_by_size(monkeypatch):
+    assert not choose_iterative("auto", AUTO_MIN_UNKNOWNS - 1, True)
+    assert choose_iterative("auto", AUTO_MIN_UNKNOWNS, True)
+    assert not choose_iterative("auto", 10 * AUTO_MIN_UNKNOWNS, False)
+    assert choose_iterative("iterative", 10, True)
+    assert not choose_iterative("direct", 10 * AUTO_MIN_UNKNOWNS, True)
+    with pytest.raises(ValueError, match="linear_solver = 'iterative' needs"):
+        choose_iterative("iterative", 10, False)
+    with pytest.raises(ValueError, match="linear_solver = 'bogus'"):
+        choose_iterative("bogus", 10, True)
+    # through the Newton solver: cube-3 has 4^3 nodes x 3 + 27 cells x 2 = 246 unknowns
+    pr = cube_problem(3, linear_solver="auto")
+    pr.build()
+    assert pr._solver.A.getSize()[0] == 246
+    assert isinstance(pr._solver.linear, ReducedSolve)
+    assert not getattr(pr._solver.linear, "iterative", False)
+    monkeypatch.setattr(krylov, "AUTO_MIN_UNKNOWNS", 246)
+    pr = cube_problem(3, linear_solver="auto")
+    pr.build()
+    assert isinstance(pr._solver.linear, FieldSplitSolve)
+
+
+def test_bad_linear_solver_names_the_field():
+    with pytest.raises(ValueError, match="NewtonOptions.linear_solver = 'krylov'.*direct"):
+        NewtonOptions(linear_solver="krylov")
+
+
+def test_iterative_needs_the_condensed_system():
+    pr = cube_problem(3, linear_solver="iterative")
+    pr.newton_options.linear_system = "full"
+    with pytest.raises(ValueError, match="needs a displacement field"):
+        pr.build()
+
+
+@pytest.mark.parametrize("extra", [{}, {"pc_type": "gamg"}])
+def test_krylov_divergence_is_a_failed_newton_iteration(extra):
+    pr = cube_problem(3, linear_solver="iterative",
+                      petsc_options={"ksp_max_it": 1, "ksp_rtol": 1e-12} | extra)
+    pr.build()
+    pr.set_time(0.1)
+    res = pr.solve()
+    assert not res.converged
+    assert "linear solver failed" in res.reason
+    assert "DIVERGED_MAX_IT after 1 Krylov iterations" in res.reason
+    assert "required 1.0e-12" in res.reason
+
+
+def test_model_file_key():
+    from lambdamuscle.modelfile.schema import NewtonSpec
+
+    assert NewtonSpec().linear_solver == "direct"
+    assert NewtonSpec(linear_solver="iterative").linear_solver == "iterative"
+    with pytest.raises(ValueError, match="linear_solver"):
+        NewtonSpec(linear_solver="krylov")
+
+
+def _two_rank_answers() -> dict:
+    pr, _ = _run_cube(3, "iterative")
+    lin = pr._solver.linear
+    return cube_answers(pr) | {"method": type(lin).__name__,
+                               "krylov_iterations": lin.krylov_summary()["krylov_iterations"]}
+
+
+@pytest.mark.mpi
+def test_iterative_on_two_ranks(direct_cube, tmp_path):
+    from mpi_script import run_on_ranks
+
+    ref = direct_cube[0]
+    out = run_on_ranks(__file__, 2, tmp_path / "out.json")
+    for key in ("reaction_x_N", "P11_Pa", "u_nodal_norm_m"):
+        assert out[key] == pytest.approx(ref[key], rel=1e-7), key
+    assert out["method"] == "FieldSplitSolve" and out["krylov_iterations"] > 0
+
+
+if __name__ == "__main__":
+    import json
+    import sys
+
+    from lambdamuscle._dolfinx import MPI
+
+    result = _two_rank_answers()
+    if MPI.COMM_WORLD.rank == 0:
+        Path(sys.argv[1]).write_text(json.dumps(result))
