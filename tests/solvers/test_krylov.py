@@ -228,6 +228,26 @@ def test_krylov_divergence_is_a_failed_newton_iteration(extra):
     assert "required 1.0e-12" in res.reason
 
 
+@pytest.mark.parametrize("method", ["gamg", "fieldsplit"])
+def test_a_nan_right_hand_side_is_a_reported_ksp_failure(method):
+    pr, lin = _unconstrained_solve(method=method)
+    s = pr._solver
+    lin.factorise()
+    b = s.b.copy()
+    b.array[0] = np.nan
+    x = b.duplicate()
+    reason = lin.solve(b, x)
+    assert reason < 0
+    assert "DIVERGED_NAN" in lin.failure_detail
+    # a good right-hand side afterwards (in the range of the unconstrained K): solved, and
+    # the detail is cleared
+    z = b.duplicate()
+    z.array[:] = np.random.default_rng(1).standard_normal(len(z.array)) * 1e-6
+    s.A.mult(z, b)
+    assert lin.solve(b, x) > 0 and lin.failure_detail == ""
+    lin.destroy()
+
+
 def test_model_file_key():
     from lambdamuscle.modelfile.schema import NewtonSpec
 

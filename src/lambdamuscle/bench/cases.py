@@ -165,7 +165,29 @@ def _cube(case, timer, comm, warmup, t_end):
     # KiB on Linux; every rank's peak before the bench's reference factorisation
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     info["peak_rss_mib_per_rank"] = comm.allgather(rss)
+    folder = os.environ.get("LAMBDAMUSCLE_BENCH_FIELD_DIR")
+    if folder and not warmup:
+        _save_displacement(pr, Path(folder) / f"{case.name}_np{comm.size}_u.npz")
     return CaseOutcome(pr, cube_answers(pr), info, construct)
+
+
+def _save_displacement(pr, path: Path) -> None:
+    """The nodal displacements with their node coordinates, from every rank, sorted by
+    coordinate (the same order for any partition), into ``path`` (.npz: X, u)."""
+    import numpy as np
+
+    from lambdamuscle.solvers.krylov import displacement_dofs
+
+    dofs, X = displacement_dofs(pr.W)
+    u = pr.w.x.array[dofs].reshape(len(X), -1)
+    comm = pr.mesh.comm
+    parts = comm.gather((X, u), root=0)
+    if comm.rank == 0:
+        X = np.concatenate([p[0] for p in parts])
+        u = np.concatenate([p[1] for p in parts])
+        order = np.lexsort(np.round(X / X.max() * 1e6).T[::-1])
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez(path, X=X[order], u=u[order])
 
 
 def _max_op():

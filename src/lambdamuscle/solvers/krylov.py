@@ -1,24 +1,44 @@
-"""An iterative solve of Newton's linear systems: conjugate gradients with smoothed-aggregation
-algebraic multigrid (PETSc's GAMG) on the condensed displacement system.
+"""Iterative solves of Newton's linear systems K dw = R, built from PETSc's own pieces.
 
-The cell-wise (p, J) pairs of the Q1/P0/P0 hexahedron are condensed out as in
-:class:`~lambdamuscle.solvers.linear.ReducedSolve`,
+Two paths (``NewtonOptions.linear_solver = "iterative"``, :func:`iterative_solve`):
 
-    S dw_u = R_u - K_uc D^-1 R_c,   S = K_uu - K_uc D^-1 K_cu,   dw_c = D^-1 (R_c - K_cu dw_u),
+- :class:`FieldSplitSolve` (the default for the Q1/P0/P0 hexahedron): GMRES on the whole
+  tangent K of (u, p, J), right-preconditioned by a Schur-complement fieldsplit with the
+  blocks u and c = the cell-wise (p, J) pairs,
 
-but S keeps every displacement dof, Dirichlet ones included (their rows and columns are
-those of the identity, as DOLFINx assembles K, so dw_D = R_D still), ordered node by node
-(x, y, z of node 0, then node 1, ...) with block size 3, so that GAMG aggregates nodes and
-not single components. S is symmetric (to round-off: 1e-16 of |S| on the cube's tangent,
-tests/solvers/test_krylov.py) and positive definite where the tissue is stable, so the
-Krylov method is CG (``ksp_type = "cg"``).
+      P^-1 = [A_uu A_uc; 0 S_c]^-1,   S_c ~ A_cc - A_cu diag(A_uu)^-1 A_uc  ("selfp"),
 
-**Near-nullspace.** Smoothed aggregation interpolates the near-kernel of S exactly; for
-elasticity that is the rigid-body modes of the displacement dofs, from the dof coordinates
-X of the nodes (3D: 3 translations e_i and 3 rotations e_i x X; 2D: 2 and 1), made
-orthonormal (modified Gram-Schmidt). They are exact null vectors of S assembled without
-Dirichlet conditions at the reference state (S z = 0 to round-off) and near-null ones for
-a deformed, constrained S.
+  A_uu^-1 by one V-cycle of smoothed-aggregation AMG (GAMG, Chebyshev / Jacobi smoothing),
+  S_c^-1 by its 2 x 2 (p, J) blocks (point-block Jacobi). The penalty kappa lives in the
+  (p, J) block (U''(J) in A_JJ), not in A_uu, so GAMG sees the deviatoric + geometric
+  stiffness only; the Krylov iterations hardly change with kappa / mu.
+- :class:`IterativeSolve` (``petsc_options = {"pc_type": "gamg"}``, and a displacement-only
+  space): GMRES + GAMG on the condensed displacement system of
+  :class:`~lambdamuscle.solvers.linear.ReducedSolve`,
+
+      S dw_u = R_u - K_uc D^-1 R_c,   S = K_uu - K_uc D^-1 K_cu,   dw_c = D^-1 (R_c - K_cu dw_u).
+
+  Here the condensation puts kappa B^T B (B: the cell's volume change) into S, and GAMG
+  degrades as kappa / mu grows: on the cube-10 tangent after one step (mu = 1000 Pa,
+  GMRES to 1e-6), 16, 33, 96, 323 iterations for kappa = 1e4, 1e5, 1e6, 1e7 Pa, where the
+  fieldsplit takes 29 (kappa = 1e5) and 33 (1e7); 36 on cube-20 at kappa = 1e7.
+
+Both keep every displacement dof, the Dirichlet ones included (identity rows and columns,
+as DOLFINx assembles K; dw_D = R_D is set exactly after the Krylov solve), ordered node by
+node (x, y, z of node 0, then node 1, ...) with block size 3, so that GAMG aggregates nodes.
+
+**Symmetric, not definite.** The condensed tangent is symmetric to round-off (|S - S^T| /
+|S| ~ 3e-16 on the cube, tests/solvers/test_krylov.py), but not positive definite at
+Newton's intermediate iterates: on cube-8 after the first update of the first step its
+smallest eigenvalues are -0.04 (largest 4.8e3; at the converged state +1.8e-4), and CG
+stops there with DIVERGED_INDEFINITE_MAT. Hence GMRES (restart 100), right-preconditioned,
+with the unpreconditioned residual norm: |K dw - R| <= eta_k |R|.
+
+**Near-nullspace.** Smoothed aggregation interpolates the near-kernel of A_uu (or S)
+exactly; for elasticity that is the rigid-body modes, from the node coordinates X (3D: 3
+translations e_i and 3 rotations e_i x (X - X_c); 2D: 2 and 1), orthonormalised (modified
+Gram-Schmidt). They are exact null vectors of S assembled without Dirichlet conditions at
+the reference state (S z = 0 to round-off), near-null ones of a deformed, constrained S.
 
 **Inexact Newton.** The KSP's relative tolerance eta_k (the forcing term) follows
 Eisenstat and Walker (1996, SIAM J. Sci. Comput. 17, 16-32, choice 2):
@@ -26,19 +46,19 @@ Eisenstat and Walker (1996, SIAM J. Sci. Comput. 17, 16-32, choice 2):
     eta_k = gamma (|r_k| / |r_{k-1}|)^alpha,   eta_k <- max(eta_k, gamma eta_{k-1}^alpha)
     if gamma eta_{k-1}^alpha > 0.1,   eta_min <= eta_k <= eta_max,
 
-with r_k the right-hand side of S at Newton iteration k (a first solve, or one whose
-residual grew, gets eta_max). The KSP's residual norm is the unpreconditioned one
-(``ksp_norm_type = "unpreconditioned"``), so |S dw_u - rhs| <= eta_k |rhs|, and Newton keeps
-a superlinear rate while a solve costs few Krylov iterations far from the solution. A
-``ksp_rtol`` in the PETSc options fixes eta instead.
+with r_k the free residual at Newton iteration k (a first solve, or one whose residual
+grew, gets eta_max). Newton's own test on |R| is unchanged, so it converges to its own
+tolerance; the rate is linear with factor ~eta_max far from the solution and faster near it.
+eta_max = 1e-3 (1e-2 stalls Newton on the cube: its tangent is ill-conditioned, with soft
+near-mechanisms, and a loose residual leaves them unresolved). A ``ksp_rtol`` in the PETSc
+options fixes eta instead.
 
-A KSP that does not converge (DIVERGED_ITS, DIVERGED_INDEFINITE_PC, DIVERGED_NANORINF, ...)
-returns its negative reason: Newton reports it as a failed iteration with the reason
-(:attr:`IterativeSolve.failure_detail` adds the iterations and the residual reached).
+A KSP that does not converge (DIVERGED_MAX_IT, DIVERGED_INDEFINITE_PC, DIVERGED_NANORINF, ...)
+returns its negative reason: Newton reports it as a failed iteration with the reason, and
+:attr:`_Forcing.failure_detail` adds the iterations and the residual reached.
 
 **Selection** (``NewtonOptions.linear_solver``): "direct" (MUMPS LU on the reduced S),
-"iterative" (this module) or "auto": iterative from :data:`AUTO_MIN_UNKNOWNS` unknowns of K
-on, where the iterative path became the faster per Newton iteration on the cube (see
+"iterative", or "auto": iterative from :data:`AUTO_MIN_UNKNOWNS` unknowns of K on (see
 :func:`choose_iterative`).
 """
 
@@ -59,8 +79,9 @@ LINEAR_SOLVERS = ("direct", "iterative", "auto")
 #: iterative path is taken (measured on the cube: benchmarks/README.md, "Scaling")
 AUTO_MIN_UNKNOWNS = 60_000
 
-#: PETSc options of the iterative path; the user's petsc_options override them (except the
-#: direct solver's defaults ksp_type = preonly, pc_type = lu, pc_factor_mat_solver_type)
+#: PETSc options of :class:`IterativeSolve` (GAMG on S); the user's petsc_options override
+#: them (except the direct solver's defaults ksp_type = preonly, pc_type = lu, a factor
+#: package)
 ITERATIVE_DEFAULTS = {
     "ksp_type": "gmres",
     "ksp_pc_side": "right",

@@ -1,0 +1,191 @@
+"""Scaling of Newton's linear solves on the muscle cube: direct (MUMPS LU on the condensed S)
+against iterative (GMRES + Schur fieldsplit with GAMG, solvers/krylov.py), time and memory
+against unknowns.
+
+Each run is one ``lambdamuscle.bench.worker`` process (the bench's timers; cube cases
+``cube-N`` and ``cube-N-iter``, 1 or 2 ranks) writing its JSON into RUNS; runs already there
+are read, not repeated. From them: ``results/scaling.json`` (per run: unknowns, wall time,
+Newton iterations, wall and CPU time per Newton iteration, Krylov iterations per Newton
+iteration, peak memory of every rank, the answers and their difference from the direct run
+of the same N) and ``results/scaling.png`` (log-log: time per Newton iteration and peak
+memory per rank against unknowns, with n^1 and n^1.2 drawn through the smallest iterative
+run). The exponent of time per Newton iteration from the smallest to the largest iterative
+run of a rank count is fitted on the two end points.
+
+Run one at a time (the big cases use most of the machine):
+
+    .venv/bin/python benchmarks/scaling.py run cube-20-iter:1 cube-50-iter:2 ...
+    .venv/bin/python benchmarks/scaling.py plot
+
+RUNS defaults to benchmarks/results/scaling_runs (``--runs DIR``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+RESULTS = HERE / "results"
+RUNS = RESULTS / "scaling_runs"
+ANSWER_KEYS = ("reaction_x_N", "P11_Pa", "u_nodal_norm_m")
+
+
+def run_one(case: str, ranks: int, runs: Path) -> Path:
+    """One worker run of ``case`` on ``ranks`` ranks into runs/CASE_npR.json (kept if there)."""
+    out = runs / f"{case}_np{ranks}.json"
+    if out.exists():
+        return out
+    runs.mkdir(parents=True, exist_ok=True)
+    cmd = [sys.executable, "-m", "lambdamuscle.bench.worker", case, "--out", str(out),
+           "--repeats", "1"]
+    if ranks > 1:
+        cmd = [str(Path(sys.executable).parent / "mpiexec"), "-n", str(ranks), *cmd]
+    env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1",
+               MKL_NUM_THREADS="1", PYTHONUNBUFFERED="1")
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, env=env)
+    print(f"{case} on {ranks} rank(s): rc {proc.returncode}, {time.perf_counter() - t0:.0f} s")
+    return out
+
+
+def _row(d: dict) -> dict:
+    its = max(int(d.get("newton_iterations_all", 0)), 1)
+    info = d.get("info", {})
+    kry = info.get("krylov", {})
+    rss = info.get("peak_rss_mib_per_rank") or [d.get("peak_rss_mib")]
+    return {
+        "case": d["case"], "ranks": d["ranks"], "status": d["status"],
+        "solver": info.get("solver", "direct"), "method": kry.get("method", "ReducedSolve (MUMPS)"),
+        "unknowns": d.get("dofs"), "elements": d.get("elements"),
+        "wall_s": d.get("wall_s"), "newton_iterations": its, "steps": d.get("steps"),
+        "iteration_wall_s": d["wall_s"] / its,
+        "iteration_cpu_s_per_rank": d.get("cpu_s", math.nan) / d["ranks"] / its,
+        "split_per_iteration_s": d.get("per_iteration_s"),
+        "krylov_per_newton_iteration": kry.get("krylov_per_newton_iteration"),
+        "krylov_per_solve_max": kry.get("krylov_per_solve_max"),
+        "peak_rss_mib_per_rank": rss,
+        "answers": d.get("answers"),
+        "load_average": [d.get("load_average_start"), d.get("load_average_end")],
+    }
+
+
+def collect(runs: Path) -> dict:
+    rows = []
+    for f in sorted(runs.glob("*.json")):
+        d = json.loads(f.read_text())
+        if d.get("status") != "ok" or d.get("warmup"):
+            print(f"skip {f.name}: {d.get('status')} {d.get('message', '')}")
+            continue
+        rows.append(_row(d))
+    direct = {(r["unknowns"]): r for r in rows if r["solver"] == "direct"}
+    for r in rows:
+        ref = direct.get(r["unknowns"])
+        if r["solver"] != "direct" and ref is not None:
+            r["relative_difference_to_direct"] = {
+                k: abs(r["answers"][k] - ref["answers"][k]) / abs(ref["answers"][k])
+                for k in ANSWER_KEYS if k in r["answers"] and k in ref["answers"]}
+    fits = {}
+    for solver in ("iterative", "direct"):
+        for ranks in (1, 2):
+            pts = sorted((r["unknowns"], r["iteration_wall_s"], r["iteration_cpu_s_per_rank"])
+                         for r in rows if r["solver"] == solver and r["ranks"] == ranks)
+            if len(pts) >= 2 and pts[-1][0] > pts[0][0]:
+                (n0, w0, c0), (n1, w1, c1) = pts[0], pts[-1]
+                fits[f"{solver}_np{ranks}"] = {
+                    "from_unknowns": n0, "to_unknowns": n1,
+                    "wall_exponent": math.log(w1 / w0) / math.log(n1 / n0),
+                    "cpu_exponent": math.log(c1 / c0) / math.log(n1 / n0)}
+    machine = {}
+    mfile = RESULTS / "machine.json"
+    if mfile.exists():
+        machine = json.loads(mfile.read_text())
+    return {"runs": rows, "exponents_time_per_newton_iteration": fits, "machine": machine,
+            "note": "the machine (2 cores) was shared with other jobs: see load_average"}
+
+
+def plot(data: dict, png: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = data["runs"]
+    fig, (ax_t, ax_m) = plt.subplots(1, 2, figsize=(11, 4.5))
+    style = {("direct", 1): ("tab:blue", "o", "-"), ("direct", 2): ("tab:blue", "s", "--"),
+             ("iterative", 1): ("tab:red", "o", "-"), ("iterative", 2): ("tab:red", "s", "--"),
+             ("gamg", 1): ("tab:gray", "^", ":"), ("gamg", 2): ("tab:gray", "v", ":")}
+    for (solver, ranks), (color, marker, ls) in style.items():
+        pts = sorted((r["unknowns"], r["iteration_wall_s"], max(r["peak_rss_mib_per_rank"]))
+                     for r in rows if r["solver"] == solver and r["ranks"] == ranks)
+        if not pts:
+            continue
+        n, t, m = zip(*pts, strict=True)
+        label = f"{solver}, {ranks} rank{'s' if ranks > 1 else ''}"
+        ax_t.plot(n, t, color=color, marker=marker, ls=ls, label=label)
+        ax_m.plot(n, m, color=color, marker=marker, ls=ls, label=label)
+    it = sorted((r["unknowns"], r["iteration_wall_s"]) for r in rows
+                if r["solver"] == "iterative")
+    if it:
+        n0, t0 = it[0]
+        n_hi = max(r["unknowns"] for r in rows)
+        ns = [n0, n_hi]
+        for p, ls in ((1.0, ":"), (1.2, "-.")):
+            ax_t.plot(ns, [t0 * (x / n0) ** p for x in ns], color="k", ls=ls, lw=0.8,
+                      label=f"n^{p:g}")
+    ax_t.set(xscale="log", yscale="log", xlabel="unknowns of K",
+             ylabel="wall time per Newton iteration (s)",
+             title="time per Newton iteration (cube, 10 steps)")
+    ax_m.set(xscale="log", yscale="log", xlabel="unknowns of K",
+             ylabel="peak memory of the largest rank (MiB)", title="peak memory per rank")
+    for ax in (ax_t, ax_m):
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(png, dpi=120)
+    plt.close(fig)
+
+
+def table(data: dict) -> str:
+    """A Markdown table of the runs (for the READMEs)."""
+    lines = ["| case | ranks | unknowns | Newton its | wall (s) | s / Newton it | "
+             "Krylov / Newton it | peak MiB per rank | rel. diff. to direct (reaction) |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for r in sorted(data["runs"], key=lambda r: (r["solver"], r["ranks"], r["unknowns"])):
+        kry = r["krylov_per_newton_iteration"]
+        diff = r.get("relative_difference_to_direct", {}).get("reaction_x_N")
+        rss = "/".join(f"{m:.0f}" for m in r["peak_rss_mib_per_rank"])
+        lines.append(f"| {r['case']} | {r['ranks']} | {r['unknowns']} | "
+                     f"{r['newton_iterations']} | {r['wall_s']:.0f} | "
+                     f"{r['iteration_wall_s']:.2f} | {'' if kry is None else f'{kry:.0f}'} | "
+                     f"{rss} | {'' if diff is None else f'{diff:.1e}'} |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="benchmarks/scaling.py")
+    p.add_argument("action", choices=("run", "plot"))
+    p.add_argument("specs", nargs="*", help="CASE:RANKS, e.g. cube-50-iter:2 (run)")
+    p.add_argument("--runs", type=Path, default=RUNS)
+    args = p.parse_args(argv)
+    if args.action == "run":
+        for spec in args.specs:
+            case, _, ranks = spec.partition(":")
+            run_one(case, int(ranks or 1), args.runs)
+    data = collect(args.runs)
+    RESULTS.mkdir(exist_ok=True)
+    (RESULTS / "scaling.json").write_text(json.dumps(data, indent=1))
+    plot(data, RESULTS / "scaling.png")
+    print(table(data))
+    print(json.dumps(data["exponents_time_per_newton_iteration"], indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
