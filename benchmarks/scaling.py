@@ -3,19 +3,21 @@ against iterative (GMRES + Schur fieldsplit with GAMG, solvers/krylov.py), time 
 against unknowns.
 
 Each run is one ``lambdamuscle.bench.worker`` process (the bench's timers; cube cases
-``cube-N`` and ``cube-N-iter``, 1 or 2 ranks) writing its JSON into RUNS; runs already there
-are read, not repeated. From them: ``results/scaling.json`` (per run: unknowns, wall time,
-Newton iterations, wall and CPU time per Newton iteration, Krylov iterations per Newton
-iteration, peak memory of every rank, the answers and their difference from the direct run
-of the same N) and ``results/scaling.png`` (log-log: time per Newton iteration and peak
-memory per rank against unknowns, with n^1 and n^1.2 drawn through the smallest iterative
-run). The exponent of time per Newton iteration from the smallest to the largest iterative
-run of a rank count is fitted on the two end points.
+``cube-N`` and ``cube-N-iter``, 1 or 2 ranks, to pseudo-time ``--t-end``: 10 t_end of the
+cube's steps of 0.1) writing its JSON into RUNS; runs already there are read, not repeated.
+The figure and the fits use the runs of one t_end (default 0.2: two steps, so that the big
+cases fit in the time of a shared machine). From them: ``results/scaling.json`` (per run:
+unknowns, wall time, Newton iterations, wall and CPU time per Newton iteration, Krylov
+iterations per Newton iteration, peak memory of every rank, the answers and their
+difference from the direct run of the same N and t_end) and ``results/scaling.png``
+(log-log: time per Newton iteration and peak memory per rank against unknowns, with n^1 and
+n^1.2 drawn through the smallest iterative run). The exponent of time per Newton iteration
+from the smallest to the largest run of a path and rank count is fitted on the two ends.
 
 Run one at a time (the big cases use most of the machine):
 
-    .venv/bin/python benchmarks/scaling.py run cube-20-iter:1 cube-50-iter:2 ...
-    .venv/bin/python benchmarks/scaling.py plot
+    .venv/bin/python benchmarks/scaling.py run cube-20-iter:1 cube-50-iter:2 ... [--t-end T]
+    .venv/bin/python benchmarks/scaling.py plot [--t-end T]
 
 RUNS defaults to benchmarks/results/scaling_runs (``--runs DIR``).
 """
@@ -37,14 +39,15 @@ RUNS = RESULTS / "scaling_runs"
 ANSWER_KEYS = ("reaction_x_N", "P11_Pa", "u_nodal_norm_m")
 
 
-def run_one(case: str, ranks: int, runs: Path) -> Path:
-    """One worker run of ``case`` on ``ranks`` ranks into runs/CASE_npR.json (kept if there)."""
-    out = runs / f"{case}_np{ranks}.json"
+def run_one(case: str, ranks: int, runs: Path, t_end: float) -> Path:
+    """One worker run of ``case`` on ``ranks`` ranks to ``t_end`` into
+    runs/CASE_npR_tT.json (kept if there)."""
+    out = runs / f"{case}_np{ranks}_t{t_end:g}.json"
     if out.exists():
         return out
     runs.mkdir(parents=True, exist_ok=True)
     cmd = [sys.executable, "-m", "lambdamuscle.bench.worker", case, "--out", str(out),
-           "--repeats", "1"]
+           "--repeats", "1", "--t-end", repr(t_end)]
     if ranks > 1:
         cmd = [str(Path(sys.executable).parent / "mpiexec"), "-n", str(ranks), *cmd]
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1",
@@ -62,6 +65,7 @@ def _row(d: dict) -> dict:
     rss = info.get("peak_rss_mib_per_rank") or [d.get("peak_rss_mib")]
     return {
         "case": d["case"], "ranks": d["ranks"], "status": d["status"],
+        "t_end": float(info.get("t_end", 1.0)),
         "solver": info.get("solver", "direct"), "method": kry.get("method", "ReducedSolve (MUMPS)"),
         "unknowns": d.get("dofs"), "elements": d.get("elements"),
         "wall_s": d.get("wall_s"), "newton_iterations": its, "steps": d.get("steps"),
@@ -76,7 +80,7 @@ def _row(d: dict) -> dict:
     }
 
 
-def collect(runs: Path) -> dict:
+def collect(runs: Path, t_end: float) -> dict:
     rows = []
     for f in sorted(runs.glob("*.json")):
         d = json.loads(f.read_text())
@@ -84,9 +88,9 @@ def collect(runs: Path) -> dict:
             print(f"skip {f.name}: {d.get('status')} {d.get('message', '')}")
             continue
         rows.append(_row(d))
-    direct = {(r["unknowns"]): r for r in rows if r["solver"] == "direct"}
+    direct = {(r["unknowns"], r["t_end"]): r for r in rows if r["solver"] == "direct"}
     for r in rows:
-        ref = direct.get(r["unknowns"])
+        ref = direct.get((r["unknowns"], r["t_end"]))
         if r["solver"] != "direct" and ref is not None:
             r["relative_difference_to_direct"] = {
                 k: abs(r["answers"][k] - ref["answers"][k]) / abs(ref["answers"][k])
@@ -95,7 +99,8 @@ def collect(runs: Path) -> dict:
     for solver in ("iterative", "direct"):
         for ranks in (1, 2):
             pts = sorted((r["unknowns"], r["iteration_wall_s"], r["iteration_cpu_s_per_rank"])
-                         for r in rows if r["solver"] == solver and r["ranks"] == ranks)
+                         for r in rows if r["solver"] == solver and r["ranks"] == ranks
+                         and r["t_end"] == t_end)
             if len(pts) >= 2 and pts[-1][0] > pts[0][0]:
                 (n0, w0, c0), (n1, w1, c1) = pts[0], pts[-1]
                 fits[f"{solver}_np{ranks}"] = {
@@ -106,7 +111,8 @@ def collect(runs: Path) -> dict:
     mfile = RESULTS / "machine.json"
     if mfile.exists():
         machine = json.loads(mfile.read_text())
-    return {"runs": rows, "exponents_time_per_newton_iteration": fits, "machine": machine,
+    return {"runs": rows, "t_end_of_the_fits": t_end,
+            "exponents_time_per_newton_iteration": fits, "machine": machine,
             "note": "the machine (2 cores) was shared with other jobs: see load_average"}
 
 
@@ -116,19 +122,22 @@ def plot(data: dict, png: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = data["runs"]
+    rows = [r for r in data["runs"] if r["t_end"] == data["t_end_of_the_fits"]]
     fig, (ax_t, ax_m) = plt.subplots(1, 2, figsize=(11, 4.5))
     style = {("direct", 1): ("tab:blue", "o", "-"), ("direct", 2): ("tab:blue", "s", "--"),
              ("iterative", 1): ("tab:red", "o", "-"), ("iterative", 2): ("tab:red", "s", "--"),
              ("gamg", 1): ("tab:gray", "^", ":"), ("gamg", 2): ("tab:gray", "v", ":")}
     for (solver, ranks), (color, marker, ls) in style.items():
-        pts = sorted((r["unknowns"], r["iteration_wall_s"], max(r["peak_rss_mib_per_rank"]))
+        pts = sorted((r["unknowns"], r["iteration_wall_s"], max(r["peak_rss_mib_per_rank"]),
+                      r["iteration_cpu_s_per_rank"])
                      for r in rows if r["solver"] == solver and r["ranks"] == ranks)
         if not pts:
             continue
-        n, t, m = zip(*pts, strict=True)
+        n, t, m, c = zip(*pts, strict=True)
         label = f"{solver}, {ranks} rank{'s' if ranks > 1 else ''}"
-        ax_t.plot(n, t, color=color, marker=marker, ls=ls, label=label)
+        ax_t.plot(n, t, color=color, marker=marker, ls=ls, label=label + " (wall)")
+        ax_t.plot(n, c, color=color, marker=marker, ls=ls, mfc="none", alpha=0.5, lw=0.8,
+                  label=label + " (CPU per rank)")
         ax_m.plot(n, m, color=color, marker=marker, ls=ls, label=label)
     it = sorted((r["unknowns"], r["iteration_wall_s"]) for r in rows
                 if r["solver"] == "iterative")
@@ -140,11 +149,15 @@ def plot(data: dict, png: Path) -> None:
             ax_t.plot(ns, [t0 * (x / n0) ** p for x in ns], color="k", ls=ls, lw=0.8,
                       label=f"n^{p:g}")
     ax_t.set(xscale="log", yscale="log", xlabel="unknowns of K",
-             ylabel="wall time per Newton iteration (s)",
-             title="time per Newton iteration (cube, 10 steps)")
+             ylabel="time per Newton iteration (s)",
+             title=f"time per Newton iteration (cube to t = {data['t_end_of_the_fits']:g})")
     ax_m.set(xscale="log", yscale="log", xlabel="unknowns of K",
              ylabel="peak memory of the largest rank (MiB)", title="peak memory per rank")
+    from matplotlib.ticker import NullFormatter
+
     for ax in (ax_t, ax_m):
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.yaxis.set_minor_formatter(NullFormatter())
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
     fig.tight_layout()
@@ -154,14 +167,15 @@ def plot(data: dict, png: Path) -> None:
 
 def table(data: dict) -> str:
     """A Markdown table of the runs (for the READMEs)."""
-    lines = ["| case | ranks | unknowns | Newton its | wall (s) | s / Newton it | "
+    lines = ["| case | t_end | ranks | unknowns | Newton its | wall (s) | s / Newton it | "
              "Krylov / Newton it | peak MiB per rank | rel. diff. to direct (reaction) |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
-    for r in sorted(data["runs"], key=lambda r: (r["solver"], r["ranks"], r["unknowns"])):
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for r in sorted(data["runs"], key=lambda r: (r["t_end"], r["solver"], r["ranks"],
+                                                 r["unknowns"])):
         kry = r["krylov_per_newton_iteration"]
         diff = r.get("relative_difference_to_direct", {}).get("reaction_x_N")
         rss = "/".join(f"{m:.0f}" for m in r["peak_rss_mib_per_rank"])
-        lines.append(f"| {r['case']} | {r['ranks']} | {r['unknowns']} | "
+        lines.append(f"| {r['case']} | {r['t_end']:g} | {r['ranks']} | {r['unknowns']} | "
                      f"{r['newton_iterations']} | {r['wall_s']:.0f} | "
                      f"{r['iteration_wall_s']:.2f} | {'' if kry is None else f'{kry:.0f}'} | "
                      f"{rss} | {'' if diff is None else f'{diff:.1e}'} |")
@@ -173,12 +187,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("action", choices=("run", "plot"))
     p.add_argument("specs", nargs="*", help="CASE:RANKS, e.g. cube-50-iter:2 (run)")
     p.add_argument("--runs", type=Path, default=RUNS)
+    p.add_argument("--t-end", type=float, default=0.2)
     args = p.parse_args(argv)
     if args.action == "run":
         for spec in args.specs:
             case, _, ranks = spec.partition(":")
-            run_one(case, int(ranks or 1), args.runs)
-    data = collect(args.runs)
+            run_one(case, int(ranks or 1), args.runs, args.t_end)
+    data = collect(args.runs, args.t_end)
     RESULTS.mkdir(exist_ok=True)
     (RESULTS / "scaling.json").write_text(json.dumps(data, indent=1))
     plot(data, RESULTS / "scaling.png")

@@ -257,6 +257,27 @@ def test_model_file_key():
         NewtonSpec(linear_solver="krylov")
 
 
+def test_bench_case_records_krylov_counts_and_memory(direct_cube, tmp_path, monkeypatch):
+    from lambdamuscle.bench.worker import run_case
+
+    monkeypatch.setenv("LAMBDAMUSCLE_BENCH_FIELD_DIR", str(tmp_path))
+    res = run_case("cube-3-iter", repeats=1)
+    assert res["status"] == "ok"
+    kry = res["info"]["krylov"]
+    assert kry["method"] == "FieldSplitSolve" and kry["krylov_iterations"] > 0
+    assert kry["krylov_per_newton_iteration"] == pytest.approx(
+        kry["krylov_iterations"] / res["newton_iterations_all"])
+    assert len(res["info"]["peak_rss_mib_per_rank"]) == 1
+    assert res["info"]["peak_rss_mib_per_rank"][0] > 50.0
+    assert res["reference"]["matrix"] == "iterative" and res["reference"]["solve_s"] > 0
+    ref = direct_cube[0]
+    for key in ("reaction_x_N", "P11_Pa", "u_nodal_norm_m"):
+        assert res["answers"][key] == pytest.approx(ref[key], rel=1e-7), key
+    field = np.load(tmp_path / "cube-3-iter_np1_t1_u.npz")
+    assert field["u"].shape == (64, 3) and field["X"].shape == (64, 3)
+    assert np.linalg.norm(field["u"]) == pytest.approx(res["answers"]["u_nodal_norm_m"])
+
+
 def _two_rank_answers() -> dict:
     pr, _ = _run_cube(3, "iterative")
     lin = pr._solver.linear

@@ -61,7 +61,7 @@ CASES: dict[str, Case] = {
                          "steps", n=n) for n in (40, 50, 60)},
     **{f"cube-{n}-iter": Case(f"cube-{n}-iter", "cube", f"muscle cube, {n}^3 hex, 10 "
                               "quasi-static steps, GMRES + fieldsplit Schur (GAMG on u)",
-                              n=n, solver="iterative") for n in (10, 20, 30, 40, 50, 60)},
+                              n=n, solver="iterative") for n in (3, 10, 20, 30, 40, 50, 60)},
     **{f"cube-{n}-gamg": Case(f"cube-{n}-gamg", "cube", f"muscle cube, {n}^3 hex, 10 "
                               "quasi-static steps, GMRES + GAMG on the condensed S",
                               n=n, solver="gamg") for n in (10, 20)},
@@ -152,8 +152,10 @@ def _cube(case, timer, comm, warmup, t_end):
     pr = cube_problem(2 if warmup else case.n, comm, linear_solver=linear,
                       petsc_options={"pc_type": "gamg"} if case.solver == "gamg" else None)
     construct = time.perf_counter() - t0
-    timer.run(pr, cube_control())
-    info = {"simulated": "pseudo-time 0..1, stretch 1.5", "solver": case.solver}
+    t_end = 1.0 if t_end is None else float(t_end)
+    timer.run(pr, cube_control(t_end))
+    info = {"simulated": f"pseudo-time 0..{t_end:g}, stretch {1 + 0.5 * t_end:g}",
+            "solver": case.solver, "t_end": t_end}
     lin = pr._solver.linear
     if getattr(lin, "iterative", False):
         summary = lin.krylov_summary()
@@ -167,7 +169,7 @@ def _cube(case, timer, comm, warmup, t_end):
     info["peak_rss_mib_per_rank"] = comm.allgather(rss)
     folder = os.environ.get("LAMBDAMUSCLE_BENCH_FIELD_DIR")
     if folder and not warmup:
-        _save_displacement(pr, Path(folder) / f"{case.name}_np{comm.size}_u.npz")
+        _save_displacement(pr, Path(folder) / f"{case.name}_np{comm.size}_t{t_end:g}_u.npz")
     return CaseOutcome(pr, cube_answers(pr), info, construct)
 
 

@@ -55,11 +55,11 @@ def cube_problem(n: int, comm=None, linear_solver: str = "direct",
                         newton=newton)
 
 
-def cube_control():
-    """10 equal steps to t = 1 (no growth beyond the step size)."""
+def cube_control(t_end: float = 1.0):
+    """Equal steps of 1/10 to ``t_end`` (10 to t = 1; no growth beyond the step size)."""
     from lambdamuscle.solvers.stepping import StepControl
 
-    return StepControl(t_end=1.0, dt=1.0 / STEPS, dt_max=1.0 / STEPS)
+    return StepControl(t_end=float(t_end), dt=1.0 / STEPS, dt_max=1.0 / STEPS)
 
 
 def cube_answers(pr) -> dict:
