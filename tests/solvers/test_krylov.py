@@ -248,6 +248,25 @@ def test_a_nan_right_hand_side_is_a_reported_ksp_failure(method):
     lin.destroy()
 
 
+def test_max_it_with_the_residual_under_eta_max_is_accepted():
+    pr, lin = _unconstrained_solve(method="fieldsplit")
+    s = pr._solver
+    lin.forcing = ForcingTerm(eta_max=0.5, fixed=1e-12)
+    lin.ksp.setTolerances(max_it=3)
+    lin.factorise()
+    z = s.b.duplicate()
+    z.array[:] = np.random.default_rng(2).standard_normal(len(z.array)) * 1e-6
+    b = s.b.duplicate()
+    s.A.mult(z, b)
+    x = b.duplicate()
+    assert lin.solve(b, x) == PETSc.KSP.ConvergedReason.CONVERGED_ITS
+    assert lin.accepted_at_eta_max == 1 and lin.iterations == [3]
+    assert lin.ksp.getResidualNorm() <= 0.5 * b.norm()
+    lin.forcing = ForcingTerm(eta_max=1e-9, eta_min=1e-12, fixed=1e-12)
+    assert lin.solve(b, x) < 0 and "DIVERGED_MAX_IT after 3" in lin.failure_detail
+    lin.destroy()
+
+
 def test_model_file_key():
     from lambdamuscle.modelfile.schema import NewtonSpec
 

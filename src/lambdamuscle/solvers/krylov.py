@@ -175,6 +175,8 @@ class _Forcing:
         self.krylov_s = 0.0
         #: what the last failed solve reached (iterations, residual), '' after a success
         self.failure_detail = ""
+        #: solves that reached max_it with the residual under eta_max |rhs| (accepted)
+        self.accepted_at_eta_max = 0
 
     def _next_eta(self, rhs_norm: float) -> float:
         eta = self.forcing.next(rhs_norm, self._last_norm, self._last_eta)
@@ -182,10 +184,19 @@ class _Forcing:
         self.ksp.setTolerances(rtol=eta, atol=0.0)
         return eta
 
-    def _record(self, reason: int, eta: float) -> None:
+    def _record(self, reason: int, eta: float, rhs_norm: float) -> int:
+        """Book the solve (``rhs_norm``: the norm of the KSP's right-hand side); returns its
+        reason, where a solve that ran out of iterations but reduced the residual to eta_max
+        counts as converged (an inexact Newton direction as
+        good as the loosest the forcing term allows: near Newton's tolerance, eta_k |r_k|
+        may lie under GMRES's round-off floor)."""
         its = int(self.ksp.getIterationNumber())
         self.iterations.append(its)
         self.etas.append(eta)
+        max_it = PETSc.KSP.ConvergedReason.DIVERGED_MAX_IT
+        if reason == max_it and self.ksp.getResidualNorm() <= self.forcing.eta_max * rhs_norm:
+            self.accepted_at_eta_max += 1
+            reason = PETSc.KSP.ConvergedReason.CONVERGED_ITS
         if reason < 0:
             self.failure_detail = (
                 f"{ksp_reason_name(reason)} after {its} Krylov iterations (max_it "
@@ -194,6 +205,7 @@ class _Forcing:
             self._last_norm = None  # the next solve starts again from eta_max
         else:
             self.failure_detail = ""
+        return reason
 
     def reference_times(self, b: PETSc.Vec, x: PETSc.Vec) -> dict:
         """The bench's reference (``overhead_ratio``'s denominator): the preconditioner
@@ -224,6 +236,7 @@ class _Forcing:
                 "krylov_per_solve_mean": float(np.mean(its)) if its else 0.0,
                 "krylov_per_solve_max": int(max(its)) if its else 0,
                 "eta_min_used": float(min(self.etas)) if self.etas else math.nan,
+                "accepted_at_eta_max": self.accepted_at_eta_max,
                 "setup_s": self.setup_s, "krylov_s": self.krylov_s}
 
 
@@ -372,8 +385,7 @@ class IterativeSolve(_Forcing, ReducedSolve):
         t0 = time.perf_counter()
         reason = super().solve(b, x)
         self.krylov_s += time.perf_counter() - t0
-        self._record(reason, eta)
-        return reason
+        return self._record(reason, eta, self._r[0].norm())  # the KSP's right-hand side
 
     def destroy(self) -> None:
         super().destroy()
@@ -475,8 +487,7 @@ class FieldSplitSolve(_Forcing):
         self.krylov_s += time.perf_counter() - t0
         reason = self.ksp.getConvergedReason()
         x.array[self._dirichlet] = b.array_r[self._dirichlet]  # identity rows: dw_D = R_D
-        self._record(reason, eta)
-        return reason
+        return self._record(reason, eta, b.norm())
 
     def destroy(self) -> None:
         for obj in (self.ksp, self.is_u, self.is_c, self._near_null, *self._modes):
