@@ -266,6 +266,8 @@ def factor_solve_reference(pr, repeats: int = 3) -> dict:
     options = solver.options.petsc_options
     lin = solver.linear
     choice = getattr(lin, "factor_choice", None)
+    if getattr(lin, "iterative", False):  # a Krylov solve: its own set-up and one solve
+        return lin.reference_times(solver.b, solver.dw) | {"tangent_assembly_s": tangent_s}
     if not isinstance(lin, ReducedSolve):
         lin.factorise()
         sym = bool(choice is not None and choice.symmetric)

@@ -167,6 +167,7 @@ dtol = 1e-3                 # "increment": displacement increment tolerance
 etol = 1e-2                 # "increment": energy tolerance
 linearised_step = false     # accept a step after one update when |R_1| <= linearised_rtol |R_0|
 linearised_rtol = 1e-2
+linear_solver = "direct"    # "iterative": GMRES + fieldsplit Schur (GAMG) | "auto": by size
 continuation = "none"       # "pseudo-transient": a step Newton fails at dt <= dt / 8 is redone
                             # by pseudo-transient continuation (past limit points of the path)
 petsc_options = { ksp_type = "preonly", pc_type = "lu", pc_factor_mat_solver_type = "mumps" }
