@@ -78,7 +78,7 @@ def _scale_bar(plotter, start: np.ndarray, direction: np.ndarray, length: float)
 #: what a view's colours show: name -> (colour-bar title, nodal displacement (n, 3) -> mm)
 SCALARS = {
     "protrusion": ("protrusion (mm)", lambda d: -1e3 * d[:, 0]),
-    "displacement": ("|u| (mm)", lambda d: 1e3 * np.linalg.norm(d, axis=1)),
+    "displacement": ("displacement (mm)", lambda d: 1e3 * np.linalg.norm(d, axis=1)),
 }
 
 
@@ -185,8 +185,11 @@ def plot_midsagittal_profile(setup, shapes, path: Path, colours=SHAPE_COLOURS) -
     lips = md.points[[setup.upper_lip_node, setup.lower_lip_node]]
     y0 = float(lips[:, 1].mean())
     front = -float(lips[:, 0].min())  # forward coordinate of the lip front
-    zc = float(lips[:, 2].mean())
-    half = max(0.022, 1.6 * float(np.ptp(lips[:, 2])))
+    # the window holds the lip points at rest and at the end (an opened jaw moves them far)
+    ends = np.vstack([lips] + [lips + nodal_displacement(md, x, u)[
+        [setup.upper_lip_node, setup.lower_lip_node]] for _, x, u in shapes])
+    zc = float(0.5 * (ends[:, 2].min() + ends[:, 2].max()))
+    half = max(0.022, 1.6 * float(np.ptp(lips[:, 2])), 0.5 * float(np.ptp(ends[:, 2])) + 0.012)
     fig, ax = plt.subplots(figsize=(6.2, 6.0))
     markers = "s^vD"
     entries = [("rest", np.zeros_like(md.points), "0.55", "-", "o")]
