@@ -66,3 +66,22 @@ def test_gesture_command_missing_mesh_dir(tmp_path, capsys):
                "--out", str(tmp_path / "x")])
     assert rc == 1
     assert "--mesh-dir" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_gesture_command_both_laws(badin, tmp_path, capsys):
+    """--model both: OUT/dfm and OUT/hill, their summaries in gesture_both.json and the
+    profile of both final shapes."""
+    out = tmp_path / "both"
+    rc = main(["gesture", "opening", "--mesh-dir", str(badin), "--model", "both", "--out",
+               str(out), "--t-end", "0.005", "--no-progress", "--frame-every", "0"])
+    assert rc == 0, capsys.readouterr().err
+    both = json.loads((out / "gesture_both.json").read_text())
+    assert set(both) == {"dfm", "hill"}
+    for law in ("dfm", "hill"):
+        tab = pd.read_csv(out / law / "gesture.csv")
+        assert both[law]["aperture_height_m"] == pytest.approx(tab["aperture_height"].iloc[-1])
+    # the jaw opens in both: the gap grows in the first step
+    assert both["dfm"]["aperture_height_m"] > both["dfm"]["rest"]["aperture_height_m"]
+    img = imageio.imread(out / "profile_both.png")
+    assert img.ndim == 3 and img[..., :3].std() > 5
