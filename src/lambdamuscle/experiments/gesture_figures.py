@@ -101,6 +101,9 @@ def plot_histories(rows: list[list[float]], curves, title: str, path: Path,
         axm.legend(fontsize=8, loc="best")
     for name, v in jaw:
         axj.plot(1e3 * tc, v, color="k", lw=1.6, label=f"{name}: + opens")
+    if not jaw:
+        axj.plot(1e3 * tc, np.zeros_like(tc), color="k", lw=1.6, label="jaw held (fixed)")
+        jaw = [("held", None)]
     axj.axhline(0.0, color="0.6", lw=0.8)
     axj.set_ylabel("jaw angle (deg)")
     axj.set_title("f) jaw rotation", fontsize=10, loc="left")
