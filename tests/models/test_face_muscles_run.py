@@ -25,7 +25,7 @@ def test_risorius_moves_the_commissures_laterally_and_backwards(tmp_path):
         m.update(law="hill", parameters={"sigma_max": 1.0e5, "force_velocity": False},
                  command=[[0.0, 0.0], [1.0, 1.0]], command_is="activation")
     raw["analysis"] = {"type": "quasi-static", "t_end": 0.2, "dt": 0.1}
-    raw["output"]["xdmf_every"] = 0
+    raw["output"]["xdmf_every"] = 2
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FaceMuscleWarning)
         model = model_from_dict(raw, tmp_path / "ris_hill.toml")
@@ -39,3 +39,14 @@ def test_risorius_moves_the_commissures_laterally_and_backwards(tmp_path):
     assert lx > 2e-4 and rx > 2e-4          # backwards
     assert ly < -2e-4 and ry > 2e-4         # laterally, each to its own side
     np.testing.assert_allclose([rx, ry], [lx, -ly], rtol=0.05)  # nearly mirror images
+    # the field output names the muscles' cells, read back with meshio
+    import meshio
+
+    with meshio.xdmf.TimeSeriesReader(str(tmp_path / "out" / "displacement.xdmf")) as r:
+        points, _ = r.read_points_cells()
+        _, point_data, cell_data = r.read_data(r.num_steps - 1)
+    for side in ("left", "right"):
+        flag = cell_data[f"muscle_risorius_{side}"][0]
+        np.testing.assert_array_equal(flag, cell_data[f"set_RIS_{side}"][0])
+        assert flag.sum() == 40
+    assert np.abs(point_data["displacement_m"]).max() > 2e-3
