@@ -19,6 +19,11 @@ scale = 1.0                 # coordinates are multiplied by this (1e-3 for a mes
 orientation = "repair"      # "repair": reverse inverted cells; "check": inverted cells are errors
 
 [mesh.parameters]           # of the generator:
+# badin-face (data_folder: the Badin face data): ring = "7M", muscle_radius = 0.004; cell
+#      sets muscle (the ring) tissue oop_<ring>, the face muscles DAO BUC DLI MENT OOM OOP
+#      LLSAN LAO RIS ZYG LLS, each as <name>_left (y < 0) <name>_right and <name> (both),
+#      with their fibres (fibres = "mesh"); node sets edge nose zygomatic jaw lips
+#      teeth_surface upper_lip_point lower_lip_point
 # box: lx, ly, lz (required), nx = 1, ny = 1, nz = 1, cell_type = "hexahedron" (or "tetra",
 #      "tetra10"), origin = [0, 0, 0]; node sets xmin xmax ymin ymax zmin zmax, cell set all
 # fusiform: length, radius_mid, radius_end (required), n_axial = 8, n_radial = 2, n_circ = 8,
@@ -28,11 +33,6 @@ orientation = "repair"      # "repair": reverse inverted cells; "check": inverte
 #      oo_front = 0.002, oo_back = 0.012, lip_front_halfwidth = 0.005; cell sets all tissue
 #      orbicularis_oris (with ring fibres), node sets bone outer_edge front upper_lip_front
 #      lower_lip_front upper_lip_point lower_lip_point slit_upper slit_lower
-# badin-face (data_folder: the Badin face data): ring = "7M", muscle_radius = 0.004; cell
-#      sets muscle (the ring) tissue oop_<ring>, the face muscles DAO BUC DLI MENT OOM OOP
-#      LLSAN LAO RIS ZYG LLS, each as <name>_left (y < 0) <name>_right and <name> (both),
-#      with their fibres (fibres = "mesh"); node sets edge nose zygomatic jaw lips
-#      teeth_surface upper_lip_point lower_lip_point
 lx = 0.01
 ly = 0.002
 lz = 0.002
