@@ -9,8 +9,9 @@ significant digits) and their triangles split the mesh's exterior quadrilaterals
 matched nodes and the contact acts on the mesh's own exterior faces with all nodes in a set.
 
 Without the PLY files: the mesh's own lip faces beside the mouth slit, the exterior faces
-whose nodes are all free lip nodes, above the slit height and facing down (outward
-n_z < -``SLIT_FACING``) for the upper lip, below it and facing up for the lower lip.
+within ``SLIT_WINDOW`` of the midline slit height, above it and facing down (outward
+n_z < -``SLIT_FACING``) for the upper lip, below it and facing up for the lower lip, each
+within ``SLIT_REACH`` of a face of the other lip.
 """
 
 from __future__ import annotations
@@ -28,8 +29,12 @@ PLY_FILES = {"upper_lip_contact": "face_collisionSurf_upperLip_reduced2.ply",
              "lower_lip_contact": "face_collisionSurf_lowerLip_reduced.ply"}
 #: a PLY vertex farther than this from every mesh node is an error (m)
 MATCH_TOLERANCE = 1e-5
-#: the fall-back slit faces: |outward n_z| above this
+#: the fall-back slit faces: |outward n_z| above this, centroids within SLIT_REACH (m) of a
+#: face of the other lip
 SLIT_FACING = 0.3
+SLIT_REACH = 3e-3
+#: ... within this height (m) of the midline slit
+SLIT_WINDOW = 0.01
 
 
 class LipSurfaceError(ValueError):
@@ -51,10 +56,21 @@ def _ply_nodes(md: MeshData, path: Path) -> np.ndarray:
 
 def _slit_faces(md: MeshData, z_slit: float) -> dict[str, np.ndarray]:
     fn, n = boundary_face_normals(md)
-    lips = np.all(np.isin(fn, md.node_sets["lips"]), axis=1)
     zc = md.points[fn, 2].mean(axis=1)
+    lips = np.abs(zc - z_slit) < SLIT_WINDOW
     up = lips & (zc > z_slit) & (n[:, 2] < -SLIT_FACING)
     lo = lips & (zc < z_slit) & (n[:, 2] > SLIT_FACING)
+    # of those, the faces across the slit from a face of the other lip (centroids within
+    # SLIT_REACH): the lips' slit faces, not the skin or mucosa beyond them
+    c = md.points[fn].mean(axis=1)
+    if up.any() and lo.any():
+        du, _ = cKDTree(c[lo]).query(c[up])
+        dl, _ = cKDTree(c[up]).query(c[lo])
+        up[np.flatnonzero(up)[du > SLIT_REACH]] = False
+        lo[np.flatnonzero(lo)[dl > SLIT_REACH]] = False
+    if not (up.any() and lo.any()):
+        raise LipSurfaceError("no lip faces across the mouth slit from each other: give the "
+                              "lip collision surfaces " + ", ".join(PLY_FILES.values()))
     return {"upper_lip_contact": np.unique(fn[up]), "lower_lip_contact": np.unique(fn[lo])}
 
 
