@@ -11,7 +11,8 @@ another. Written: benchmarks/results/face_refinement.json (per law and mesh: cel
 steps, Newton iterations, wall time; final upper / lower lip protrusion (forward positive,
 i.e. -u_x of the lip points) and t90 of the upper lip (fig3's definition), and the refined
 mesh's change against the base one) and face_refinement.png (the protrusion histories).
-Face data: ../shared/data/badin-face or LAMBDAMUSCLE_BADIN_DIR.
+Face data: ../shared/data/badin-face or LAMBDAMUSCLE_BADIN_DIR. A run cut short (no
+summary.json yet) is compared with the base run at its last time (``compared_at_time_s``).
 """
 
 from __future__ import annotations
@@ -68,16 +69,21 @@ def history(out: Path) -> dict:
     except (OSError, ValueError):
         s = {"status": "unfinished", "steps": int(df["step"].iloc[-1]),
              "newton_iterations_this_run": int(df["iterations"].sum()),
-             "wall_s": (out / "results.csv").stat().st_mtime - out.stat().st_ctime}
+             "wall_s": None}
+    done = s["status"] == "finished"
     t = df["time_s"].to_numpy()
     up, lo = -df["upper_lip_ux_m"].to_numpy(), -df["lower_lip_ux_m"].to_numpy()
     return {"status": s["status"], "cells": s.get("cells"), "dofs": s.get("dofs"),
             "ranks": s.get("ranks"), "steps": s["steps"],
             "newton_iterations": s["newton_iterations_this_run"],
-            "wall_s": round(s["wall_s"], 1), "t_end_s": float(t[-1]),
-            "final_upper_lip_protrusion_m": float(up[-1]),
-            "final_lower_lip_protrusion_m": float(lo[-1]),
-            "upper_lip_t90_s": t90(t, up), "lower_lip_t90_s": t90(t, lo),
+            "wall_s": None if s["wall_s"] is None else round(s["wall_s"], 1),
+            "t_end_s": float(t[-1]),
+            "final_upper_lip_protrusion_m": float(up[-1]) if done else None,
+            "final_lower_lip_protrusion_m": float(lo[-1]) if done else None,
+            "last_upper_lip_protrusion_m": float(up[-1]),
+            "last_lower_lip_protrusion_m": float(lo[-1]),
+            "upper_lip_t90_s": t90(t, up) if done else None,
+            "lower_lip_t90_s": t90(t, lo) if done else None,
             "_t": t, "_up": up, "_lo": lo}
 
 
@@ -96,6 +102,13 @@ def analyse(work: Path, refine: int) -> dict:
         if (law, 1) in hist and (law, refine) in hist:
             b, f = hist[(law, 1)], hist[(law, refine)]
             ch = {"compared_at_time_s": min(b["t_end_s"], f["t_end_s"])}
+            ts = f["_t"][(f["_t"] >= 0.02) & (f["_t"] <= b["t_end_s"])][::4]
+            ch["relative_difference_upper_lower_by_time"] = [
+                [round(float(tt), 4),
+                 round(float(np.interp(tt, f["_t"], f["_up"]) / np.interp(tt, b["_t"], b["_up"])
+                             - 1), 4),
+                 round(float(np.interp(tt, f["_t"], f["_lo"]) / np.interp(tt, b["_t"], b["_lo"])
+                             - 1), 4)] for tt in ts]
             if f["status"] != "finished" or b["status"] != "finished":
                 # a run cut short: the lips at its last time; no t90 (no final value)
                 tc = ch["compared_at_time_s"]
@@ -123,20 +136,42 @@ def _plot(hist: dict, refine: int, path: Path) -> None:
 
     from lambdamuscle.experiments.fig3 import MODEL_COLOUR, MODEL_LABEL
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), sharey=True)
+    fig, axs = plt.subplots(1, 3, figsize=(15, 4.4))
+    axes = axs[:2]
+    axes[1].sharey(axes[0])
+    rel = axs[2]
+    for law in LAWS:
+        b, f = hist.get((law, 1)), hist.get((law, refine))
+        if b is None or f is None:
+            continue
+        keep = (f["_t"] >= 0.02) & (f["_t"] <= b["t_end_s"])
+        tt = f["_t"][keep]
+        for key, ls, what in (("_up", "-", "upper"), ("_lo", ":", "lower")):
+            r = f[key][keep] / np.interp(tt, b["_t"], b[key]) - 1
+            rel.plot(tt, 100 * r, ls, color=MODEL_COLOUR[law],
+                     label=f"{MODEL_LABEL[law]}, {what} lip")
+    rel.axhline(0, color="0.5", lw=0.6)
+    rel.set_title("refined / base - 1 (from t = 0.02 s)")
+    rel.set_xlabel("time (s)")
+    rel.set_ylabel("protrusion change (%)")
+    rel.grid(alpha=0.3)
+    if rel.get_lines()[1:]:
+        rel.legend(fontsize=7.5)
     for ax, law in zip(axes, LAWS, strict=True):
         for r, ls in ((1, "-"), (refine, "--")):
             h = hist.get((law, r))
             if h is None:
                 continue
-            cells = h["cells"] or "?"
-            mesh = f"base ({cells} cells)" if r == 1 else f"refined ({cells} cells)"
+            cells = f"{h['cells']} cells" if h["cells"] else \
+                f"edges split in {refine}, to t = {h['t_end_s']:g} s so far"
+            mesh = f"base ({cells})" if r == 1 else f"refined ({cells})"
             ax.plot(h["_t"], 1e3 * h["_up"], ls, color=MODEL_COLOUR[law], lw=1.6,
                     label=f"upper lip, {mesh}")
             ax.plot(h["_t"], 1e3 * h["_lo"], ls, color="0.35", lw=1.2,
                     label=f"lower lip, {mesh}")
-            ax.axvline(h["upper_lip_t90_s"], color=MODEL_COLOUR[law], ls=ls, lw=0.7,
-                       alpha=0.6)
+            if h["upper_lip_t90_s"] is not None:
+                ax.axvline(h["upper_lip_t90_s"], color=MODEL_COLOUR[law], ls=ls, lw=0.7,
+                           alpha=0.6)
         ax.set_title(f"{MODEL_LABEL[law]}: protrusion, base vs refined face")
         ax.set_xlabel("time (s)")
         ax.grid(alpha=0.3)
@@ -156,6 +191,7 @@ def main() -> None:
     ap.add_argument("--refine", type=int, default=2)
     ap.add_argument("--analyse-only", action="store_true")
     ap.add_argument("--set", action="append", default=[], dest="extra")
+    ap.add_argument("--note", default="", help="a remark kept in the JSON")
     args = ap.parse_args()
     if shutil.which("mpiexec", path=str(Path(sys.executable).parent)) is None:
         sys.exit("mpiexec not found beside the Python interpreter")
@@ -166,6 +202,7 @@ def main() -> None:
     from lambdamuscle.bench.machine import describe, load_average
 
     res = analyse(args.work, args.refine)
+    res["note"] = args.note
     res["machine"] = describe()
     res["load_average_at_analysis"] = load_average()
     res["date_utc"] = time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime())
