@@ -90,6 +90,8 @@ def test_memory_report_fields_exist_and_are_positive(tiny):
     assert mem["matrices_total_mib"] == pytest.approx(sum(mem["matrices_mib"].values()))
     # one rank: K is stored in the CSR's arrays, no second copy
     assert mem["K_in_csr_arrays"] and "K_csr" not in mem["matrices_mib"]
+    # K holds more entries than S (its Dirichlet and p, J rows and columns)
+    assert mem["matrices_mib"]["K"] > mem["matrices_mib"]["S"]
     m = mem["mumps"]
     assert m["factorisation"] == "LDL^T" and run["reference"]["factorisation"] == "LDL^T"
     for key in ("estimated_mb_max_rank", "estimated_mb_all_ranks", "factor_mb_max_rank",

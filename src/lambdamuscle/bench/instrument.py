@@ -145,7 +145,9 @@ def _matrix_mib(M: PETSc.Mat | None) -> float:
     info = M.getInfo(PETSc.Mat.InfoType.LOCAL)
     idx = np.dtype(PETSc.IntType).itemsize
     rows = M.getLocalSize()[0]
-    return (info["nz_allocated"] * (8 + idx) + (rows + 1) * idx) / 2**20
+    # a matrix on user arrays (K on the CSR's) reports nothing allocated: count what it uses
+    nz = max(info["nz_allocated"], info["nz_used"])
+    return (nz * (8 + idx) + (rows + 1) * idx) / 2**20
 
 
 def memory_report(pr) -> dict:
