@@ -109,7 +109,7 @@ def main() -> None:
     out = {"machine": machine.describe() if hasattr(machine, "describe") else {},
            "load_average_start": machine.load_average(), "ranks": comm.size,
            "model": args.model, "t_end": args.t_end, "dt": args.dt, "variants": {}}
-    for name, newton, analysis in variants:  # warm-up: forms compiled, caches filled
+    for _name, newton, analysis in variants:  # warm-up: forms compiled, caches filled
         run_variant(setup, args.model, 2 * args.dt, args.dt, newton, analysis, comm)
     for rep in range(args.repeats):
         for name, newton, analysis in variants:
