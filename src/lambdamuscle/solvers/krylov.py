@@ -76,8 +76,13 @@ from lambdamuscle.solvers.linear import ReducedSolve, ksp_reason_name
 LINEAR_SOLVERS = ("direct", "iterative", "auto")
 
 #: with linear_solver = "auto", the number of unknowns of K (all fields) from which the
-#: iterative path is taken (measured on the cube: benchmarks/README.md, "Scaling")
-AUTO_MIN_UNKNOWNS = 60_000
+#: iterative path is taken. On the cube (benchmarks/README.md, "Scaling") the direct path
+#: is the faster up to cube-20 (43 783 unknowns) at least: there the iterative one costs
+#: about as much per Newton iteration and takes 2-5x the Newton iterations. The direct cost
+#: per iteration grew as n^1.7 from cube-20 to cube-30 and its memory as n^1.15 (1.0 -> 4.0
+#: GiB on one rank), and its factor would pass ~8 GiB near cube-40; the threshold sits
+#: between cube-30 and cube-40 on that extrapolation, not on a measured crossover
+AUTO_MIN_UNKNOWNS = 200_000
 
 #: PETSc options of :class:`IterativeSolve` (GAMG on S); the user's petsc_options override
 #: them (except the direct solver's defaults ksp_type = preonly, pc_type = lu, a factor
