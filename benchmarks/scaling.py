@@ -5,8 +5,8 @@ against unknowns.
 Each run is one ``lambdamuscle.bench.worker`` process (the bench's timers; cube cases
 ``cube-N`` and ``cube-N-iter``, 1 or 2 ranks, to pseudo-time ``--t-end``: 10 t_end of the
 cube's steps of 0.1) writing its JSON into RUNS; runs already there are read, not repeated.
-The figure and the fits use the runs of one t_end (default 0.2: two steps, so that the big
-cases fit in the time of a shared machine). From them: ``results/scaling.json`` (per run:
+The figure and the fits use the runs to t_end <= ``--t-end`` (default 0.2: one or two
+steps, so that the big cases fit in the time of a shared machine). From them: ``results/scaling.json`` (per run:
 unknowns, wall time, Newton iterations, wall and CPU time per Newton iteration, Krylov
 iterations per Newton iteration, peak memory of every rank, the answers and their
 difference from the direct run of the same N and t_end) and ``results/scaling.png``
@@ -51,7 +51,8 @@ def run_one(case: str, ranks: int, runs: Path, t_end: float) -> Path:
     if ranks > 1:
         cmd = [str(Path(sys.executable).parent / "mpiexec"), "-n", str(ranks), *cmd]
     env = dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1",
-               MKL_NUM_THREADS="1", PYTHONUNBUFFERED="1")
+               MKL_NUM_THREADS="1", PYTHONUNBUFFERED="1",
+               LAMBDAMUSCLE_BENCH_FIELD_DIR=str(runs / "fields"))
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, env=env)
     print(f"{case} on {ranks} rank(s): rc {proc.returncode}, {time.perf_counter() - t0:.0f} s")
@@ -70,14 +71,45 @@ def _row(d: dict) -> dict:
         "unknowns": d.get("dofs"), "elements": d.get("elements"),
         "wall_s": d.get("wall_s"), "newton_iterations": its, "steps": d.get("steps"),
         "iteration_wall_s": d["wall_s"] / its,
+        # the whole worker's CPU (construction, build, the reference solve included)
         "iteration_cpu_s_per_rank": d.get("cpu_s", math.nan) / d["ranks"] / its,
         "split_per_iteration_s": d.get("per_iteration_s"),
         "krylov_per_newton_iteration": kry.get("krylov_per_newton_iteration"),
         "krylov_per_solve_max": kry.get("krylov_per_solve_max"),
         "peak_rss_mib_per_rank": rss,
         "answers": d.get("answers"),
+        "P11_relative_error_to_closed_form": _closed_form_error(d),
         "load_average": [d.get("load_average_start"), d.get("load_average_end")],
     }
+
+
+def _field_difference(runs: Path, r: dict, ref: dict) -> float | None:
+    """|u - u_direct| / |u_direct| over the nodes, from the displacement fields the runs
+    saved (LAMBDAMUSCLE_BENCH_FIELD_DIR = RUNS/fields), None when one is missing."""
+    import numpy as np
+
+    def load(row):
+        f = runs / "fields" / f"{row['case']}_np{row['ranks']}_t{row['t_end']:g}_u.npz"
+        return np.load(f) if f.exists() else None
+
+    a, b = load(r), load(ref)
+    if a is None or b is None or a["X"].shape != b["X"].shape:
+        return None
+    return float(np.linalg.norm(a["u"] - b["u"]) / np.linalg.norm(b["u"]))
+
+
+def _closed_form_error(d: dict) -> float | None:
+    """|P11 - P11_closed| / P11_closed at the run's final stretch 1 + 0.5 t_end (the cube is
+    in homogeneous uniaxial tension: both paths must give the closed form)."""
+    from lambdamuscle import analytic
+    from lambdamuscle.bench.cube import PARAMS, STRETCH
+
+    t_end = float(d.get("info", {}).get("t_end", 1.0))
+    p11 = d.get("answers", {}).get("P11_Pa")
+    if p11 is None:
+        return None
+    exact = float(analytic.uniaxial("blemker", PARAMS, 1.0 + (STRETCH - 1.0) * t_end).P11)
+    return abs(p11 - exact) / abs(exact)
 
 
 def collect(runs: Path, t_end: float) -> dict:
@@ -95,12 +127,15 @@ def collect(runs: Path, t_end: float) -> dict:
             r["relative_difference_to_direct"] = {
                 k: abs(r["answers"][k] - ref["answers"][k]) / abs(ref["answers"][k])
                 for k in ANSWER_KEYS if k in r["answers"] and k in ref["answers"]}
+            field = _field_difference(runs, r, ref)
+            if field is not None:
+                r["relative_difference_to_direct"]["u_field"] = field
     fits = {}
     for solver in ("iterative", "direct"):
         for ranks in (1, 2):
             pts = sorted((r["unknowns"], r["iteration_wall_s"], r["iteration_cpu_s_per_rank"])
                          for r in rows if r["solver"] == solver and r["ranks"] == ranks
-                         and r["t_end"] == t_end)
+                         and r["t_end"] <= t_end)
             if len(pts) >= 2 and pts[-1][0] > pts[0][0]:
                 (n0, w0, c0), (n1, w1, c1) = pts[0], pts[-1]
                 fits[f"{solver}_np{ranks}"] = {
@@ -122,7 +157,7 @@ def plot(data: dict, png: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = [r for r in data["runs"] if r["t_end"] == data["t_end_of_the_fits"]]
+    rows = [r for r in data["runs"] if r["t_end"] <= data["t_end_of_the_fits"]]
     fig, (ax_t, ax_m) = plt.subplots(1, 2, figsize=(11, 4.5))
     style = {("direct", 1): ("tab:blue", "o", "-"), ("direct", 2): ("tab:blue", "s", "--"),
              ("iterative", 1): ("tab:red", "o", "-"), ("iterative", 2): ("tab:red", "s", "--"),
@@ -137,7 +172,7 @@ def plot(data: dict, png: Path) -> None:
         label = f"{solver}, {ranks} rank{'s' if ranks > 1 else ''}"
         ax_t.plot(n, t, color=color, marker=marker, ls=ls, label=label + " (wall)")
         ax_t.plot(n, c, color=color, marker=marker, ls=ls, mfc="none", alpha=0.5, lw=0.8,
-                  label=label + " (CPU per rank)")
+                  label=label + " (CPU of the run + set-up, per rank)")
         ax_m.plot(n, m, color=color, marker=marker, ls=ls, label=label)
     it = sorted((r["unknowns"], r["iteration_wall_s"]) for r in rows
                 if r["solver"] == "iterative")
@@ -150,16 +185,18 @@ def plot(data: dict, png: Path) -> None:
                       label=f"n^{p:g}")
     ax_t.set(xscale="log", yscale="log", xlabel="unknowns of K",
              ylabel="time per Newton iteration (s)",
-             title=f"time per Newton iteration (cube to t = {data['t_end_of_the_fits']:g})")
+             title="time per Newton iteration (cube, runs to t <= "
+                   f"{data['t_end_of_the_fits']:g})")
     ax_m.set(xscale="log", yscale="log", xlabel="unknowns of K",
              ylabel="peak memory of the largest rank (MiB)", title="peak memory per rank")
-    from matplotlib.ticker import NullFormatter
+    from matplotlib.ticker import FormatStrFormatter, NullFormatter
 
     for ax in (ax_t, ax_m):
         ax.xaxis.set_minor_formatter(NullFormatter())
-        ax.yaxis.set_minor_formatter(NullFormatter())
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
+    ax_t.yaxis.set_minor_formatter(NullFormatter())
+    ax_m.yaxis.set_minor_formatter(FormatStrFormatter("%.0f"))
     fig.tight_layout()
     fig.savefig(png, dpi=120)
     plt.close(fig)
@@ -168,17 +205,21 @@ def plot(data: dict, png: Path) -> None:
 def table(data: dict) -> str:
     """A Markdown table of the runs (for the READMEs)."""
     lines = ["| case | t_end | ranks | unknowns | Newton its | wall (s) | s / Newton it | "
-             "Krylov / Newton it | peak MiB per rank | rel. diff. to direct (reaction) |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "Krylov / Newton it | peak MiB per rank | rel. diff. to direct (reaction, u) | "
+             "P11 rel. error to closed form |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in sorted(data["runs"], key=lambda r: (r["t_end"], r["solver"], r["ranks"],
                                                  r["unknowns"])):
         kry = r["krylov_per_newton_iteration"]
-        diff = r.get("relative_difference_to_direct", {}).get("reaction_x_N")
+        rel = r.get("relative_difference_to_direct", {})
+        diff = None if not rel else (f"{rel.get('reaction_x_N', math.nan):.1e}, "
+                                     f"{rel.get('u_field', math.nan):.1e}")
         rss = "/".join(f"{m:.0f}" for m in r["peak_rss_mib_per_rank"])
         lines.append(f"| {r['case']} | {r['t_end']:g} | {r['ranks']} | {r['unknowns']} | "
                      f"{r['newton_iterations']} | {r['wall_s']:.0f} | "
                      f"{r['iteration_wall_s']:.2f} | {'' if kry is None else f'{kry:.0f}'} | "
-                     f"{rss} | {'' if diff is None else f'{diff:.1e}'} |")
+                     f"{rss} | {'' if diff is None else diff} | "
+                     f"{r['P11_relative_error_to_closed_form']:.1e} |")
     return "\n".join(lines)
 
 
