@@ -5,14 +5,15 @@ against unknowns.
 Each run is one ``lambdamuscle.bench.worker`` process (the bench's timers; cube cases
 ``cube-N`` and ``cube-N-iter``, 1 or 2 ranks, to pseudo-time ``--t-end``: 10 t_end of the
 cube's steps of 0.1) writing its JSON into RUNS; runs already there are read, not repeated.
-The figure and the fits use the runs to t_end <= ``--t-end`` (default 0.2: one or two
-steps, so that the big cases fit in the time of a shared machine). From them:
-``results/scaling.json`` (per run: unknowns, wall time, Newton iterations, wall and CPU
-time per Newton iteration, Krylov iterations per Newton iteration, peak memory of every rank, the answers and their
-difference from the direct run of the same N and t_end) and ``results/scaling.png``
-(log-log: time per Newton iteration and peak memory per rank against unknowns, with n^1 and
-n^1.2 drawn through the smallest iterative run). The exponent of time per Newton iteration
-from the smallest to the largest run of a path and rank count is fitted on the two ends.
+The figure and the fits use the runs to t_end <= ``--t-end`` (default 0.2: one or two steps,
+so that the big cases fit in the time of a shared machine). From them:
+``results/scaling.json`` (per run: unknowns, wall time, Newton iterations, wall and CPU time
+per Newton iteration, Krylov iterations per Newton iteration, peak memory of every rank, the
+answers and their difference from the direct run of the same N and t_end) and
+``results/scaling.png`` (log-log: time per Newton iteration and peak memory per rank against
+unknowns, with n^1 and n^1.2 drawn through the smallest iterative run). The exponent of time
+per Newton iteration from the smallest to the largest run of a path and rank count is fitted
+on the two ends.
 
 Run one at a time (the big cases use most of the machine):
 
