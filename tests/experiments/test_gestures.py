@@ -143,7 +143,7 @@ def test_spreading_widens_the_mouth(badin, tmp_path, law):
 @pytest.mark.parametrize("law", LAWS)
 def test_closure_ends_in_contact(badin, tmp_path, law):
     """The lips meet (aperture 0) and the contact keeps the penetration <= 0.4 mm (the
-    closure files' softer penalty, factor 10: at most 0.31 mm measured, DFM, 2 ranks)."""
+    closure files' softer penalty, factor 10: at most 0.36 mm measured, DFM, 2 ranks)."""
     s, tab = _final(badin, tmp_path, "closure", law)
     assert s["aperture_height_m"] == 0.0
     assert s["penetration_from"] == "contact"
