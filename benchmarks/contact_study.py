@@ -1,5 +1,6 @@
 """Lip-lip contact on the Badin face: fig3's protrusion (the bundled face model file, 7M ring,
-dynamic, 1 s) with and without the ``[[contact]] lips`` entry, per law.
+dynamic, 1 s) with and without the ``[[contact]] lips`` entry (commented out in the bundled
+files; ``LIPS`` here), per law.
 
 Records per run: the lips' final max penetration (the two-pass node-to-surface gap, also
 measured without contact, where nothing stops it), the contact force and active points at
@@ -27,6 +28,9 @@ from lambdamuscle.models import bundled_model_path
 from lambdamuscle.models.face_setup import badin_setup
 
 ROOT = Path(__file__).parents[1]
+#: the [[contact]] entry of the bundled face model files (commented out there)
+LIPS = {"name": "lips", "surface_a": "upper_lip_contact", "surface_b": "lower_lip_contact",
+        "method": "penalty", "modulus": "15 kPa", "factor": 100.0}
 
 
 def _lips_meter(problem):
@@ -42,10 +46,9 @@ def run_case(setup, law: str, contact: bool, t_end: float, factor: float | None,
     s = ProtrusionSettings(model=law, t_end=t_end, show_progress=False,
                            teeth_penalty_factor=teeth_factor)
     raw = protrusion_model_dict(setup, s)
-    if not contact:
-        raw.pop("contact", None)
-    elif factor is not None:
-        raw["contact"][0]["factor"] = factor
+    raw.pop("contact", None)
+    if contact:  # the lips pair of the bundled file's (commented) [[contact]] entry
+        raw["contact"] = [dict(LIPS, factor=factor if factor is not None else LIPS["factor"])]
     raw["output"]["xdmf_every"] = 0
     model = model_from_dict(raw, bundled_model_path(f"badin_face_{law}"))
     state = {"teeth": 0.0, "steps": 0, "newton": 0, "meter": None, "cuts": 0}
