@@ -29,6 +29,9 @@ from lambdamuscle.materials import make_material
 from lambdamuscle.mesh.meshdata import MeshData
 from lambdamuscle.solvers.newton import NewtonOptions
 
+# nu = 0.3 (compressible, as in Hertz theory): kappa is meant to be a few times mu
+pytestmark = pytest.mark.filterwarnings("ignore:neo-hookean. kappa:UserWarning")
+
 R = 10e-3        # cylinder radius (m)
 W = 5e-3         # half-width of both bodies (m)
 H = 5e-3         # height of each body (m)
