@@ -6,9 +6,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from fd_tangent import tangent_fd_error
 
 from lambdamuscle import analytic
-from lambdamuscle._dolfinx import dolfinx
 from lambdamuscle.experiments.material_test import run_material_test
 from lambdamuscle.fem.boundary import Dirichlet
 from lambdamuscle.fem.fe_mesh import create_fe_mesh
@@ -79,32 +79,6 @@ def _cube(law, dynamic=False, n=1, stretch=lambda t: 1.0):
     return pr, muscle
 
 
-def _fd_check(pr, scale=1e-8):
-    pr.build()
-    A = dolfinx.fem.petsc.assemble_matrix(pr.jacobian_form)
-    A.assemble()
-    w0 = pr.w.x.array.copy()
-    d = scale * np.random.default_rng(2).standard_normal(w0.size)
-    x = A.createVecRight()
-    x.array[:] = d
-    y = A.createVecLeft()
-    A.mult(x, y)
-
-    def res():
-        b = dolfinx.fem.petsc.assemble_vector(pr.residual_form)
-        b.ghostUpdate()
-        return b.array.copy()
-
-    eps = 1e-2
-    pr.w.x.array[:] = w0 + eps * d
-    rp = res()
-    pr.w.x.array[:] = w0 - eps * d
-    rm = res()
-    pr.w.x.array[:] = w0
-    fd = (rp - rm) / (2 * eps)
-    return np.linalg.norm(fd - y.array) / np.linalg.norm(y.array)
-
-
 @pytest.mark.parametrize("stretch", [0.88, 0.92, 1.05, 1.3, 1.5])
 @pytest.mark.parametrize("cap", ["none", "hill"])
 def test_dfm_tangent_finite_differences(stretch, cap):
@@ -117,7 +91,7 @@ def test_dfm_tangent_finite_differences(stretch, cap):
     pr.interpolate_displacement(lambda x: np.vstack([(stretch - 1.0) * x[0] + 0.02 * x[1],
                                                      -0.5 * (stretch - 1.0) * x[1] + 0.01 * x[2],
                                                      -0.5 * (stretch - 1.0) * x[2]]))
-    err = _fd_check(pr)
+    err = tangent_fd_error(pr)
     assert err < 1e-6, err
 
 
@@ -127,7 +101,7 @@ def test_dynamic_dfm_tangent_with_rate_and_tau():
     steps = StepControl(t_end=0.05, dt=0.01, dt_max=0.01)
     run_steps(pr, steps)
     pr.set_time(0.06)
-    assert _fd_check(pr) < 1e-6
+    assert tangent_fd_error(pr) < 1e-6
 
 
 def test_delay_step_in_lambda_star_acts_d_later():

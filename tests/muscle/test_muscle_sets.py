@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from fd_tangent import tangent_fd_error
 
 from lambdamuscle._dolfinx import basix, dolfinx
 from lambdamuscle.fem.boundary import Dirichlet
@@ -138,31 +139,6 @@ def test_own_fibres_give_the_muscles_stretch():
     assert pr.muscles[0].region is None and pr.muscles[0].regions == [0]
 
 
-def _fd_check(pr, scale=1e-8):
-    pr.build()
-    A = dolfinx.fem.petsc.assemble_matrix(pr.jacobian_form)
-    A.assemble()
-    w0 = pr.w.x.array.copy()
-    d = scale * np.random.default_rng(3).standard_normal(w0.size)
-    x = A.createVecRight()
-    x.array[:] = d
-    y = A.createVecLeft()
-    A.mult(x, y)
-
-    def res():
-        b = dolfinx.fem.petsc.assemble_vector(pr.residual_form)
-        b.ghostUpdate()
-        return b.array.copy()
-
-    eps = 1e-2
-    pr.w.x.array[:] = w0 + eps * d
-    rp = res()
-    pr.w.x.array[:] = w0 - eps * d
-    rm = res()
-    pr.w.x.array[:] = w0
-    return np.linalg.norm((rp - rm) / (2 * eps) - y.array) / np.linalg.norm(y.array)
-
-
 def test_tangent_and_newton_with_overlapping_muscles():
     md = _mesh()
     bcs = [Dirichlet("xmin", 0), Dirichlet("ymin", 1), Dirichlet("zmin", 2)]
@@ -175,7 +151,7 @@ def test_tangent_and_newton_with_overlapping_muscles():
     pr.interpolate_displacement(lambda x: np.vstack([0.05 * x[0] + 0.02 * x[1],
                                                      -0.03 * x[1] + 0.01 * x[2],
                                                      -0.02 * x[2] + 0.01 * x[0] ** 2 / L]))
-    assert _fd_check(pr) < 1e-6
+    assert tangent_fd_error(pr, seed=3) < 1e-6
     pr.w.x.array[:] = 0.0
     pr.interpolate_displacement(lambda x: 0.0 * x)
     pr.w.x.array[pr._j_map] = 1.0
