@@ -206,6 +206,18 @@ def _max_op():
     return MPI.MAX
 
 
+def _face_t_end(t_end: float | None, default: float, warmup: bool, warmup_t_end: float
+                ) -> float:
+    """The simulated time of a face case (the warm-up's, the given one or the default),
+    after checking the face data is there."""
+    missing = badin_missing_message()
+    if missing:
+        raise FileNotFoundError(missing)
+    if warmup:
+        return warmup_t_end
+    return default if t_end is None else float(t_end)
+
+
 def _face(case, timer, comm, warmup, t_end):
     from lambdamuscle.experiments.protrusion import (
         LipProbe,
@@ -214,12 +226,7 @@ def _face(case, timer, comm, warmup, t_end):
     )
     from lambdamuscle.models.face_setup import badin_setup
 
-    missing = badin_missing_message()
-    if missing:
-        raise FileNotFoundError(missing)
-    t_end = FACE_T_END if t_end is None else float(t_end)
-    if warmup:
-        t_end = 2 * FACE_DT
+    t_end = _face_t_end(t_end, FACE_T_END, warmup, 2 * FACE_DT)
     t0 = time.perf_counter()
     setup = badin_setup(badin_dir())
     s = ProtrusionSettings(model=case.model, t_end=t_end, dt=FACE_DT, show_progress=False)
@@ -251,12 +258,7 @@ def _face_quasistatic(case, timer, comm, warmup, t_end):
     from lambdamuscle.modelfile.build import step_control
     from lambdamuscle.solvers.continuation import ContinuedProblem
 
-    missing = badin_missing_message()
-    if missing:
-        raise FileNotFoundError(missing)
-    t_end = 1.0 if t_end is None else float(t_end)
-    if warmup:
-        t_end = 0.1
+    t_end = _face_t_end(t_end, 1.0, warmup, 0.1)
     t0 = time.perf_counter()
     overrides = [f'data_folder="{badin_dir()}"', f"analysis.t_end={t_end}",
                  "output.xdmf_every=0"]
@@ -285,12 +287,7 @@ def _face_gesture(case, timer, comm, warmup, t_end):
     from lambdamuscle.modelfile import prepare
     from lambdamuscle.modelfile.build import step_control
 
-    missing = badin_missing_message()
-    if missing:
-        raise FileNotFoundError(missing)
-    t_end = GESTURE_T_END if t_end is None else float(t_end)
-    if warmup:
-        t_end = 2 * FACE_DT
+    t_end = _face_t_end(t_end, GESTURE_T_END, warmup, 2 * FACE_DT)
     t0 = time.perf_counter()
     model = gesture_model("closure", case.model, badin_dir(), t_end=t_end, progress=False)
     model.spec.output.xdmf_every = 0
