@@ -76,6 +76,7 @@ def run_variant(setup, model: str, t_end: float, dt: float, newton: dict, analys
     probe = LipProbe(pr, setup.mesh.points[[setup.upper_lip_node, setup.lower_lip_node]])
     rows = []
     timer = RunTimer()
+    cpu0 = time.process_time()
     summary = timer.run(pr, control, on_step=lambda rec: rows.append((rec.time,
                                                                        *probe.values())))
     split = {k: float(comm.allreduce(v, op=MPI.MAX)) for k, v in timer.split().items()}
@@ -83,12 +84,20 @@ def run_variant(setup, model: str, t_end: float, dt: float, newton: dict, analys
     lin = [s.newton.linearised for s in summary.steps
            if s.newton is not None and hasattr(s.newton, "linearised")]
     wall = float(comm.allreduce(timer.wall_s, op=MPI.MAX))
+    cpu = float(comm.allreduce(time.process_time() - cpu0, op=MPI.SUM))
     return {"wall_s": wall, "wall_s_per_simulated_s": wall / t_end, "steps": len(its),
             "newton_iterations": int(sum(its)), "iterations_per_step": its,
             "mean_iterations_per_step": float(np.mean(its)) if its else 0.0,
             "residual_assemblies": timer.residual_assemblies,
             "factorisations": int(sum(s.newton.factorisations for s in summary.steps
                                       if s.newton is not None)),
+            "factorisations_per_step": [s.newton.factorisations if s.newton is not None
+                                        else 0 for s in summary.steps],
+            "tangent_age_per_step": [getattr(s.newton, "tangent_age", 0)
+                                     if s.newton is not None else 0 for s in summary.steps],
+            "residual_norms_per_step": [list(map(float, s.residual_norms))
+                                        for s in summary.steps],
+            "cpu_s_all_ranks": cpu,
             "failed_attempts": summary.failed_attempts, "split_total_s": split,
             "upper_lip_dx_m": rows[-1][1], "lower_lip_dx_m": rows[-1][2],
             "trajectory": rows, "linearised_steps": int(sum(lin)) if lin else None}

@@ -66,7 +66,8 @@ def test_increment_test_reports_its_figures_when_it_fails():
 
 
 @pytest.mark.parametrize("field,value", [("convergence", "energy"), ("dtol", 0.0),
-                                         ("etol", float("nan")), ("linearised_rtol", -1.0)])
+                                         ("etol", float("nan")), ("linearised_rtol", -1.0),
+                                         ("linearised_accept", "sometimes")])
 def test_bad_options_name_the_field(field, value):
     with pytest.raises(ValueError, match=f"NewtonOptions.{field}"):
         NewtonOptions(**{field: value})
@@ -119,6 +120,57 @@ def test_linearised_step_is_error_controlled():
     assert not any(st.newton.linearised for st in s.steps)
     np.testing.assert_allclose(pr.dynamics.u_n.x.array, u_ref, rtol=0,
                                atol=1e-9 * np.abs(u_ref).max())
+
+
+def test_linearised_accept_any_bounds_every_accepted_step():
+    """linearised_accept = "any": a step is accepted after the first update k at which
+    |R_k| <= linearised_rtol |R_0| (k = 1: a linearised step), else by the convergence test;
+    it takes no more iterations than "first" with the same tolerance, and its states stay as
+    close to full Newton's."""
+    ref, _ = _run_bar(NewtonOptions(rtol=1e-12, atol=1e-20))
+    u_ref = ref.dynamics.u_n.x.array
+    lin_rtol = 1e-3
+    kw = dict(rtol=1e-12, atol=1e-20, linearised_step=True, linearised_rtol=lin_rtol,
+              tangent="lagged")
+    first, s_first = _run_bar(NewtonOptions(**kw))
+    anyk, s_any = _run_bar(NewtonOptions(linearised_accept="any", **kw))
+    later = 0
+    for st in s_any.steps:
+        r = st.newton
+        assert r.converged
+        norms = r.residual_norms
+        if r.linearised:
+            assert r.iterations == 1 and norms[1] <= lin_rtol * norms[0]
+        elif "linearised_rtol" in r.reason:
+            later += 1
+            assert r.iterations >= 2 and norms[-1] <= lin_rtol * norms[0]
+            # the first update k that met the test ended the step
+            assert all(n > lin_rtol * norms[0] for n in norms[1:-1])
+        else:
+            assert norms[-1] <= 1e-12 * max(norms) or norms[-1] <= 1e-20 \
+                or "round-off" in r.reason
+    assert later > 0, "no step was accepted after a later update"
+    assert s_any.newton_iterations < s_first.newton_iterations
+    err = np.abs(anyk.dynamics.u_n.x.array - u_ref).max() / np.abs(u_ref).max()
+    assert err < 1e-4, err
+
+
+def test_tangent_age_counts_the_solves_a_kept_factorisation_served():
+    """NewtonResult.tangent_age: 0 in a solve that factorised its own tangent, else one
+    more than in the solve before (the kept factorisation's age in solves)."""
+    _, s = _run_bar(NewtonOptions(rtol=1e-10, atol=1e-20, tangent="lagged"))
+    ages = [st.newton.tangent_age for st in s.steps]
+    kept = 0
+    for prev, st in zip([None, *s.steps[:-1]], s.steps, strict=True):
+        r = st.newton
+        if r.factorisations > 0:
+            assert r.tangent_age == 0
+        else:
+            kept += 1
+            assert prev is not None and r.tangent_age == prev.newton.tangent_age + 1
+    assert kept > 0 and max(ages) >= 2, ages
+    _, s_full = _run_bar(NewtonOptions(rtol=1e-10, atol=1e-20))
+    assert all(st.newton.tangent_age == 0 for st in s_full.steps)
 
 
 @pytest.mark.parametrize("scheme,c", [("backward-euler", 1.0), ("newmark", 0.5)])

@@ -52,6 +52,7 @@ def newton_options(model: Model) -> NewtonOptions:
                          convergence=n.convergence,
                          dtol=n.dtol, etol=n.etol, linearised_step=n.linearised_step,
                          linearised_rtol=n.linearised_rtol,
+                         linearised_accept=n.linearised_accept,
                          petsc_options=dict(n.petsc_options))
 
 

@@ -60,7 +60,12 @@ Linearised step (``NewtonOptions.linearised_step``, opt-in; as ArtiSynth steps t
 step is accepted after its first update when |R(w_1)| <= ``linearised_rtol`` |R(w_0)| (w_0
 the predicted start: the residual the update was solved for, so no extra assembly), the
 error estimate of taking the linear(ised) solution; otherwise Newton goes on to the
-convergence test. ``NewtonResult.linearised`` says which steps were taken so. With the
+convergence test. ``NewtonResult.linearised`` says which steps were taken so. With
+``linearised_accept = "any"`` the same test, |R(w_k)| <= ``linearised_rtol`` |R(w_0)|, also
+accepts the step after a later update k (a step whose first update missed it by a little is
+accepted after its second, instead of going on until the convergence test holds: every
+accepted step then meets the one error bound); ``"first"`` (the default) applies it to the
+first update only. With the
 linearised step or the increment tests, no residual is assembled at the unpredicted start
 (one residual a step saved); a residual test falling back then is relative to |R(w_0)|.
 
@@ -105,6 +110,7 @@ SOLVE_RAISED = -1000
 
 TANGENT_POLICIES = ("full", "lagged", "broyden")
 CONVERGENCE_TESTS = ("residual", "increment")
+LINEARISED_ACCEPT = ("first", "any")
 
 DEFAULT_PETSC_OPTIONS = {
     "ksp_type": "preonly",
@@ -149,6 +155,8 @@ class NewtonOptions:
     #: accept a step after one update when |R(w_1)| <= linearised_rtol |R(w_0)|
     linearised_step: bool = False
     linearised_rtol: float = 1e-2
+    #: "first": the linearised-step test after the first update only; "any": after any update
+    linearised_accept: str = "first"
     #: "direct" (the KSP of petsc_options, MUMPS LU by default), "iterative" (CG + GAMG on
     #: the condensed displacement system, solvers/krylov.py) or "auto" (iterative from
     #: krylov.AUTO_MIN_UNKNOWNS unknowns on, where the space allows it)
@@ -166,6 +174,9 @@ class NewtonOptions:
         if self.convergence not in CONVERGENCE_TESTS:
             raise ValueError(f"NewtonOptions.convergence = {self.convergence!r}: allowed "
                              f"{', '.join(CONVERGENCE_TESTS)}")
+        if self.linearised_accept not in LINEARISED_ACCEPT:
+            raise ValueError(f"NewtonOptions.linearised_accept = {self.linearised_accept!r}: "
+                             f"allowed {', '.join(LINEARISED_ACCEPT)}")
         for name in ("dtol", "etol", "linearised_rtol"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
@@ -212,6 +223,9 @@ class NewtonResult:
     energy_norms: list[float] = field(default_factory=list)
     #: the step was accepted after one update by the linearised-step test
     linearised: bool = False
+    #: earlier solves (steps, attempts) the factorisation used last had served before this
+    #: one: 0 when this solve factorised its own tangent
+    tangent_age: int = 0
 
 
 class NewtonSolver:
@@ -258,6 +272,7 @@ class NewtonSolver:
         self._n_owned = V.dofmap.index_map.size_local * V.dofmap.index_map_bs
         self._fields = self._field_dofs()
         self.factorisations = 0
+        self._factor_solves = 0  # solves the kept factorisation has served (tangent age)
         self._linear_error = ""  # what PETSc raised in the last factorisation or solve
         self._update_bc_mask()
         pairs = self._condensable_pairs() if self.options.linear_system == "condensed" else None
@@ -375,6 +390,7 @@ class NewtonSolver:
         self._reset_secant()
         self._refresh_next = False
         self.factorisations += 1
+        self._factor_solves = 0
         return True
 
     def _field_dofs(self) -> list[np.ndarray]:
@@ -530,6 +546,8 @@ class NewtonSolver:
         for key in self.timings:
             self.timings[key] = 0.0
         factorisations0 = self.factorisations
+        if self._have_factor:
+            self._factor_solves += 1
         lagged = o.tangent in ("lagged", "broyden")
         broyden = o.tangent == "broyden"
         increment = o.convergence == "increment"
@@ -552,7 +570,7 @@ class NewtonSolver:
                 self._refresh_next = True  # the stepper restores another state
             return NewtonResult(converged, it, norms, alphas, reason, dict(self.timings),
                                 self.factorisations - factorisations0, updates, energies,
-                                linearised)
+                                linearised, self._factor_solves)
 
         def converged_now(free: float, fixed: float, ref: float) -> bool:
             if not self._dirichlet_ok(fixed):
@@ -653,9 +671,13 @@ class NewtonSolver:
                 return result(False, it, f"residual diverged (|R| = {free:.3e} > "
                               f"{o.divergence_factor:g} x {norms[1]:.3e} after the first "
                               "update)")
-            if (o.linearised_step and it == 1 and alpha == 1.0 and self._dirichlet_ok(fixed)
-                    and free <= o.linearised_rtol * norms[0]):
-                return result(True, 1, "converged (linearised step)", linearised=True)
+            if (o.linearised_step and ((it == 1 and alpha == 1.0)
+                                       or o.linearised_accept == "any")
+                    and self._dirichlet_ok(fixed) and free <= o.linearised_rtol * norms[0]):
+                if it == 1:
+                    return result(True, 1, "converged (linearised step)", linearised=True)
+                return result(True, it, f"converged (|R| <= linearised_rtol |R_0| after {it} "
+                              "updates)")
             ref = max(ref, free)
             if at_roundoff and math.isfinite(free):
                 return result(True, it, "converged (update at round-off level)")
