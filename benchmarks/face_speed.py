@@ -10,9 +10,12 @@ Each ``--variant NAME[:KEY=VALUE,...]`` is a run of the bundled face model file 
 keeps the file. Per variant: wall time of the stepping loop (the problem built and its forms
 compiled beforehand by a 2-step warm-up of the same variant), Newton iterations per step,
 factorisations, the residual / tangent / factor / solve split, the lip displacements at the
-end and their difference from the first variant (the reference), relative to the reference
-protrusion. The order is repeated ``--repeats`` times, alternating the variants, so the
-machine's load hits all alike.
+end and their difference from the first variant (the reference; or, with ``--reference
+FILE.json:VARIANT``, from that variant of an earlier run), relative to the reference
+protrusion; the process CPU time summed over ranks (less sensitive to a loaded machine than
+the wall time), factorisations, tangent ages and residual norms per step. The order is
+repeated ``--repeats`` times, alternating the variants, so the machine's load hits all
+alike.
 """
 
 from __future__ import annotations
@@ -111,6 +114,9 @@ def main() -> None:
     p.add_argument("--variant", action="append", default=[])
     p.add_argument("--repeats", type=int, default=1)
     p.add_argument("--json", default=None)
+    p.add_argument("--reference", default=None,
+                   help="FILE.json[:VARIANT]: compare with that variant of an earlier run "
+                   "(the same model, t-end and dt) instead of the first variant of this one")
     args = p.parse_args()
     comm = MPI.COMM_WORLD
     variants = [parse_variant(v) for v in (args.variant or ["default"])]
@@ -134,6 +140,18 @@ def main() -> None:
                       f"{res['upper_lip_dx_m'] * 1e3:.5f} mm, lower "
                       f"{res['lower_lip_dx_m'] * 1e3:.5f} mm", flush=True)
     ref = out["variants"][variants[0][0]][0]
+    if args.reference:
+        path, _, vname = args.reference.partition(":")
+        earlier = json.loads(Path(path).read_text())
+        for key in ("model", "t_end", "dt"):
+            if earlier[key] != out[key]:
+                raise SystemExit(f"--reference {path}: {key} = {earlier[key]!r}, this run "
+                                 f"{out[key]!r}")
+        vname = vname or next(iter(earlier["variants"]))
+        ref = earlier["variants"][vname][0]
+        out["reference"] = {"file": path, "variant": vname,
+                            "upper_lip_dx_m": ref["upper_lip_dx_m"],
+                            "lower_lip_dx_m": ref["lower_lip_dx_m"]}
     for runs in out["variants"].values():
         for r in runs:
             r["upper_lip_relative_difference"] = abs(r["upper_lip_dx_m"]

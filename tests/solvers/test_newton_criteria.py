@@ -155,6 +155,25 @@ def test_linearised_accept_any_bounds_every_accepted_step():
     assert err < 1e-4, err
 
 
+def test_linearised_refresh_gives_a_rejected_step_a_fresh_tangent():
+    """linearised_refresh: a step whose first update (kept tangent) fails the linearised test
+    goes on with a fresh tangent, so every step of more than one update factorised; without
+    it some such step goes on with the kept factorisation. The states stay close to full
+    Newton's."""
+    ref, _ = _run_bar(NewtonOptions(rtol=1e-12, atol=1e-20))
+    u_ref = ref.dynamics.u_n.x.array
+    kw = dict(rtol=1e-12, atol=1e-20, linearised_step=True, linearised_rtol=1e-2,
+              linearised_accept="any", tangent="broyden")
+    _, plain = _run_bar(NewtonOptions(**kw))
+    assert any(st.newton.iterations >= 2 and st.newton.factorisations == 0
+               for st in plain.steps)
+    pr, s = _run_bar(NewtonOptions(linearised_refresh=True, **kw))
+    several = [st.newton for st in s.steps if st.newton.iterations >= 2]
+    assert several and all(r.factorisations >= 1 for r in several)
+    err = np.abs(pr.dynamics.u_n.x.array - u_ref).max() / np.abs(u_ref).max()
+    assert err < 1e-3, err  # measured 1.2e-4 (linearised_rtol 1e-2)
+
+
 def test_tangent_age_counts_the_solves_a_kept_factorisation_served():
     """NewtonResult.tangent_age: 0 in a solve that factorised its own tangent, else one
     more than in the solve before (the kept factorisation's age in solves)."""

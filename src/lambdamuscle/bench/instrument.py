@@ -38,6 +38,8 @@ class RunTimer:
         self.tangent_assemblies = 0
         self.build_s = 0.0
         self.wall_s = 0.0
+        #: this process's CPU time (user + system) in the stepping loop, s
+        self.cpu_s = 0.0
         #: resident memory (MiB) before and after the problem's build (forms compiled and
         #: loaded, spaces, the solver's matrices created)
         self.rss_before_build_mib = 0.0
@@ -109,7 +111,9 @@ class RunTimer:
         comm = pr.mesh.comm
         comm.Barrier()
         t0 = time.perf_counter()
+        c0 = time.process_time()
         summary = run_steps(pr, control, on_step=timed_step, **kwargs)
+        self.cpu_s += time.process_time() - c0
         comm.Barrier()
         self.wall_s += time.perf_counter() - t0
         self.summary = summary
@@ -201,7 +205,7 @@ def _fresh_ksp_times(M: PETSc.Mat, rhs: PETSc.Vec, petsc_options: dict, repeats:
     """On copies of M: a fresh KSP's setUp (symbolic + numeric factorisation for a direct
     solver) + one solve, best of ``repeats``; and the numeric-only refactorisation."""
     opts = PETSc.Options()
-    factor, solve, numeric = [], [], []
+    factor, solve, numeric, cpu = [], [], [], []
     for i in range(max(int(repeats), 1)):
         A = M.duplicate(copy=True)
         b = rhs.copy()
@@ -220,11 +224,13 @@ def _fresh_ksp_times(M: PETSc.Mat, rhs: PETSc.Vec, petsc_options: dict, repeats:
             ksp.getPC().setFactorSolverType("mumps")
         comm.Barrier()
         t0 = time.perf_counter()
+        c0 = time.process_time()
         ksp.setUp()
         ksp.getPC().setUp()
         t1 = time.perf_counter()
         ksp.solve(b, x)
         t2 = time.perf_counter()
+        cpu.append(float(comm.allreduce(time.process_time() - c0, op=MPI.SUM)))
         factor.append(_max(comm, t1 - t0))
         solve.append(_max(comm, t2 - t1))
         # same nonzero pattern, new values: numeric factorisation only
@@ -245,6 +251,7 @@ def _fresh_ksp_times(M: PETSc.Mat, rhs: PETSc.Vec, petsc_options: dict, repeats:
     best = min(range(len(factor)), key=lambda j: factor[j] + solve[j])
     return {"repeats": len(factor), "unknowns": M.getSize()[0], "factor_s": factor[best],
             "solve_s": solve[best], "factor_numeric_only_s": min(numeric),
+            "factor_and_solve_cpu_s_all_ranks": min(cpu),
             "all_factor_s": factor, "all_solve_s": solve}
 
 

@@ -214,7 +214,8 @@ def run_bench(names: Sequence[str] | None = None, ranks: int = 1,
                 continue
             log(f"bench: {case.name} ({n} rank{'s' if n > 1 else ''}): "
                 f"{res['newton_iterations']} Newton it., wall {res['wall_s']:.2f} s, "
-                f"overhead_ratio {res['overhead_ratio']:.2f}")
+                f"overhead_ratio {res['overhead_ratio']:.2f} (CPU time: "
+                f"{res.get('overhead_ratio_cpu', float('nan')):.2f})")
         runs = entry["runs"]
         ok = {k: r for k, r in runs.items() if r.get("status") == "ok"}
         entry["status"] = "ok" if len(ok) == len(runs) else "failed"

@@ -91,6 +91,8 @@ def run_case(name: str, warmup: bool = False, t_end: float | None = None, repeat
         "per_iteration_s": {k: split[k] / max(its_all, 1) for k in SPLIT_KEYS},
         "state_detail_s": {k: mx(v) for k, v in timer.state_detail.items()},
         "iteration_s": wall / max(its_all, 1),
+        #: CPU time per Newton iteration, summed over ranks (the stepping loop only)
+        "iteration_cpu_s_all_ranks": total(timer.cpu_s) / max(its_all, 1),
         "iterations_per_step": [s.iterations for s in summary.steps],
         "newton_options": {"rtol": pr.newton_options.rtol, "atol": pr.newton_options.atol,
                            "max_iterations": pr.newton_options.max_iterations,
@@ -120,6 +122,10 @@ def run_case(name: str, warmup: bool = False, t_end: float | None = None, repeat
         ref = factor_solve_reference(pr, repeats)
         res["reference"] = ref
         res["overhead_ratio"] = res["iteration_s"] / (ref["factor_s"] + ref["solve_s"])
+        # the same ratio in CPU time (summed over ranks): far less sensitive to other
+        # processes on the machine than the wall-time ratio (MPI waits count as CPU time)
+        res["overhead_ratio_cpu"] = res["iteration_cpu_s_all_ranks"] / \
+            ref["factor_and_solve_cpu_s_all_ranks"]
         res["overhead_ratio_numeric_factor"] = res["iteration_s"] / (
             ref["factor_numeric_only_s"] + ref["solve_s"])
         if "full_tangent" in ref:  # against the whole K, as a plain direct solve would take it

@@ -53,6 +53,7 @@ def newton_options(model: Model) -> NewtonOptions:
                          dtol=n.dtol, etol=n.etol, linearised_step=n.linearised_step,
                          linearised_rtol=n.linearised_rtol,
                          linearised_accept=n.linearised_accept,
+                         linearised_refresh=n.linearised_refresh,
                          petsc_options=dict(n.petsc_options))
 
 

@@ -168,6 +168,7 @@ etol = 1e-2                 # "increment": energy tolerance
 linearised_step = false     # accept a step after one update when |R_1| <= linearised_rtol |R_0|
 linearised_rtol = 1e-2
 linearised_accept = "first"  # "any": the same test accepts a step after a later update too
+linearised_refresh = false  # a kept tangent that fails the linearised test is refreshed
 linear_solver = "direct"    # "iterative": GMRES + fieldsplit Schur (GAMG) | "auto": by size
 continuation = "none"       # "pseudo-transient": a step Newton fails at dt <= dt / 8 is redone
                             # by pseudo-transient continuation (past limit points of the path)

@@ -279,6 +279,7 @@ class NewtonSpec(Strict):
     linearised_step: bool = False
     linearised_rtol: Q("dimensionless", gt=0) = 1e-2
     linearised_accept: Literal["first", "any"] = "first"
+    linearised_refresh: bool = False
     linear_solver: Annotated[str, _choice(LINEAR_SOLVERS, "Newton linear solver")] = "direct"
     #: a failed Newton step at or below dt / 8 is redone by pseudo-transient continuation
     continuation: Literal["none", "pseudo-transient"] = "none"

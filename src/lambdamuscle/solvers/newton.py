@@ -65,7 +65,11 @@ convergence test. ``NewtonResult.linearised`` says which steps were taken so. Wi
 accepts the step after a later update k (a step whose first update missed it by a little is
 accepted after its second, instead of going on until the convergence test holds: every
 accepted step then meets the one error bound); ``"first"`` (the default) applies it to the
-first update only. With the
+first update only. ``linearised_refresh`` (with a kept tangent, ``"lagged"`` or
+``"broyden"``): a first update made with a kept factorisation that fails the test refreshes
+the tangent for the second, so that a rejected step goes on with Newton's own update (with
+``"any"``, typically accepted after it: a fresh tangent's second update leaves a residual far
+below the bound) instead of more updates with the factorisation that just failed. With the
 linearised step or the increment tests, no residual is assembled at the unpredicted start
 (one residual a step saved); a residual test falling back then is relative to |R(w_0)|.
 
@@ -157,6 +161,8 @@ class NewtonOptions:
     linearised_rtol: float = 1e-2
     #: "first": the linearised-step test after the first update only; "any": after any update
     linearised_accept: str = "first"
+    #: with a kept tangent: a first update that fails the linearised test refreshes it
+    linearised_refresh: bool = False
     #: "direct" (the KSP of petsc_options, MUMPS LU by default), "iterative" (CG + GAMG on
     #: the condensed displacement system, solvers/krylov.py) or "auto" (iterative from
     #: krylov.AUTO_MIN_UNKNOWNS unknowns on, where the space allows it)
@@ -338,8 +344,7 @@ class NewtonSolver:
             return True
         x = self.w.x.petsc_vec
         gap = self._gap
-        with gap.localForm() as gl:
-            gl.set(0.0)
+        # set_bc writes the Dirichlet entries only, and only those are read: no zeroing
         dolfinx.fem.petsc.set_bc(gap, self.bcs, x0=x, alpha=-1.0)  # rows: w_D - g
         g = np.abs(gap.array_r[self._bc_dofs])
         xd = np.abs(self.w.x.array[self._bc_dofs])
@@ -649,6 +654,7 @@ class NewtonSolver:
                     self._remember_step()
                 else:
                     self._reset_secant()
+            stale = lagged and not self._factor_fresh  # this update used a kept tangent
             self._factor_fresh = False
             alphas.append(alpha)
             norms.append(free)
@@ -678,6 +684,8 @@ class NewtonSolver:
                     return result(True, 1, "converged (linearised step)", linearised=True)
                 return result(True, it, f"converged (|R| <= linearised_rtol |R_0| after {it} "
                               "updates)")
+            if o.linearised_step and o.linearised_refresh and it == 1 and stale:
+                self._refresh_next = True  # the kept tangent failed the linearised test
             ref = max(ref, free)
             if at_roundoff and math.isfinite(free):
                 return result(True, it, "converged (update at round-off level)")
