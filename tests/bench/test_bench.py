@@ -20,7 +20,8 @@ RUN_KEYS = {
     "failed_attempts", "newton_iterations", "newton_iterations_all", "residual_assemblies",
     "tangent_assemblies", "wall_s", "setup_s", "split_total_s", "per_iteration_s",
     "state_detail_s", "iteration_s", "reference", "overhead_ratio",
-    "overhead_ratio_numeric_factor", "cpu_s", "cpu_s_per_wall_s_per_rank", "case_process_s",
+    "overhead_ratio_numeric_factor", "overhead_ratio_cpu", "iteration_cpu_s_all_ranks",
+    "cpu_s", "cpu_s_per_wall_s_per_rank", "case_process_s",
     "run_and_answers_s", "peak_rss_mib", "peak_rss_mib_all_ranks", "load_average_start",
     "load_average_end", "petsc_version", "mpi_library", "thread_environment",
     "process_wall_s", "command", "iterations_per_step", "newton_options", "memory",
@@ -75,6 +76,13 @@ def test_split_within_wall_and_ratio_positive(tiny):
     assert sum(run["per_iteration_s"].values()) * its <= run["wall_s"] * (1 + 1e-6)
     assert all(v >= 0 for v in run["split_total_s"].values())
     assert run["overhead_ratio"] > 0 and run["overhead_ratio_numeric_factor"] > 0
+    # the CPU-time ratio: CPU of the stepping loop per iteration over that of a fresh
+    # factorisation + solve (both summed over ranks), no more CPU than wall time on 1 rank
+    assert run["overhead_ratio_cpu"] > 0
+    assert 0 < run["iteration_cpu_s_all_ranks"] <= run["iteration_s"] * (1 + 1e-6) + 1e-3
+    assert run["overhead_ratio_cpu"] == pytest.approx(
+        run["iteration_cpu_s_all_ranks"]
+        / run["reference"]["factor_and_solve_cpu_s_all_ranks"], rel=1e-12)
     assert run["peak_rss_mib"] > 0
 
 
