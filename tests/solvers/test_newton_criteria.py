@@ -209,3 +209,27 @@ def test_acceleration_predictor_is_the_taylor_guess(scheme, c):
     pr.set_time(dyn.t_n)
     np.testing.assert_allclose(dyn.u_n.x.array, none.dynamics.u_n.x.array, rtol=0,
                                atol=1e-8 * np.abs(none.dynamics.u_n.x.array).max())
+
+
+def test_model_file_newton_table_carries_the_linearised_options():
+    """analysis.newton.linearised_accept / linearised_refresh reach NewtonOptions; a value
+    not allowed is refused naming the field."""
+    from pydantic import ValidationError
+
+    from lambdamuscle.modelfile.schema import NewtonSpec
+
+    n = NewtonSpec(linearised_step=True, linearised_accept="any", linearised_refresh=True)
+    assert (n.linearised_accept, n.linearised_refresh) == ("any", True)
+    assert NewtonSpec().linearised_accept == "first" and not NewtonSpec().linearised_refresh
+    with pytest.raises(ValidationError, match="linearised_accept"):
+        NewtonSpec(linearised_accept="sometimes")
+
+    class _Model:  # the part of a Model that newton_options reads
+        class spec:  # noqa: N801
+            class analysis:  # noqa: N801
+                newton = n
+
+    from lambdamuscle.modelfile.build import newton_options
+
+    o = newton_options(_Model)
+    assert (o.linearised_accept, o.linearised_refresh) == ("any", True)
