@@ -7,8 +7,11 @@ positions of Newton variants against a tight-tolerance reference, in one process
 
 Each ``--variant NAME[:KEY=VALUE,...]`` is a run of the bundled face model file with
 ``analysis.newton`` (and ``predictor=...`` for ``analysis.predictor``) changed; ``default``
-keeps the file. Per variant: wall time of the stepping loop (the problem built and its forms
-compiled beforehand by a 2-step warm-up of the same variant), Newton iterations per step,
+keeps the file. Keys ``mat_mumps_icntl_N`` / ``mat_mumps_cntl_N`` make
+``analysis.newton.petsc_options`` the default MUMPS options plus these (e.g.
+``blr:mat_mumps_icntl_35=2,mat_mumps_cntl_7=1e-6``: MUMPS's block low-rank factorisation).
+Per variant: wall time of the stepping loop (the problem built and its forms compiled
+beforehand by a 2-step warm-up of the same variant), Newton iterations per step,
 factorisations, the residual / tangent / factor / solve split, the lip displacements at the
 end and their difference from the first variant (the reference; or, with ``--reference
 FILE.json:VARIANT``, from that variant of an earlier run), relative to the reference
@@ -38,6 +41,7 @@ from lambdamuscle.experiments.protrusion import (
     protrusion_simulation,
 )
 from lambdamuscle.models.face_setup import badin_setup
+from lambdamuscle.solvers.newton import DEFAULT_PETSC_OPTIONS
 
 
 def parse_variant(text: str) -> tuple[str, dict, dict]:
@@ -49,6 +53,9 @@ def parse_variant(text: str) -> tuple[str, dict, dict]:
             v = json.loads(value)
         except json.JSONDecodeError:
             v = value
+        if key.startswith("mat_mumps_"):
+            newton.setdefault("petsc_options", dict(DEFAULT_PETSC_OPTIONS))[key] = v
+            continue
         (analysis if key in ("predictor",) else newton)[key] = v
     return name, newton, analysis
 

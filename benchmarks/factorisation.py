@@ -1,9 +1,20 @@
 """The factorisation Newton pays per tangent refresh: MUMPS LU against LDL^T (the
-symmetric factorisation of ``NewtonOptions.symmetric = "auto"``), and the fill-reducing
-orderings, on the condensed matrix S of the muscle cube (or the whole K), in one process.
+symmetric factorisation of ``NewtonOptions.symmetric = "auto"``), the fill-reducing
+orderings and MUMPS's block low-rank (BLR) factorisation, on the condensed matrix S of the
+muscle cube or of the Badin face (or the whole K), in one process.
 
     .venv/bin/python benchmarks/factorisation.py --n 20 --repeats 2 --json out/factor.json
     .venv/bin/mpiexec -n 2 .venv/bin/python benchmarks/factorisation.py --n 20
+    .venv/bin/mpiexec -n 2 .venv/bin/python benchmarks/factorisation.py --case face-dfm \
+        --variant cholesky --variant cholesky:35=2,cntl7=1e-8
+
+``--variant KIND[:KEY=VALUE,...]`` (repeatable; KIND ``lu`` or ``cholesky``; KEY an ICNTL
+number, ``7=5`` for METIS, or ``cntlN``) replaces the default list (LU and LDL^T under each
+of ``--orderings``). BLR (ICNTL(35) = 1 automatic, 2 BLR factors in the solve too, 3 BLR in
+the factorisation only; CNTL(7) the dropping tolerance eps; ICNTL(36) 0 UFSC / 1 UCFS;
+ICNTL(37) compressed contribution blocks) makes the factor approximate: each variant's
+update is compared with the first variant's (``difference_from_first``) and its residual
+||S x - b|| / ||b|| is given (``residual``).
 
 The cube (lambdamuscle.bench.cube) is solved one step (stretch 1.05), the tangent assembled
 and S formed as Newton forms it. Per variant, on a copy of S, a fresh KSP: analysis +
@@ -12,13 +23,17 @@ pattern (``numeric_s``: what Newton pays after the first, the symbolic analysis 
 solve; MUMPS's INFOG(7) (ordering used), INFOG(16/17) (estimated MB, max rank / all ranks),
 INFOG(18/19) (MB allocated in the factorisation), INFOG(29) (factor entries), and the
 update's difference from LU's. Variants alternate, ``--repeats`` times; the best time is
-kept. Timings: the maximum over ranks.
+kept. Timings: the maximum over ranks; ``*_cpu_s``: process CPU time summed over ranks
+(MPICH's polling waits included). ``face-dfm`` / ``face-hill``: the face protruded
+``--t-end`` s with the fast face's Newton settings (as ``newton_pieces.py``), its last
+tangent.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
@@ -32,7 +47,23 @@ from lambdamuscle.solvers.stepping import StepControl, run_steps
 ORDERINGS = {"amd": 0, "amf": 2, "scotch": 3, "pord": 4, "metis": 5, "qamd": 6, "auto": 7}
 
 
-def time_variant(M, rhs, kind: str, ordering: str | None, comm, tag: str) -> dict:
+def parse_variant(text: str) -> tuple[str, dict, dict]:
+    """``KIND[:N=V,cntlN=V,...]`` -> (kind, {icntl N: int}, {cntl N: float})."""
+    kind, _, rest = text.partition(":")
+    if kind not in ("lu", "cholesky"):
+        raise SystemExit(f"--variant {text!r}: the kind must be lu or cholesky")
+    icntl, cntl = {}, {}
+    for item in filter(None, rest.split(",")):
+        key, _, value = item.partition("=")
+        if key.startswith("cntl"):
+            cntl[int(key[4:])] = float(value)
+        else:
+            icntl[int(key)] = int(value)
+    return kind, icntl, cntl
+
+
+def time_variant(M, rhs, kind: str, ordering: str | None, comm, tag: str,
+                 icntl: dict | None = None, cntl: dict | None = None) -> dict:
     A = M.duplicate(copy=True)
     if kind == "cholesky":
         A.setOption(PETSc.Mat.Option.SYMMETRIC, True)
@@ -48,6 +79,10 @@ def time_variant(M, rhs, kind: str, ordering: str | None, comm, tag: str) -> dic
     F = pc.getFactorMatrix()
     if ordering is not None:
         F.setMumpsIcntl(7, ORDERINGS[ordering])
+    for k, v in (icntl or {}).items():
+        F.setMumpsIcntl(k, v)
+    for k, v in (cntl or {}).items():
+        F.setMumpsCntl(k, v)
     comm.Barrier()
     t0 = time.perf_counter()
     ksp.setUp()
@@ -58,18 +93,35 @@ def time_variant(M, rhs, kind: str, ordering: str | None, comm, tag: str) -> dic
     A.scale(2.0)
     A.scale(0.5)
     comm.Barrier()
-    t3 = time.perf_counter()
+    c3, t3 = time.process_time(), time.perf_counter()
     ksp.setUp()
     pc.setUp()
-    t4 = time.perf_counter()
+    t4, c4 = time.perf_counter(), time.process_time()
+    n_solves = 5
+    for _ in range(n_solves):
+        ksp.solve(rhs, x)
+    t5, c5 = time.perf_counter(), time.process_time()
+    r = rhs.duplicate()
+    M.mult(x, r)
+    r.axpy(-1.0, rhs)
+    residual = r.norm() / rhs.norm()
+    r.destroy()
     mx = lambda v: float(comm.allreduce(v, op=MPI.MAX))  # noqa: E731
-    out = {"first_s": mx(t1 - t0), "solve_s": mx(t2 - t1), "numeric_s": mx(t4 - t3),
+    sm = lambda v: float(comm.allreduce(v, op=MPI.SUM))  # noqa: E731
+    out = {"first_s": mx(t1 - t0), "numeric_s": mx(t4 - t3),
+           "solve_s": min(mx(t2 - t1), mx((t5 - t4) / n_solves)),
+           "numeric_cpu_s": sm(c4 - c3), "solve_cpu_s": sm((c5 - c4) / n_solves),
+           "residual": residual, "icntl": dict(icntl or {}), "cntl": dict(cntl or {}),
+           "blr": int(F.getMumpsIcntl(35)),
            "ordering_used": int(F.getMumpsInfog(7)),
            "estimated_mb_max_rank": int(F.getMumpsInfog(16)),
            "estimated_mb_all_ranks": int(F.getMumpsInfog(17)),
            "factor_mb_max_rank": int(F.getMumpsInfog(18)),
            "factor_mb_all_ranks": int(F.getMumpsInfog(19)),
            "factor_entries": int(F.getMumpsInfog(29)),
+           # INFOG(29): the full-rank factor's entries; with BLR, INFOG(35) is the
+           # entries after compression (negative: millions)
+           "factor_entries_blr": int(F.getMumpsInfog(35)),
            "reason": int(ksp.getConvergedReason())}
     sol = x.copy()
     for obj in (ksp, A, x):
@@ -79,6 +131,11 @@ def time_variant(M, rhs, kind: str, ordering: str | None, comm, tag: str) -> dic
 
 def main() -> None:
     p = argparse.ArgumentParser()
+    p.add_argument("--case", default=None,
+                   help="face-dfm or face-hill (the face's S); default the cube of --n")
+    p.add_argument("--t-end", type=float, default=0.05,
+                   help="face: the protrusion before the tangent is taken")
+    p.add_argument("--variant", action="append", default=[])
     p.add_argument("--n", type=int, default=20)
     p.add_argument("--repeats", type=int, default=2)
     p.add_argument("--orderings", default="auto,metis,amd,pord,scotch,qamd,amf")
@@ -86,8 +143,14 @@ def main() -> None:
     p.add_argument("--json", default=None)
     args = p.parse_args()
     comm = MPI.COMM_WORLD
-    pr = cube_problem(args.n, comm)
-    run_steps(pr, StepControl(t_end=0.1, dt=0.1, dt_max=0.1))
+    if args.case:
+        sys.path.insert(0, str(Path(__file__).parent))
+        from newton_pieces import build
+
+        pr = build(args.case, args.t_end, comm)
+    else:
+        pr = cube_problem(args.n, comm)
+        run_steps(pr, StepControl(t_end=0.1, dt=0.1, dt_max=0.1))
     solver = pr._solver
     solver.assemble_residual()
     solver.assemble_tangent()
@@ -99,16 +162,18 @@ def main() -> None:
         rhs.array[:] = 1.0
     else:
         M, rhs = solver.A, solver.b.copy()
-    variants = [("lu", o) for o in args.orderings.split(",")] + \
-        [("cholesky", o) for o in args.orderings.split(",")]
+    if args.variant:
+        variants = [(v, *parse_variant(v)) for v in args.variant]
+    else:
+        variants = [(f"{k}/{o}", k, {7: ORDERINGS[o]}, {}) for k in ("lu", "cholesky")
+                    for o in args.orderings.split(",")]
     res: dict = {}
     ref = None
+    load_start = machine.load_average()
     for rep in range(args.repeats):
-        for kind, order in variants:
-            name = f"{kind}/{order}"
+        for name, kind, icntl, cntl in variants:
             try:
-                r, sol = time_variant(M, rhs, kind, None if order == "default" else order,
-                                      comm, name)
+                r, sol = time_variant(M, rhs, kind, None, comm, name, icntl, cntl)
             except PETSc.Error as exc:
                 res[name] = [{"error": f"PETSc error {exc.ierr}"}]
                 continue
@@ -120,13 +185,16 @@ def main() -> None:
             res.setdefault(name, []).append(r)
             if comm.rank == 0:
                 print(f"{name} (repeat {rep}): first {r['first_s']:.3f} s, numeric "
-                      f"{r['numeric_s']:.3f} s, solve {r['solve_s']:.4f} s, factor "
-                      f"{r['factor_mb_all_ranks']} MB, entries {r['factor_entries']}, "
-                      f"ordering {r['ordering_used']}, diff {r['difference_from_first']:.1e}",
-                      flush=True)
+                      f"{r['numeric_s']:.3f} s (cpu {r['numeric_cpu_s']:.3f}), solve "
+                      f"{r['solve_s']:.4f} s (cpu {r['solve_cpu_s']:.4f}), factor "
+                      f"{r['factor_mb_all_ranks']} MB, entries {r['factor_entries']} "
+                      f"(BLR {r['factor_entries_blr']}), ordering {r['ordering_used']}, "
+                      f"diff {r['difference_from_first']:.1e}, res {r['residual']:.1e}, "
+                      f"load {machine.load_average()}", flush=True)
     best = {k: {key: (min(x[key] for x in v) if key.endswith("_s") else v[-1][key])
                 for key in v[-1]} for k, v in res.items() if "error" not in v[-1]}
-    out = {"n": args.n, "ranks": comm.size, "matrix": args.matrix,
+    out = {"case": args.case or f"cube-{args.n}", "n": args.n, "ranks": comm.size,
+           "load_average_start": load_start, "matrix": args.matrix,
            "unknowns": M.getSize()[0], "asymmetry": asymmetry(M),
            "machine": machine.describe(), "load_average_end": machine.load_average(),
            "best": best, "runs": res}
