@@ -8,25 +8,29 @@ muscle cube or of the Badin face (or the whole K), in one process.
     .venv/bin/mpiexec -n 2 .venv/bin/python benchmarks/factorisation.py --case face-dfm \
         --variant cholesky --variant cholesky:35=2,cntl7=1e-8
 
-``--variant KIND[:KEY=VALUE,...]`` (repeatable; KIND ``lu`` or ``cholesky``; KEY an ICNTL
+``--variant KIND[:KEY=VALUE,...]`` (repeatable; KIND ``lu``, ``cholesky`` (the matrix
+flagged symmetric: MUMPS SYM = 2, LDL^T with pivoting, what Newton uses) or ``spd``
+(flagged positive definite too: SYM = 1, LDL^T without pivoting); KEY an ICNTL
 number, ``7=5`` for METIS, or ``cntlN``) replaces the default list (LU and LDL^T under each
 of ``--orderings``). BLR (ICNTL(35) = 1 automatic, 2 BLR factors in the solve too, 3 BLR in
 the factorisation only; CNTL(7) the dropping tolerance eps; ICNTL(36) 0 UFSC / 1 UCFS;
 ICNTL(37) compressed contribution blocks) makes the factor approximate: each variant's
 update is compared with the first variant's (``difference_from_first``) and its residual
-||S x - b|| / ||b|| is given (``residual``).
+||S x - b|| / ||b|| is given (``residual``), with INFOG(12) (negative pivots: the
+inertia), INFOG(13) (delayed pivots) and RINFOG(3) (the factorisation's flops).
 
 The cube (lambdamuscle.bench.cube) is solved one step (stretch 1.05), the tangent assembled
 and S formed as Newton forms it. Per variant, on a copy of S, a fresh KSP: analysis +
 factorisation (``first_s``), a numeric-only refactorisation of new values with the same
-pattern (``numeric_s``: what Newton pays after the first, the symbolic analysis kept), one
-solve; MUMPS's INFOG(7) (ordering used), INFOG(16/17) (estimated MB, max rank / all ranks),
-INFOG(18/19) (MB allocated in the factorisation), INFOG(29) (factor entries), and the
-update's difference from LU's. Variants alternate, ``--repeats`` times; the best time is
-kept. Timings: the maximum over ranks; ``*_cpu_s``: process CPU time summed over ranks
-(MPICH's polling waits included). ``face-dfm`` / ``face-hill``: the face protruded
-``--t-end`` s with the fast face's Newton settings (as ``newton_pieces.py``), its last
-tangent.
+pattern (``numeric_s``: what Newton pays after the first, the symbolic analysis kept), the
+solve (``solve_s``: the faster of the first and the mean of 5 more); MUMPS's INFOG(7)
+(ordering used), INFOG(16/17) (estimated MB, max rank / all ranks), INFOG(18/19) (MB
+allocated in the factorisation), INFOG(29) (factor entries; INFOG(35) with BLR's
+compression), and the update's difference from the first variant's. Variants alternate,
+``--repeats`` times; the best time is kept. Timings: the maximum over ranks; ``*_cpu_s``:
+process CPU time summed over ranks (MPICH's polling waits included). ``face-dfm`` /
+``face-hill``: the face protruded ``--t-end`` s with the fast face's Newton settings (as
+``newton_pieces.py``), its last tangent.
 """
 
 from __future__ import annotations
@@ -50,8 +54,8 @@ ORDERINGS = {"amd": 0, "amf": 2, "scotch": 3, "pord": 4, "metis": 5, "qamd": 6, 
 def parse_variant(text: str) -> tuple[str, dict, dict]:
     """``KIND[:N=V,cntlN=V,...]`` -> (kind, {icntl N: int}, {cntl N: float})."""
     kind, _, rest = text.partition(":")
-    if kind not in ("lu", "cholesky"):
-        raise SystemExit(f"--variant {text!r}: the kind must be lu or cholesky")
+    if kind not in ("lu", "cholesky", "spd"):
+        raise SystemExit(f"--variant {text!r}: the kind must be lu, cholesky or spd")
     icntl, cntl = {}, {}
     for item in filter(None, rest.split(",")):
         key, _, value = item.partition("=")
@@ -65,9 +69,10 @@ def parse_variant(text: str) -> tuple[str, dict, dict]:
 def time_variant(M, rhs, kind: str, ordering: str | None, comm, tag: str,
                  icntl: dict | None = None, cntl: dict | None = None) -> dict:
     A = M.duplicate(copy=True)
-    if kind == "cholesky":
+    if kind in ("cholesky", "spd"):
         A.setOption(PETSc.Mat.Option.SYMMETRIC, True)
-        A.setOption(PETSc.Mat.Option.SPD, False)
+        A.setOption(PETSc.Mat.Option.SPD, kind == "spd")
+        kind = "cholesky"
     x = rhs.duplicate()
     ksp = PETSc.KSP().create(comm)
     ksp.setOperators(A)
@@ -122,6 +127,9 @@ def time_variant(M, rhs, kind: str, ordering: str | None, comm, tag: str,
            # INFOG(29): the full-rank factor's entries; with BLR, INFOG(35) is the
            # entries after compression (negative: millions)
            "factor_entries_blr": int(F.getMumpsInfog(35)),
+           "negative_pivots": int(F.getMumpsInfog(12)),
+           "delayed_pivots": int(F.getMumpsInfog(13)),
+           "flops_factorisation": float(F.getMumpsRinfog(3)),
            "reason": int(ksp.getConvergedReason())}
     sol = x.copy()
     for obj in (ksp, A, x):
