@@ -8,6 +8,10 @@ muscle cube or of the Badin face (or the whole K), in one process.
     .venv/bin/mpiexec -n 2 .venv/bin/python benchmarks/factorisation.py --case face-dfm \
         --variant cholesky --variant cholesky:35=2,cntl7=1e-8
 
+``--newton 35=2,cntl7=1e-8`` instead runs the cube's step twice by Newton, with the exact
+factor and with these controls in ``NewtonOptions.petsc_options``: iterations, residual
+norms, CPU time and the solutions' relative difference.
+
 ``--variant KIND[:KEY=VALUE,...]`` (repeatable; KIND ``lu``, ``cholesky`` (the matrix
 flagged symmetric: MUMPS SYM = 2, LDL^T with pivoting, what Newton uses) or ``spd``
 (flagged positive definite too: SYM = 1, LDL^T without pivoting); KEY an ICNTL
@@ -137,6 +141,40 @@ def time_variant(M, rhs, kind: str, ordering: str | None, comm, tag: str,
     return out, sol
 
 
+def newton_check(n: int, variant: str, comm) -> dict:
+    """The cube's one step (as above) by Newton with the exact factor and with ``variant``'s
+    MUMPS controls in ``NewtonOptions.petsc_options`` (LDL^T both): iterations, residual
+    norms, CPU time summed over ranks, and the solutions' difference."""
+    from lambdamuscle.solvers.newton import DEFAULT_PETSC_OPTIONS
+
+    _, icntl, cntl = parse_variant("cholesky:" + variant)
+    extra = {f"mat_mumps_icntl_{k}": v for k, v in icntl.items()} | \
+        {f"mat_mumps_cntl_{k}": v for k, v in cntl.items()}
+    out, w = {}, {}
+    for name, opts in (("exact", {}), (variant, extra)):
+        pr = cube_problem(n, comm, petsc_options=dict(DEFAULT_PETSC_OPTIONS) | opts)
+        c0, t0 = time.process_time(), time.perf_counter()
+        summary = run_steps(pr, StepControl(t_end=0.1, dt=0.1, dt_max=0.1))
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        F = pr._solver.ksp.getPC().getFactorMatrix()
+        step = summary.steps[-1]
+        out[name] = {"iterations": int(sum(s.iterations for s in summary.steps)),
+                     "residual_norms": [float(r) for r in step.residual_norms],
+                     "factorisations": int(step.newton.factorisations),
+                     "wall_s": float(comm.allreduce(wall, op=MPI.MAX)),
+                     "cpu_s_all_ranks": float(comm.allreduce(cpu, op=MPI.SUM)),
+                     "icntl_35": int(F.getMumpsIcntl(35)),
+                     "factor_entries": int(F.getMumpsInfog(29)),
+                     "factor_entries_blr": int(F.getMumpsInfog(35))}
+        w[name] = pr.w.x.petsc_vec.copy()
+        if comm.rank == 0:
+            print(name, out[name], flush=True)
+    d = w[variant].copy()
+    d.axpy(-1.0, w["exact"])
+    out["solution_difference_relative"] = d.norm() / w["exact"].norm()
+    return out
+
+
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--case", default=None,
@@ -149,8 +187,21 @@ def main() -> None:
     p.add_argument("--orderings", default="auto,metis,amd,pord,scotch,qamd,amf")
     p.add_argument("--matrix", choices=("condensed", "full"), default="condensed")
     p.add_argument("--json", default=None)
+    p.add_argument("--newton", default=None, metavar="ICNTL/CNTL",
+                   help="e.g. 35=2,cntl7=1e-8: the cube's step by Newton with these MUMPS "
+                   "controls against the exact factor (instead of the factor variants)")
     args = p.parse_args()
     comm = MPI.COMM_WORLD
+    if args.newton:
+        res = newton_check(args.n, args.newton, comm)
+        res |= {"case": f"cube-{args.n}", "ranks": comm.size, "machine": machine.describe(),
+                "load_average_end": machine.load_average()}
+        if comm.rank == 0:
+            print(json.dumps({k: v for k, v in res.items() if k != "machine"}))
+            if args.json:
+                Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+                Path(args.json).write_text(json.dumps(res, indent=1))
+        return
     if args.case:
         sys.path.insert(0, str(Path(__file__).parent))
         from newton_pieces import build
