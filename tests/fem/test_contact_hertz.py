@@ -107,7 +107,12 @@ def _merge(lower: MeshData, upper: MeshData) -> tuple[MeshData, int]:
 PUSH = 2.6e-5  # the indenter's top moves down by this (m): a / R ~ 0.05
 
 
-def test_hertz_cylinder_on_block_deformable_deformable():
+@pytest.mark.parametrize("method", [
+    dict(method="penalty", factor=100.0),
+    # a tenth of the penalty, the multipliers updated until the penetration is 1e-3 PUSH
+    dict(method="augmented-lagrangian", factor=10.0, penetration_tol=1e-3 * PUSH,
+         max_augmentations=20)], ids=["penalty", "augmented-lagrangian"])
+def test_hertz_cylinder_on_block_deformable_deformable(method):
     block, ind = _block(), _indenter(0.0)
     md, n = _merge(block, ind)
     p = md.points
@@ -117,8 +122,8 @@ def test_hertz_cylinder_on_block_deformable_deformable():
     _sets(md, {"block_top": top_block, "indenter_bottom": bottom_ind,
                "bottom": np.flatnonzero(np.abs(p[:, 2] + H) < TOL),
                "top": n + _top(ind)})
-    pair = ContactPair("hertz", "block_top", "indenter_bottom", modulus=E, factor=100.0,
-                       facing_a=((0, 0, 1), 0.5), facing_b=((0, 0, -1), 0.5))
+    pair = ContactPair("hertz", "block_top", "indenter_bottom", modulus=E,
+                       facing_a=((0, 0, 1), 0.5), facing_b=((0, 0, -1), 0.5), **method)
     pr = _problem(md, [Dirichlet("bottom", 2), Dirichlet("top", 2, -PUSH)], contacts=[pair])
     res = pr.solve()
     assert res.converged
@@ -133,11 +138,15 @@ def test_hertz_cylinder_on_block_deformable_deformable():
     a, p0 = _fit(ps["slave"].X[:, 0], ps["pressure"])
     print(f"deformable: P = {load:.4g} N/m, a = {a:.4g} (Hertz {a_h:.4g}) m, p0 = {p0:.4g} "
           f"(Hertz {p0_h:.4g}) Pa, a/R = {a_h / R:.3g}, penetration "
-          f"{r['max_penetration_m']:.3g} m")
+          f"{r['max_penetration_m']:.3g} m, {r['augmentations']} augmentations "
+          f"({method['method']})")
     assert a_h / R == pytest.approx(0.05, rel=0.3)  # the regime the test is for
     assert a == pytest.approx(a_h, rel=0.05)
     assert p0 == pytest.approx(p0_h, rel=0.05)
     assert r["max_penetration_m"] < 0.02 * PUSH
+    if method["method"] == "augmented-lagrangian":
+        assert r["max_penetration_m"] <= method["penetration_tol"]
+        assert r["augmentations"] >= 1
 
 
 def test_hertz_cylinder_on_rigid_plane():

@@ -182,6 +182,13 @@ class _Recorder:
     everywhere: NodeDisplacements | None = None
     max_penetration: float = 0.0
     source: str = "crossing"
+    #: the last values and the largest over the run: lip-lip (contact or crossing) and
+    #: lips-teeth (the supports)
+    lip_penetration: float = 0.0
+    support_penetration: float = 0.0
+    max_lip_penetration: float = 0.0
+    max_support_penetration: float = 0.0
+    last_contact: dict = field(default_factory=dict)
 
     def _start(self, sim, t_first: float, dt_first: float) -> None:
         md = sim.mesh
@@ -213,14 +220,26 @@ class _Recorder:
         pos = dict(zip(self.nodes.tolist(), X + u, strict=True))
         m = measure_lips(self.landmarks, pos)
         pen = m["crossing"]
-        contact = getattr(sim.problem, "contact_results", None)
+        pr = sim.problem
+        contact = getattr(pr, "contact_results", None)
         if callable(contact) and not rest:
             res = contact()
             if res:
                 self.source = "contact"
                 pen = max(float(r["max_penetration_m"]) for r in res.values())
+                self.last_contact = res
+        self.lip_penetration = max(pen, 0.0)
+        # the lips against the teeth: the rigid supports' penetration
+        self.support_penetration = 0.0
+        surface = getattr(pr, "surface", None)
+        if surface is not None and not rest and getattr(surface, "supports", None):
+            self.support_penetration = max(0.0, max(
+                float(pr.support_penetration(j)) for j in range(len(surface.supports))))
+        self.max_lip_penetration = max(self.max_lip_penetration, self.lip_penetration)
+        self.max_support_penetration = max(self.max_support_penetration,
+                                           self.support_penetration)
         return [m["upper_lip_protrusion"], m["lower_lip_protrusion"], m["aperture_height"],
-                m["aperture_width"], max(pen, 0.0)]
+                m["aperture_width"], max(self.lip_penetration, self.support_penetration)]
 
     def __call__(self, sim, rec) -> None:
         if self.landmarks is None:
@@ -271,6 +290,11 @@ def run_gesture(name: str, mesh_dir: str | Path, model: str = "dfm",
         "steps": res.steps, "newton_iterations": res.summary.get("newton_iterations_this_run"),
         "ranks": comm.size, "max_penetration_over_run_m": rec.max_penetration,
         "penetration_from": rec.source,
+        "lip_lip_penetration_m": rec.lip_penetration,
+        "lip_teeth_penetration_m": rec.support_penetration,
+        "max_lip_lip_penetration_over_run_m": rec.max_lip_penetration,
+        "max_lip_teeth_penetration_over_run_m": rec.max_support_penetration,
+        "contact": rec.last_contact,
         "signal": res.signum,
         "rest": {k: float(v) for k, v in zip(JSON_KEYS, rec.rows[0][1:], strict=True)}
         if rec.rows and rec.rows[0][0] == 0.0 else None,

@@ -1,6 +1,7 @@
-"""Frictionless deformable-deformable contact between two surfaces of one mesh, by a
-two-pass node-to-surface penalty (Wriggers, "Computational Contact Mechanics", 2nd ed.,
-2006, ch. 4 and 9; Laursen 2002, ch. 5).
+"""Frictionless deformable-deformable contact between two surfaces of one mesh, two-pass
+node-to-surface, by an augmented Lagrangian (the default) or a pure penalty (Wriggers,
+"Computational Contact Mechanics", 2nd ed., 2006, ch. 4, 5 and 9; Laursen 2002, ch. 5;
+Simo & Laursen 1992, Comput. Struct. 42: 97-116).
 
 Pass A->B: every node s of surface A (the slave) finds its closest point on surface B (the
 master; :mod:`.contact_search`) in the current configuration; with n the master's outward
@@ -23,8 +24,31 @@ is the pressure times the surface's curvature and rotation, p / eps relative to 
 part, so Newton converges linearly with that small rate: see the tests).
 
 Penalty eps (Pa/m): ``penalty``, or ``factor * modulus / h`` with h = sqrt(mean facet area)
-of the pair's two surfaces; the penetration is then about p h / (factor E), i.e. h / factor
-times the tissue's strain under the contact pressure.
+of the pair's two surfaces (factor 100 for ``method = "penalty"``, 10 for the augmented
+Lagrangian); with the pure penalty the penetration is about p h / (factor E), i.e.
+h / factor times the tissue's strain under the contact pressure.
+
+Augmented Lagrangian (``method = "augmented-lagrangian"``, the default): every slave point
+of each pass carries a multiplier lambda_N >= 0 (Pa, a pressure), and
+
+    p   = <lambda_N + eps (-g_N)>              (Pa)
+    Pi  = w A_s <lambda_N - eps g_N>^2 / (2 eps)
+
+so the residual and tangent are the penalty's with eps <-g_N> replaced by p, and a point is
+active where lambda_N - eps g_N > 0. Newton solves the step with the multipliers held; then
+(Uzawa, Simo & Laursen 1992, box 2; the augmentation loop of FEBio's sliding contact)
+
+    lambda_N <- p   at every point of the pass (0 where it projects onto nothing)
+
+and Newton solves again, until the largest penetration max(-g_N) of the pair, and the
+largest open gap g_N of a point that still carries pressure (a stale multiplier), are at
+most ``penetration_tol`` (m), or ``max_augmentations`` updates are spent: then the step has
+failed (the stepper cuts it back) with a message that says so. At convergence p is the
+Lagrange multiplier of the discrete problem up to the remaining penetration: p - lambda_N =
+eps (-g_N) <= eps tol. The multipliers are history (:meth:`ContactSet.save`/``restore``:
+kept from step to step as the next step's first guess, in checkpoints, restored on
+cut-back); a point that leaves contact (p = 0 or off the other surface) gets lambda_N = 0
+after the solve. They live on the gathered surfaces, so every rank holds the same values.
 
 A point takes part (with a share s in [0, 1] of its pressure and stiffness) when its
 projection lies on the master surface (s = 1 for a tangential offset of x_s - S below
@@ -46,8 +70,9 @@ tangent is left out (counted in ``contact_results()['tangent_entries_dropped']``
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -60,9 +85,14 @@ from lambdamuscle.fem.contact_search import (
     nodal_normals,
 )
 
+if TYPE_CHECKING:
+    from lambdamuscle.solvers.newton import NewtonResult
+
 #: a point's share of the contact falls from 1 to 0 as the cosine between its own and the
 #: master's normal goes from -FACING_RAMP to 0
 FACING_RAMP = 0.2
+#: the contact laws of :class:`ContactPair`
+METHODS = ("augmented-lagrangian", "penalty")
 
 
 class ContactError(BoundaryError):
@@ -71,17 +101,19 @@ class ContactError(BoundaryError):
 
 @dataclass
 class ContactPair:
-    """Frictionless penalty contact between the boundary surfaces ``surface_a`` and
-    ``surface_b`` (node-set names or predicates: the boundary facets with all their nodes
-    there; ``facing_a`` / ``facing_b`` = (d, c) keep only the facets whose reference outward
-    normal N has N . d > c). See the module docstring for the law and the penalty."""
+    """Frictionless contact between the boundary surfaces ``surface_a`` and ``surface_b``
+    (node-set names or predicates: the boundary facets with all their nodes there;
+    ``facing_a`` / ``facing_b`` = (d, c) keep only the facets whose reference outward normal
+    N has N . d > c), by an augmented Lagrangian (the default) or a pure penalty. See the
+    module docstring for the law, the penalty and the augmentations."""
 
     name: str
     surface_a: Where
     surface_b: Where
     penalty: float | None = None
     modulus: float | None = None
-    factor: float = 100.0
+    #: eps = factor * modulus / h; None: 10 with the augmented Lagrangian, 100 with a penalty
+    factor: float | None = None
     facing_a: tuple[tuple[float, float, float], float] | None = None
     facing_b: tuple[tuple[float, float, float], float] | None = None
     two_pass: bool = True
@@ -91,10 +123,30 @@ class ContactPair:
     tangential_tolerance: float = 0.25
     #: check at set-up that the two surfaces face each other at their closest points
     check_facing: bool = True
+    #: "augmented-lagrangian" (multipliers, Uzawa updates) or "penalty"
+    method: str = "augmented-lagrangian"
+    #: augmented Lagrangian: the largest penetration (m) a converged step may keep
+    penetration_tol: float = 5e-5
+    #: augmented Lagrangian: the multiplier updates a step may take
+    max_augmentations: int = 10
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
             raise ContactError(f"contact name = {self.name!r}: a non-empty string")
+        if self.method not in METHODS:
+            raise ContactError(f"contact {self.name!r}: method = {self.method!r}; allowed: "
+                               + ", ".join(repr(m) for m in METHODS))
+        if self.factor is None:
+            self.factor = 100.0 if self.method == "penalty" else 10.0
+        if not (np.isfinite(self.penetration_tol) and self.penetration_tol > 0):
+            raise ContactError(f"contact {self.name!r}: penetration_tol = "
+                               f"{self.penetration_tol} must be a finite length > 0 (m)")
+        if isinstance(self.max_augmentations, bool) or \
+                int(self.max_augmentations) != self.max_augmentations or \
+                self.max_augmentations < 0:
+            raise ContactError(f"contact {self.name!r}: max_augmentations = "
+                               f"{self.max_augmentations} must be a whole number >= 0")
+        self.max_augmentations = int(self.max_augmentations)
         if self.penalty is None:
             if self.modulus is None or not self.modulus > 0:
                 raise ContactError(f"contact {self.name!r}: penalty = {self.penalty}, "
@@ -171,6 +223,11 @@ class ContactSet:
             raise ContactError(f"contact names must be unique: {names}")
         self._built = False
         self.dropped = 0
+        #: per pair, per pass: the multipliers lambda_N (Pa) of the slave points (augmented
+        #: Lagrangian; zeros for a penalty pair)
+        self._lam: list[list[np.ndarray]] | None = None
+        #: per pair: the augmentations of the last solve
+        self.augmentations: list[int] = [0] * len(self.pairs)
 
     # ------------------------------------------------------------------ set-up
     def build(self) -> None:
@@ -214,6 +271,9 @@ class ContactSet:
         self._bc_mask_setup()
         self._pattern_setup()
         self._built = True
+        shapes = [[len(s.X) for s, *_ in self._passes(i)] for i in range(len(self.pairs))]
+        if self._lam is None or [[len(v) for v in pair] for pair in self._lam] != shapes:
+            self._lam = [[np.zeros(n) for n in pair] for pair in shapes]
         self.update()
 
     def _geometry_dofs(self) -> np.ndarray:
@@ -333,7 +393,7 @@ class ContactSet:
             a, b = self.surfaces[i]
             x = {id(a): a.X + self._gather_u(a), id(b): b.X + self._gather_u(b)}
             passes = []
-            for s, m, bs_, bm, w in self._passes(i):
+            for k, (s, m, bs_, bm, w) in enumerate(self._passes(i)):
                 xs, xm = x[id(s)], x[id(m)]
                 f, _, _, N, n, d, g = closest_facets(xs, m.facets, xm)
                 ns = nodal_normals(s.facets, xs, len(xs))
@@ -345,13 +405,125 @@ class ContactSet:
                 share = np.clip(2.0 - tangential / max(tol, 1e-300), 0.0, 1.0) * \
                     np.clip(-cos / FACING_RAMP, 0.0, 1.0) * (np.abs(g) <= radius)
                 valid = share > 0
-                active = valid & (g < 0)
-                pressure = np.where(active, -eps * g * share, 0.0)
+                # p = <lambda_N - eps g_N> (lambda_N = 0: the penalty)
+                raw = np.where(valid, np.maximum(self._lam[i][k] - eps * g, 0.0), 0.0)
+                active = raw > 0
+                pressure = raw * share
                 passes.append(dict(slave=s, master=m, bc_s=bs_, bc_m=bm, weight=w,
                                    facet=f, N=N, n=n, g=g, valid=valid, active=active,
-                                   share=share, pressure=pressure,
+                                   share=share, pressure=pressure, raw=raw,
                                    force=pressure * w * s.area))
             self.state.append(passes)
+
+    # ------------------------------------------------------------------ augmented Lagrangian
+    @property
+    def augmented(self) -> list[int]:
+        """Indices of the augmented-Lagrangian pairs."""
+        return [i for i, p in enumerate(self.pairs) if p.method == "augmented-lagrangian"]
+
+    def penetration(self, i: int) -> float:
+        """The largest penetration max(-g_N) (m, >= 0) of pair i over its points that
+        project onto the other surface, at the last :meth:`update`."""
+        gaps = [p["g"][p["valid"]] for p in self.state[i]]
+        gaps = np.concatenate(gaps) if gaps else np.zeros(0)
+        return max(0.0, -float(gaps.min())) if len(gaps) else 0.0
+
+    def violation(self, i: int) -> float:
+        """How far pair i is from the Lagrange answer (m): the largest penetration, or the
+        largest open gap of a point that still carries pressure (a stale multiplier)."""
+        worst = self.penetration(i)
+        for p in self.state[i]:
+            if p["active"].any():
+                worst = max(worst, float(p["g"][p["active"]].max()))
+        return worst
+
+    def augment(self, i: int) -> None:
+        """Uzawa update of pair i's multipliers at the last :meth:`update`: lambda_N <- p
+        (the raw pressure <lambda_N - eps g_N>, before the share; 0 off the surface)."""
+        for k, p in enumerate(self.state[i]):
+            self._lam[i][k] = p["raw"].copy()
+
+    def solve(self, newton: Callable[[bool], NewtonResult]) -> NewtonResult:
+        """``newton(first)`` (a Newton solve with the multipliers held; ``first`` False for
+        the re-solves after an augmentation, which start from the last solution) inside the
+        augmentation
+        loop: after each converged solve the multipliers of every augmented-Lagrangian pair
+        whose penetration exceeds its ``penetration_tol`` are updated and Newton solves
+        again; a pair still above its tolerance after ``max_augmentations`` updates makes
+        the solve a failed one (converged False, the reason names the pair). Returns the
+        last Newton result with the iterations and residual norms of all the solves."""
+        al = self.augmented
+        self.augmentations = [0] * len(self.pairs)
+        if not al:
+            return newton(True)
+        iterations, norms, updates, energies = 0, [], [], []
+        while True:
+            res = newton(sum(self.augmentations) == 0)
+            iterations += res.iterations
+            norms += list(res.residual_norms)
+            updates += list(res.update_norms)
+            energies += list(res.energy_norms)
+            res.iterations = iterations
+            res.residual_norms, res.update_norms, res.energy_norms = norms, updates, energies
+            if not res.converged:
+                return res
+            self.update()
+            self._release(al)
+            over = [i for i in al if self.violation(i) > self.pairs[i].penetration_tol]
+            if not over:
+                return res
+            spent = [i for i in over if self.augmentations[i] >= self.pairs[i].max_augmentations]
+            if spent:
+                i = spent[0]
+                pair = self.pairs[i]
+                res.converged = False
+                res.reason = (f"contact {pair.name!r} (augmented Lagrangian): penetration "
+                              f"(or pressed open gap) {self.violation(i):.3g} m still above "
+                              f"penetration_tol = "
+                              f"{pair.penetration_tol:.3g} m after max_augmentations = "
+                              f"{pair.max_augmentations} multiplier updates")
+                return res
+            for i in over:
+                self.augment(i)
+                self.augmentations[i] += 1
+
+    def _release(self, pairs: list[int]) -> None:
+        """lambda_N = 0 at the points without pressure (they left contact, or project onto
+        nothing): the equilibrium does not change, the multiplier is not kept."""
+        for i in pairs:
+            for k, p in enumerate(self.state[i]):
+                self._lam[i][k][~p["active"]] = 0.0
+
+    def save(self) -> list:
+        """The multipliers (a copy; [] before set-up): a state holder of the problem."""
+        if self._lam is None:
+            return []
+        return [[v.copy() for v in pair] for pair in self._lam]
+
+    def restore(self, state: list) -> None:
+        """Set the multipliers saved by :meth:`save` (from a checkpoint too)."""
+        if not state:
+            self._lam = None
+            if self._built:
+                self._lam = [[np.zeros(len(s.X)) for s, *_ in self._passes(i)]
+                             for i in range(len(self.pairs))]
+            return
+        shapes = None if not self._built else \
+            [[len(s.X) for s, *_ in self._passes(i)] for i in range(len(self.pairs))]
+        lam = [[np.array(v, dtype=float) for v in pair] for pair in state]
+        if shapes is not None and [[len(v) for v in pair] for pair in lam] != shapes:
+            raise ContactError("contact multipliers: the saved state does not match the "
+                               f"contact surfaces (sizes {[[len(v) for v in p] for p in lam]}"
+                               f", expected {shapes})")
+        self._lam = lam
+
+    def multipliers(self) -> dict[str, list[np.ndarray]]:
+        """Per pair: its passes' multipliers lambda_N (Pa), in the slave surfaces' node
+        order (copies; the same on every rank)."""
+        if not self._built:
+            self.build()
+        return {p.name: [v.copy() for v in lam] for p, lam in zip(self.pairs, self._lam,
+                                                                   strict=True)}
 
     def add_residual(self, b: np.ndarray) -> None:
         """Add the contact forces to the local residual array b (owned rows only)."""
@@ -397,7 +569,7 @@ class ContactSet:
                 B = np.concatenate([n[:, None, :], -p["N"][act][:, :, None] * n[:, None, :]],
                                    axis=1).reshape(len(act), 15)
                 B[bc.reshape(len(act), 15)] = 0.0
-                coef = eps * p["weight"] * s.area[act] * p["share"][act]
+                coef = eps * p["weight"] * s.area[act] * p["share"][act]  # dp/d(-g)
                 K = coef[:, None, None] * B[:, :, None] * B[:, None, :]
                 dofs = dofs.reshape(len(act), 15)
                 rows = np.repeat(dofs, 15, axis=1).ravel()
@@ -436,6 +608,10 @@ class ContactSet:
                 "penalty_Pa_per_m": self._eps[i][0],
                 "h_m": self._eps[i][1],
                 "tangent_entries_dropped": int(self.dropped),
+                "method": pair.method,
+                "augmentations": int(self.augmentations[i]),
+                "max_multiplier_Pa": float(max((float(v.max()) for v in self._lam[i]
+                                                if len(v)), default=0.0)),
             }
         return out
 

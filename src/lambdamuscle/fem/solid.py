@@ -122,6 +122,8 @@ class SolidProblem:
         self._predictor: Callable[[], tuple | None] | None = None
         self._commit_hooks: list[Callable[[float], None]] = []
         self._state_holders: list = []
+        if self.contact is not None:  # its multipliers (augmented Lagrangian) are history
+            self._state_holders.append(self.contact)
         self._averages = probes.TensorAverages(self)
         self._geo_to_u = None
         self.conditions: Conditions | None = None
@@ -403,7 +405,20 @@ class SolidProblem:
 
     def solve(self) -> NewtonResult:
         self.build()
-        return self._solver.solve()
+        if self.contact is None:
+            return self._solver.solve()
+        return self.contact.solve(self._newton_solve)
+
+    def _newton_solve(self, first: bool = True) -> NewtonResult:
+        """One Newton solve; ``first = False`` (a re-solve after a contact augmentation)
+        starts from the current w, without the predictor."""
+        if first:
+            return self._solver.solve()
+        predictor, self._solver.predictor = self._solver.predictor, None
+        try:
+            return self._solver.solve()
+        finally:
+            self._solver.predictor = predictor
 
     def commit_step(self) -> None:
         """The step to self.time converged: advance histories (called by the stepper)."""

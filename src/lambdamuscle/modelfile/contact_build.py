@@ -5,9 +5,11 @@
     surface_a = "upper_lip_contact"    # node sets: the boundary faces with all nodes there
     surface_b = "lower_lip_contact"
     facing_a = { direction = [0, 0, -1], min_cos = 0.3 }   # optional face filters
-    method = "penalty"                 # two-pass node-to-surface penalty
+    method = "augmented-lagrangian"    # or "penalty" (two-pass node-to-surface, both)
     modulus = "15 kPa"                 # eps = factor * modulus / h, or penalty = eps (Pa/m)
-    factor = 100.0
+    factor = 10.0                      # default 10 (augmented Lagrangian), 100 (penalty)
+    penetration_tol = "0.05 mm"        # augmented Lagrangian: the largest penetration left
+    max_augmentations = 10             # augmented Lagrangian: multiplier updates a step
     two_pass = true
     search_radius = "3 mm"             # optional; default 3 h
 
@@ -79,5 +81,7 @@ def contact_pairs(model, md: MeshData) -> list[ContactPair]:
     return [ContactPair(c.name, c.surface_a, c.surface_b, penalty=c.penalty,
                         modulus=c.modulus, factor=c.factor, facing_a=_facing(c.facing_a),
                         facing_b=_facing(c.facing_b), two_pass=c.two_pass,
-                        search_radius=c.search_radius)
+                        search_radius=c.search_radius, method=c.method,
+                        penetration_tol=c.penetration_tol,
+                        max_augmentations=c.max_augmentations)
             for c in getattr(model.spec, "contact", [])]

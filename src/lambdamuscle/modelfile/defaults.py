@@ -115,9 +115,11 @@ components = "xyz"          # fixed: "xyz", "x", [0, 2], ["x", "z"]
 # surface_b = "lower"       # node set
 # facing_a = { direction = [0, 0, -1], min_cos = 0.5 }   # optional face filters
 # facing_b = { direction = [0, 0, 1], min_cos = 0.5 }
-# method = "penalty"        # two-pass node-to-surface penalty (lambdamuscle.fem.contact)
+# method = "augmented-lagrangian"   # or "penalty" (two-pass node-to-surface; fem.contact)
 # modulus = 15000.0         # Pa: eps = factor * modulus / h (h the faces' size), or
-# factor = 100.0            #   penalty = eps (Pa/m)
+# factor = 10.0             #   penalty = eps (Pa/m); default 10 (augmented), 100 (penalty)
+# penetration_tol = 5e-5    # m: augmented Lagrangian, the largest penetration a step keeps
+# max_augmentations = 10    # augmented Lagrangian: multiplier updates a step may take
 # two_pass = true           # false: surface_a is the only slave
 # search_radius = 0.003     # m (default 3 h): pairs within it get tangent entries
 

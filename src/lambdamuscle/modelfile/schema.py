@@ -225,7 +225,8 @@ class RigidMotionBC(_BC):
 
 
 class ContactSpec(Strict):
-    """[[contact]]: frictionless penalty contact between two boundary surfaces (node sets:
+    """[[contact]]: frictionless contact (augmented Lagrangian or penalty) between two
+    boundary surfaces (node sets:
     the boundary faces with all their nodes in the set; ``facing_*`` keeps the faces whose
     outward normal points that way); lambdamuscle.fem.contact."""
     name: Annotated[str, Field(min_length=1, pattern=r"^[A-Za-z_][A-Za-z0-9_]*$")]
@@ -233,12 +234,14 @@ class ContactSpec(Strict):
     surface_b: Annotated[str, Field(min_length=1)]
     facing_a: FacingSpec | None = None
     facing_b: FacingSpec | None = None
-    method: Literal["penalty"] = "penalty"
+    method: Literal["augmented-lagrangian", "penalty"] = "augmented-lagrangian"
     penalty: Q("stiffness_per_area", gt=0) | None = None
     modulus: Q("pressure", gt=0) | None = None
-    factor: Q("dimensionless", gt=0) = 100.0
+    factor: Q("dimensionless", gt=0) | None = None   # None: 10 (augmented Lagrangian), 100
     two_pass: bool = True
     search_radius: Q("length", gt=0) | None = None
+    penetration_tol: Q("length", gt=0) = 5e-5      # augmented Lagrangian
+    max_augmentations: Annotated[int, Field(ge=0, le=1000)] = 10
 
     @model_validator(mode="after")
     def _stiffness(self):
