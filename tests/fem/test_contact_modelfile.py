@@ -2,7 +2,8 @@
 ``lambdamuscle run`` (the contact force carries the push; the XDMF holds contact_gap_m and
 contact_pressure_Pa, read back with meshio), and its errors: an unknown surface set (with
 the closest name), a set without boundary faces, surfaces that do not face each other, a
-non-positive penalty, both or neither of penalty and modulus, a duplicate name."""
+non-positive penalty, both or neither of penalty and modulus, a duplicate name; the
+augmented Lagrangian's multipliers through a checkpoint and ``--resume``."""
 
 from __future__ import annotations
 
@@ -141,3 +142,43 @@ def test_duplicate_contact_names(blocks):
     entry = MODEL[MODEL.index("[[contact]]"):MODEL.index("[analysis]")]
     text = MODEL.replace("[analysis]", entry + "[analysis]")
     blocks.fails(text, "two contacts are named 'blocks'")
+
+
+AL_MODEL = (MODEL.replace('method = "penalty"\nmodulus = ' + f"{E}\nfactor = 100.0\n",
+                          'method = "augmented-lagrangian"\nmodulus = ' + f"{E}\n"
+                          'factor = 10.0\npenetration_tol = 1e-12\nmax_augmentations = 30\n')
+            .replace(f"value = [[0.0, 0.0], [1.0, {-PUSH}]]",
+                     f"value = [[0.0, 0.0], [0.5, {-PUSH}], [1.0, {-2 * PUSH}]]")
+            .replace("dt = 0.5", "dt = 0.25")
+            .replace("xdmf_every = 1", "xdmf_every = 1\ncheckpoint_every = 1\n"
+                     "keep_checkpoints = 10"))
+
+
+def test_augmented_lagrangian_multipliers_checkpointed_and_resumed(blocks):
+    """The multipliers are in the checkpoints: a run stopped at t = 0.5 (in contact) and
+    resumed to t = 1 ends where the run straight to t = 1 ends, multipliers included;
+    without them the resumed run would start its first step from lambda_N = 0."""
+    from lambdamuscle.io.checkpoint import read_checkpoint
+
+    assert 'method = "augmented-lagrangian"' in AL_MODEL and "[0.5, " in AL_MODEL
+    p = blocks.write(AL_MODEL)
+    rc, _, err = blocks.run(p, "--no-progress", "--out", blocks.tmp / "full")
+    assert rc == 0, err
+    rc, _, err = blocks.run(p, "--no-progress", "--out", blocks.tmp / "part",
+                            "--set", "analysis.t_end=0.5")
+    assert rc == 0, err
+    half = read_checkpoint(blocks.tmp / "part" / "checkpoints")
+    assert half.time == 0.5
+    lam_half = np.concatenate(half.state[1][0][0])  # the contact holder: pair 0, passes
+    assert lam_half.max() > 0  # in contact at t = 0.5, multipliers updated
+    full_half = read_checkpoint(blocks.tmp / "full" / "checkpoints", step=half.step)
+    np.testing.assert_array_equal(np.concatenate(full_half.state[1][0][0]), lam_half)
+    rc, _, err = blocks.run(p, "--no-progress", "--resume", blocks.tmp / "part")
+    assert rc == 0, err
+    a = read_checkpoint(blocks.tmp / "full" / "checkpoints")
+    b = read_checkpoint(blocks.tmp / "part" / "checkpoints")
+    assert a.step == b.step and a.time == b.time == 1.0
+    np.testing.assert_allclose(b.state[0], a.state[0], rtol=0,
+                               atol=1e-12 * np.abs(a.state[0]).max())
+    np.testing.assert_allclose(np.concatenate(b.state[1][0][0]),
+                               np.concatenate(a.state[1][0][0]), rtol=1e-10)
