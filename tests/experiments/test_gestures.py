@@ -76,6 +76,10 @@ def test_gesture_file_validates_and_builds(badin, name, law):
         assert not rigid
         assert any(b.type == "fixed" and b.node_set == "mandible" for b in model.boundary)
     assert [c.name for c in model.spec.contact] == ["lips"]
+    # the package's default contact: the augmented Lagrangian at factor 10, 0.05 mm
+    (lips,) = model.spec.contact
+    assert lips.method == "augmented-lagrangian" and lips.factor is None
+    assert lips.penetration_tol == pytest.approx(5e-5)
     # the mandible is the jaw set less nodes other fixed sets hold
     assert set(md.node_sets["mandible"]) <= set(md.node_sets["jaw"])
     assert not set(md.node_sets["mandible"]) & set(md.node_sets["zygomatic"])
@@ -142,12 +146,15 @@ def test_spreading_widens_the_mouth(badin, tmp_path, law):
 @pytest.mark.slow
 @pytest.mark.parametrize("law", LAWS)
 def test_closure_ends_in_contact(badin, tmp_path, law):
-    """The lips meet (aperture 0) and the contact keeps the penetration <= 0.4 mm (the
-    closure files' softer penalty, factor 10: at most 0.36 mm measured, DFM, 2 ranks)."""
+    """The lips meet (aperture 0); the augmented Lagrangian keeps the lip-lip penetration
+    within its 0.05 mm tolerance at every step, and the lips stay within 0.1 mm of the
+    teeth (the support's penalty)."""
     s, tab = _final(badin, tmp_path, "closure", law)
     assert s["aperture_height_m"] == 0.0
     assert s["penetration_from"] == "contact"
-    assert tab["max_penetration"].max() <= 0.4e-3
+    assert s["max_lip_lip_penetration_over_run_m"] <= 5e-5 * (1 + 1e-9)
+    assert s["max_lip_teeth_penetration_over_run_m"] <= 1e-4
+    assert tab["max_penetration"].max() <= 1e-4
 
 
 @pytest.mark.slow

@@ -177,3 +177,23 @@ def test_bad_al_parameters():
                       (dict(max_augmentations=1.5), "max_augmentations = 1.5")]:
         with pytest.raises(ContactError, match=match):
             ContactPair("c", "a", "b", modulus=E, facing_a=UP, facing_b=DOWN, **kw)
+
+
+def test_one_evaluation_per_state(pressed):
+    """The residual and the tangent at one state share one search and projection; a new
+    displacement or new multipliers evaluate again."""
+    pr, _ = pressed
+    cs = pr.contact
+    cs.update()
+    n = cs.evaluations
+    cs.add_residual(np.zeros(pr.w.x.array.size))
+    cs.coo_values()
+    assert cs.evaluations == n and cs.reused >= 2
+    pr.w.x.array[:] += 1e-12
+    cs.update()
+    assert cs.evaluations == n + 1
+    cs._lam[0][0][0] += 1.0
+    cs.update()
+    assert cs.evaluations == n + 2
+    cs._lam[0][0][0] -= 1.0
+    pr.w.x.array[:] -= 1e-12

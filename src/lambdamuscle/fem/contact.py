@@ -228,6 +228,10 @@ class ContactSet:
         self._lam: list[list[np.ndarray]] | None = None
         #: per pair: the augmentations of the last solve
         self.augmentations: list[int] = [0] * len(self.pairs)
+        #: contact evaluations (search + projection) done, and those saved because the
+        #: state had not changed
+        self.evaluations = 0
+        self.reused = 0
 
     # ------------------------------------------------------------------ set-up
     def build(self) -> None:
@@ -385,13 +389,29 @@ class ContactSet:
         return u
 
     def update(self) -> None:
-        """Evaluate every pass at the current state (collective)."""
+        """Evaluate every pass at the current state (collective). The search and the
+        projections are redone only when the surfaces' displacements or the multipliers
+        changed since the last evaluation (Newton's residual and tangent at one state
+        share one)."""
+        us = [(self._gather_u(a), self._gather_u(b)) for a, b in self.surfaces]
+        key = (us, [[v.copy() for v in pair] for pair in self._lam])
+        last = getattr(self, "_key", None)
+        if last is not None and all(
+                np.array_equal(x, y) for p, q in zip(last[0], key[0], strict=True)
+                for x, y in zip(p, q, strict=True)) and all(
+                np.array_equal(x, y) for p, q in zip(last[1], key[1], strict=True)
+                for x, y in zip(p, q, strict=True)):
+            self.reused += 1
+            return
+        self._key = key
+        self.evaluations += 1
         self.state = []
         for i in range(len(self.pairs)):
             eps, h, radius = self._eps[i]
             tol = self.pairs[i].tangential_tolerance * h
             a, b = self.surfaces[i]
-            x = {id(a): a.X + self._gather_u(a), id(b): b.X + self._gather_u(b)}
+            ua, ub = us[i]
+            x = {id(a): a.X + ua, id(b): b.X + ub}
             passes = []
             for k, (s, m, bs_, bm, w) in enumerate(self._passes(i)):
                 xs, xm = x[id(s)], x[id(m)]
