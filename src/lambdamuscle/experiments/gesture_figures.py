@@ -60,8 +60,11 @@ def _ramp_ends(curves, t: np.ndarray) -> list[float]:
 
 
 def plot_histories(rows: list[list[float]], curves, title: str, path: Path,
-                   law: str = "") -> None:
-    """Measures (rows of gesture.csv) and commands against time, in mm and ms."""
+                   law: str = "", split: list[tuple[float, float]] | None = None,
+                   tolerance: float | None = None) -> None:
+    """Measures (rows of gesture.csv) and commands against time, in mm and ms. ``split``:
+    per row (lip-lip, lips-teeth) penetration (m), drawn apart in panel d) instead of their
+    maximum, with the contact's ``tolerance`` (m) and the 0.1 mm target marked."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -78,6 +81,14 @@ def plot_histories(rows: list[list[float]], curves, title: str, path: Path,
         (axes[1, 0], "aperture width (mm)", [(4, "commissure to commissure", "-")]),
         (axes[1, 1], "penetration (mm)", [(5, "max penetration", "-")]),
     ]
+    if split is not None and len(split) == len(a):
+        a = np.column_stack([a, np.asarray(split, dtype=float)])
+        panels[3] = (axes[1, 1], "penetration (mm)", [(a.shape[1] - 2, "lip-lip", "-"),
+                                                      (a.shape[1] - 1, "lips-teeth", "--")])
+        if tolerance is not None:
+            axes[1, 1].axhline(1e3 * tolerance, color="0.5", lw=0.8, ls="-.",
+                               label="lip-lip tolerance")
+        axes[1, 1].axhline(0.1, color="0.3", lw=0.8, ls=":", label="0.1 mm")
     for k, (ax, ylabel, series) in enumerate(panels):
         for j, (col, label, ls) in enumerate(series):
             ax.plot(1e3 * t, 1e3 * a[:, col], ls, color=SHAPE_COLOURS[j], lw=1.8, label=label)
@@ -142,7 +153,7 @@ def _gif(md, frames, path: Path, title: str) -> None:
 
 
 def gesture_figures(out: Path, md, landmarks, name: str, law: str, model, rows, final_u,
-                    frames) -> None:
+                    frames, split: list[tuple[float, float]] | None = None) -> None:
     """views.png, profile.png, histories.png and gesture.gif of a run (module docstring)."""
     from lambdamuscle.experiments.gestures import GESTURES
 
@@ -155,7 +166,10 @@ def gesture_figures(out: Path, md, landmarks, name: str, law: str, model, rows, 
     compare_profiles(md, [(label, final_u)], out / "profile.png", f"{title}, {label}")
     t = np.asarray(rows, dtype=float)[:, 0]
     tc = np.linspace(t[0], t[-1], 400) if len(t) > 1 else t
-    plot_histories(rows, command_curves(model, tc), title, out / "histories.png", law)
+    tols = [float(c.penetration_tol) for c in getattr(model.spec, "contact", [])
+            if c.method == "augmented-lagrangian"]
+    plot_histories(rows, command_curves(model, tc), title, out / "histories.png", law,
+                   split=split, tolerance=min(tols) if tols else None)
     if frames:
         _gif(md, [(0.0, np.zeros_like(final_u)), *frames], out / "gesture.gif",
              f"{title}, {label}")

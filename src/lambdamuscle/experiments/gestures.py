@@ -30,9 +30,13 @@ fields/, checkpoints/, summary.json), and
   (midsagittal lip profile, rest and final), ``histories.png`` (the four measures against
   time, the commands marked) and ``gesture.gif`` (an animation).
 
-max_penetration: when the model has lip contact (``[[contact]]``), the largest penetration
-of its pairs (``problem.contact_results()``); otherwise the crossing of the lips' midsagittal
-surfaces (0 while they are apart).
+max_penetration: the larger of the lip-lip penetration and the lips' penetration into the
+teeth. Lip-lip: when the model has lip contact (``[[contact]]``), the largest penetration of
+its pairs (``problem.contact_results()``), otherwise the crossing of the lips' midsagittal
+surfaces (0 while they are apart); lips-teeth: the largest penetration of the rigid supports
+(``problem.support_penetration``). gesture.json has both apart (``lip_lip_penetration_m``,
+``lip_teeth_penetration_m``, their largest over the run) and the contact results of the
+last step (``contact``: force, penetration, augmentations, ...).
 """
 
 from __future__ import annotations
@@ -189,6 +193,8 @@ class _Recorder:
     max_lip_penetration: float = 0.0
     max_support_penetration: float = 0.0
     last_contact: dict = field(default_factory=dict)
+    #: per row: (lip-lip, lips-teeth) penetration (m)
+    split: list = field(default_factory=list)
 
     def _start(self, sim, t_first: float, dt_first: float) -> None:
         md = sim.mesh
@@ -207,8 +213,10 @@ class _Recorder:
             self.rows = [r for r in old if r[0] <= t_start + 1e-9 * max(dt_first, 1e-300)]
             if self.rows:
                 self.max_penetration = max(r[-1] for r in self.rows)
+            self.split = []  # the earlier rows' split is not in gesture.csv
         else:
             self.rows = [[0.0, *self._values(sim, rest=True)]]
+            self.split = [(0.0, 0.0)]
         if self.table is not None:
             self.table.rows = [list(r) for r in self.rows]
             self.table.flush()
@@ -246,6 +254,7 @@ class _Recorder:
             self._start(sim, rec.time, rec.dt)
         row = [float(rec.time), *self._values(sim)]
         self.rows.append(row)
+        self.split.append((self.lip_penetration, self.support_penetration))
         self.max_penetration = max(self.max_penetration, row[-1])
         if self.table is not None:
             self.table.append(row)
@@ -308,7 +317,8 @@ def run_gesture(name: str, mesh_dir: str | Path, model: str = "dfm",
                 from lambdamuscle.experiments.gesture_figures import gesture_figures
 
                 gesture_figures(out, sim.mesh, rec.landmarks, name, model, m, rec.rows,
-                                final_u, rec.frames)
+                                final_u, rec.frames,
+                                rec.split if len(rec.split) == len(rec.rows) else None)
             except Exception as exc:  # pictures are a convenience: report, keep the run
                 print(f"gesture pictures not drawn: {exc}", file=sys.stderr)
         summary["figures_wall_s"] = time.perf_counter() - wall0 - run_wall
