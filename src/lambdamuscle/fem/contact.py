@@ -42,13 +42,19 @@ active where lambda_N - eps g_N > 0. Newton solves the step with the multipliers
 
 and Newton solves again, until the largest penetration max(-g_N) of the pair, and the
 largest open gap g_N of a point that still carries pressure (a stale multiplier), are at
-most ``penetration_tol`` (m), or ``max_augmentations`` updates are spent: then the step has
+most ``penetration_tol`` (m) over the points in full contact (share 1), or
+``max_augmentations`` updates are spent: then the step has
 failed (the stepper cuts it back) with a message that says so. At convergence p is the
 Lagrange multiplier of the discrete problem up to the remaining penetration: p - lambda_N =
 eps (-g_N) <= eps tol. The multipliers are history (:meth:`ContactSet.save`/``restore``:
 kept from step to step as the next step's first guess, in checkpoints, restored on
 cut-back); a point that leaves contact (p = 0 or off the other surface) gets lambda_N = 0
 after the solve. They live on the gathered surfaces, so every rank holds the same values.
+A point in an edge ramp of the share below (0 < s < 1: past the other surface's edge, or
+where the normals turn) keeps lambda_N = 0 and acts as a penalty s eps <-g_N>: there the
+"penetration" is the distance below the other surface's edge line, which no multiplier
+can remove (closure gesture, t = 0.147 s: 0.32 mm at s = 0.23, unchanged by 10 updates
+while lambda_N grew to 0.18 MPa); it is reported apart (``max_penetration_edge_m``).
 
 A point takes part (with a share s in [0, 1] of its pressure and stiffness) when its
 projection lies on the master surface (s = 1 for a tangential offset of x_s - S below
@@ -91,6 +97,8 @@ if TYPE_CHECKING:
 #: a point's share of the contact falls from 1 to 0 as the cosine between its own and the
 #: master's normal goes from -FACING_RAMP to 0
 FACING_RAMP = 0.2
+#: a point with at least this share is in full contact (on the other surface, facing it)
+FULL = 1.0 - 1e-12
 #: the contact laws of :class:`ContactPair`
 METHODS = ("augmented-lagrangian", "penalty")
 
@@ -441,27 +449,33 @@ class ContactSet:
         """Indices of the augmented-Lagrangian pairs."""
         return [i for i, p in enumerate(self.pairs) if p.method == "augmented-lagrangian"]
 
-    def penetration(self, i: int) -> float:
-        """The largest penetration max(-g_N) (m, >= 0) of pair i over its points that
-        project onto the other surface, at the last :meth:`update`."""
-        gaps = [p["g"][p["valid"]] for p in self.state[i]]
+    def penetration(self, i: int, edge: bool = False) -> float:
+        """The largest penetration max(-g_N) (m, >= 0) of pair i over its points in full
+        contact (share 1: on the other surface and facing it), at the last :meth:`update`;
+        ``edge``: over the points of the edge ramps (0 < share < 1) instead."""
+        keep = [p["valid"] & ((p["share"] < FULL) if edge else (p["share"] >= FULL))
+                for p in self.state[i]]
+        gaps = [p["g"][k] for p, k in zip(self.state[i], keep, strict=True)]
         gaps = np.concatenate(gaps) if gaps else np.zeros(0)
         return max(0.0, -float(gaps.min())) if len(gaps) else 0.0
 
     def violation(self, i: int) -> float:
-        """How far pair i is from the Lagrange answer (m): the largest penetration, or the
-        largest open gap of a point that still carries pressure (a stale multiplier)."""
+        """How far pair i is from the Lagrange answer (m), over its points in full contact:
+        the largest penetration, or the largest open gap of a point that still carries
+        pressure (a stale multiplier)."""
         worst = self.penetration(i)
         for p in self.state[i]:
-            if p["active"].any():
-                worst = max(worst, float(p["g"][p["active"]].max()))
+            held = p["active"] & (p["share"] >= FULL)
+            if held.any():
+                worst = max(worst, float(p["g"][held].max()))
         return worst
 
     def augment(self, i: int) -> None:
         """Uzawa update of pair i's multipliers at the last :meth:`update`: lambda_N <- p
-        (the raw pressure <lambda_N - eps g_N>, before the share; 0 off the surface)."""
+        (the raw pressure <lambda_N - eps g_N>, before the share) at the points in full
+        contact; 0 elsewhere (the edge ramps act as a penalty)."""
         for k, p in enumerate(self.state[i]):
-            self._lam[i][k] = p["raw"].copy()
+            self._lam[i][k] = np.where(p["share"] >= FULL, p["raw"], 0.0)
 
     def solve(self, newton: Callable[[bool], NewtonResult]) -> NewtonResult:
         """``newton(first)`` (a Newton solve with the multipliers held; ``first`` False for
@@ -609,9 +623,11 @@ class ContactSet:
     # ------------------------------------------------------------------ results
     def results(self) -> dict[str, dict]:
         """Per pair: force_N (total normal force between the surfaces), max_penetration_m
-        (>= 0), active_points (node-facet contacts, both passes), min_gap_m (the smallest
-        gap of a point that projects onto the other surface; < 0: penetration), penalty,
-        h, tangent_entries_dropped (collective)."""
+        (>= 0, over the points in full contact), max_penetration_edge_m (over the points
+        of the edge ramps), active_points (node-facet contacts, both passes), min_gap_m
+        (the smallest gap of a point that projects onto the other surface; < 0:
+        penetration), penalty, h, tangent_entries_dropped, method, augmentations,
+        max_multiplier_Pa (collective)."""
         if not self._built:
             self.build()
         self.update()
@@ -622,7 +638,8 @@ class ContactSet:
             min_gap = float(gaps.min()) if len(gaps) else float("inf")
             out[pair.name] = {
                 "force_N": force,
-                "max_penetration_m": max(0.0, -min_gap),
+                "max_penetration_m": self.penetration(i),
+                "max_penetration_edge_m": self.penetration(i, edge=True),
                 "active_points": int(sum(int(p["active"].sum()) for p in passes)),
                 "min_gap_m": min_gap,
                 "penalty_Pa_per_m": self._eps[i][0],
