@@ -197,3 +197,25 @@ def test_one_evaluation_per_state(pressed):
     assert cs.evaluations == n + 2
     cs._lam[0][0][0] -= 1.0
     pr.w.x.array[:] -= 1e-12
+
+
+def test_edge_ramp_points_act_as_a_penalty(pressed):
+    """A point in an edge ramp (0 < share < 1) gets no multiplier and does not count in
+    the convergence test; its penetration is reported apart (max_penetration_edge_m)."""
+    pr, _ = pressed
+    cs = pr.contact
+    saved = cs.save()
+    cs.update()
+    p = cs.state[0][0]
+    j = int(np.flatnonzero(p["active"])[0])
+    p["share"][j] = 0.5
+    p["g"][j] = -1e-3  # deep below the other surface's edge line
+    assert cs.violation(0) <= AL["penetration_tol"]
+    assert cs.penetration(0, edge=True) == pytest.approx(1e-3)
+    assert cs.penetration(0) < 1e-3
+    cs.augment(0)
+    assert cs._lam[0][0][j] == 0.0 and cs._lam[0][0].max() > 0
+    cs.restore(saved)
+    cs._key = None  # the state above was edited by hand: evaluate again
+    cs.update()
+    assert cs.results()["blocks"]["max_penetration_edge_m"] == 0.0

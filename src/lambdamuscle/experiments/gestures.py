@@ -34,9 +34,11 @@ max_penetration: the larger of the lip-lip penetration and the lips' penetration
 teeth. Lip-lip: when the model has lip contact (``[[contact]]``), the largest penetration of
 its pairs (``problem.contact_results()``), otherwise the crossing of the lips' midsagittal
 surfaces (0 while they are apart); lips-teeth: the largest penetration of the rigid supports
-(``problem.support_penetration``). gesture.json has both apart (``lip_lip_penetration_m``,
-``lip_teeth_penetration_m``, their largest over the run) and the contact results of the
-last step (``contact``: force, penetration, augmentations, ...).
+(``problem.support_penetration``). The lip-lip penetration is over the contact points in
+full contact; the points past the other lip's edge (the contact's edge ramps) are reported
+apart (``max_lip_lip_edge_penetration_over_run_m``). gesture.json has both apart
+(``lip_lip_penetration_m``, ``lip_teeth_penetration_m``, their largest over the run) and
+the contact results of the last step (``contact``: force, penetration, augmentations, ...).
 """
 
 from __future__ import annotations
@@ -192,6 +194,8 @@ class _Recorder:
     support_penetration: float = 0.0
     max_lip_penetration: float = 0.0
     max_support_penetration: float = 0.0
+    #: lip-lip, at the points of the contact's edge ramps (past the other lip's edge)
+    max_edge_penetration: float = 0.0
     last_contact: dict = field(default_factory=dict)
     #: per row: (lip-lip, lips-teeth) penetration (m)
     split: list = field(default_factory=list)
@@ -236,6 +240,8 @@ class _Recorder:
                 self.source = "contact"
                 pen = max(float(r["max_penetration_m"]) for r in res.values())
                 self.last_contact = res
+                self.max_edge_penetration = max(self.max_edge_penetration, *(
+                    float(r.get("max_penetration_edge_m", 0.0)) for r in res.values()))
         self.lip_penetration = max(pen, 0.0)
         # the lips against the teeth: the rigid supports' penetration
         self.support_penetration = 0.0
@@ -303,6 +309,7 @@ def run_gesture(name: str, mesh_dir: str | Path, model: str = "dfm",
         "lip_teeth_penetration_m": rec.support_penetration,
         "max_lip_lip_penetration_over_run_m": rec.max_lip_penetration,
         "max_lip_teeth_penetration_over_run_m": rec.max_support_penetration,
+        "max_lip_lip_edge_penetration_over_run_m": rec.max_edge_penetration,
         "contact": rec.last_contact,
         "signal": res.signum,
         "rest": {k: float(v) for k, v in zip(JSON_KEYS, rec.rows[0][1:], strict=True)}
