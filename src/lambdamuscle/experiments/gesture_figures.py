@@ -125,9 +125,12 @@ def plot_histories(rows: list[list[float]], curves, title: str, path: Path,
             ax.axvline(1e3 * te, color="0.5", lw=0.8, ls=":")
         ax.grid(color="0.9", lw=0.5)
     if ends:
+        lo, hi = axes[0, 0].get_xlim()
+        right = 1e3 * ends[0] > lo + 0.6 * (hi - lo)  # near the right edge: text to the left
         axes[0, 0].annotate("end of command ramp", (1e3 * ends[0], 1.0),
                             xycoords=("data", "axes fraction"), fontsize=7, color="0.4",
-                            ha="left", va="top", xytext=(3, -3), textcoords="offset points")
+                            ha="right" if right else "left", va="top",
+                            xytext=(-3 if right else 3, -3), textcoords="offset points")
     fig.suptitle(title + (f" ({LAW_LABEL.get(law, law)})" if law else ""))
     fig.tight_layout()
     fig.savefig(path, dpi=120)
