@@ -30,9 +30,15 @@ fields/, checkpoints/, summary.json), and
   (midsagittal lip profile, rest and final), ``histories.png`` (the four measures against
   time, the commands marked) and ``gesture.gif`` (an animation).
 
-max_penetration: when the model has lip contact (``[[contact]]``), the largest penetration
-of its pairs (``problem.contact_results()``); otherwise the crossing of the lips' midsagittal
-surfaces (0 while they are apart).
+max_penetration: the larger of the lip-lip penetration and the lips' penetration into the
+teeth. Lip-lip: when the model has lip contact (``[[contact]]``), the largest penetration of
+its pairs (``problem.contact_results()``), otherwise the crossing of the lips' midsagittal
+surfaces (0 while they are apart); lips-teeth: the largest penetration of the rigid supports
+(``problem.support_penetration``). The lip-lip penetration is over the contact points in
+full contact; the points past the other lip's edge (the contact's edge ramps) are reported
+apart (``max_lip_lip_edge_penetration_over_run_m``). gesture.json has both apart
+(``lip_lip_penetration_m``, ``lip_teeth_penetration_m``, their largest over the run) and
+the contact results of the last step (``contact``: force, penetration, augmentations, ...).
 """
 
 from __future__ import annotations
@@ -182,6 +188,17 @@ class _Recorder:
     everywhere: NodeDisplacements | None = None
     max_penetration: float = 0.0
     source: str = "crossing"
+    #: the last values and the largest over the run: lip-lip (contact or crossing) and
+    #: lips-teeth (the supports)
+    lip_penetration: float = 0.0
+    support_penetration: float = 0.0
+    max_lip_penetration: float = 0.0
+    max_support_penetration: float = 0.0
+    #: lip-lip, at the points of the contact's edge ramps (past the other lip's edge)
+    max_edge_penetration: float = 0.0
+    last_contact: dict = field(default_factory=dict)
+    #: per row: (lip-lip, lips-teeth) penetration (m)
+    split: list = field(default_factory=list)
 
     def _start(self, sim, t_first: float, dt_first: float) -> None:
         md = sim.mesh
@@ -200,8 +217,10 @@ class _Recorder:
             self.rows = [r for r in old if r[0] <= t_start + 1e-9 * max(dt_first, 1e-300)]
             if self.rows:
                 self.max_penetration = max(r[-1] for r in self.rows)
+            self.split = []  # the earlier rows' split is not in gesture.csv
         else:
             self.rows = [[0.0, *self._values(sim, rest=True)]]
+            self.split = [(0.0, 0.0)]
         if self.table is not None:
             self.table.rows = [list(r) for r in self.rows]
             self.table.flush()
@@ -213,20 +232,35 @@ class _Recorder:
         pos = dict(zip(self.nodes.tolist(), X + u, strict=True))
         m = measure_lips(self.landmarks, pos)
         pen = m["crossing"]
-        contact = getattr(sim.problem, "contact_results", None)
+        pr = sim.problem
+        contact = getattr(pr, "contact_results", None)
         if callable(contact) and not rest:
             res = contact()
             if res:
                 self.source = "contact"
                 pen = max(float(r["max_penetration_m"]) for r in res.values())
+                self.last_contact = res
+                self.max_edge_penetration = max(self.max_edge_penetration, *(
+                    float(r.get("max_penetration_edge_m", 0.0)) for r in res.values()))
+        self.lip_penetration = max(pen, 0.0)
+        # the lips against the teeth: the rigid supports' penetration
+        self.support_penetration = 0.0
+        surface = getattr(pr, "surface", None)
+        if surface is not None and not rest and getattr(surface, "supports", None):
+            self.support_penetration = max(0.0, max(
+                float(pr.support_penetration(j)) for j in range(len(surface.supports))))
+        self.max_lip_penetration = max(self.max_lip_penetration, self.lip_penetration)
+        self.max_support_penetration = max(self.max_support_penetration,
+                                           self.support_penetration)
         return [m["upper_lip_protrusion"], m["lower_lip_protrusion"], m["aperture_height"],
-                m["aperture_width"], max(pen, 0.0)]
+                m["aperture_width"], max(self.lip_penetration, self.support_penetration)]
 
     def __call__(self, sim, rec) -> None:
         if self.landmarks is None:
             self._start(sim, rec.time, rec.dt)
         row = [float(rec.time), *self._values(sim)]
         self.rows.append(row)
+        self.split.append((self.lip_penetration, self.support_penetration))
         self.max_penetration = max(self.max_penetration, row[-1])
         if self.table is not None:
             self.table.append(row)
@@ -271,6 +305,12 @@ def run_gesture(name: str, mesh_dir: str | Path, model: str = "dfm",
         "steps": res.steps, "newton_iterations": res.summary.get("newton_iterations_this_run"),
         "ranks": comm.size, "max_penetration_over_run_m": rec.max_penetration,
         "penetration_from": rec.source,
+        "lip_lip_penetration_m": rec.lip_penetration,
+        "lip_teeth_penetration_m": rec.support_penetration,
+        "max_lip_lip_penetration_over_run_m": rec.max_lip_penetration,
+        "max_lip_teeth_penetration_over_run_m": rec.max_support_penetration,
+        "max_lip_lip_edge_penetration_over_run_m": rec.max_edge_penetration,
+        "contact": rec.last_contact,
         "signal": res.signum,
         "rest": {k: float(v) for k, v in zip(JSON_KEYS, rec.rows[0][1:], strict=True)}
         if rec.rows and rec.rows[0][0] == 0.0 else None,
@@ -284,7 +324,8 @@ def run_gesture(name: str, mesh_dir: str | Path, model: str = "dfm",
                 from lambdamuscle.experiments.gesture_figures import gesture_figures
 
                 gesture_figures(out, sim.mesh, rec.landmarks, name, model, m, rec.rows,
-                                final_u, rec.frames)
+                                final_u, rec.frames,
+                                rec.split if len(rec.split) == len(rec.rows) else None)
             except Exception as exc:  # pictures are a convenience: report, keep the run
                 print(f"gesture pictures not drawn: {exc}", file=sys.stderr)
         summary["figures_wall_s"] = time.perf_counter() - wall0 - run_wall
