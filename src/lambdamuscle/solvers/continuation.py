@@ -46,6 +46,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lambdamuscle._dolfinx import PETSc
+from lambdamuscle.solvers.collective import any_rank
 from lambdamuscle.solvers.newton import NewtonResult
 
 __all__ = ["ContinuedProblem", "PseudoTransientOptions", "pseudo_transient_solve"]
@@ -142,13 +143,15 @@ def pseudo_transient_solve(solver, options: PseudoTransientOptions | None = None
             shift.scale(mu)
             solver.A.setDiagonal(shift, addv=PETSc.InsertMode.ADD_VALUES)
         t0 = time.perf_counter()
+        raised = False
         try:
             solver.linear.factorise()
         except PETSc.Error:
-            solver.timings["factor"] += time.perf_counter() - t0
+            raised = True
+        solver.timings["factor"] += time.perf_counter() - t0
+        if any_rank(solver.comm, raised):  # decided on all ranks alike
             mu = min(10.0 * max(mu, o.mu_off), o.mu_max)
             continue
-        solver.timings["factor"] += time.perf_counter() - t0
         factorisations += 1
         if solver._linear_solve() < 0:
             mu = min(10.0 * max(mu, o.mu_off), o.mu_max)

@@ -54,6 +54,7 @@ import time
 import numpy as np
 
 from lambdamuscle._dolfinx import MPI, PETSc, dolfinx
+from lambdamuscle.solvers.collective import any_rank
 
 LINEAR_SYSTEMS = ("condensed", "free", "full")
 
@@ -107,6 +108,7 @@ def diagnose_failure(ksp: PETSc.KSP, rank: bool = False) -> str:
     numerically singular matrix, its rank deficiency), or '' when it reports nothing.
     ``rank``: count the null pivots even when MUMPS reported no error (a solve that gave a
     non-finite update)."""
+    raised = False
     try:
         pc = ksp.getPC()
         if pc.getType() not in ("lu", "cholesky") or pc.getFactorSolverType() != "mumps":
@@ -117,6 +119,9 @@ def diagnose_failure(ksp: PETSc.KSP, rank: bool = False) -> str:
         info2 = int(F.getMumpsInfog(2))
         A = ksp.getOperators()[0]
     except PETSc.Error:
+        raised = True
+    # null_pivots below is a collective factorisation: all ranks go there, or none
+    if any_rank(ksp.getComm(), raised):
         return ""
     if info >= 0:
         n = null_pivots(A) if rank else None
@@ -322,7 +327,10 @@ class ReducedSolve:
         indptr, cols, vals = Kcc.getValuesCSR()
         rows = np.repeat(np.arange(len(indptr) - 1), np.diff(indptr))
         cols = np.asarray(cols) - r0
-        if np.any(cols // 2 != rows // 2):
+        comm = Kcc.getComm()
+        # both checks are decided on all ranks together: a rank that gave up alone would
+        # leave the others waiting in the triple product (solvers/collective.py)
+        if any_rank(comm, np.any(cols // 2 != rows // 2)):
             raise PETSc.Error(62)  # coupling between cells: not cell-wise
         blocks = np.zeros((self._n_pairs, 2, 2))
         blocks[rows // 2, rows % 2, cols % 2] = vals
@@ -330,8 +338,8 @@ class ReducedSolve:
         off = blocks[:, 0, 1] * blocks[:, 1, 0]
         det = diag - off
         # relative to its two terms: p (Pa) and J (1) make the entries differ by ~kappa
-        if not np.all(np.abs(det) > 1e-13 * (np.abs(diag) + np.abs(off))):
-            raise PETSc.Error(71)  # a singular cell block
+        if any_rank(comm, not np.all(np.abs(det) > 1e-13 * (np.abs(diag) + np.abs(off)))):
+            raise PETSc.Error(71)  # a singular (or non-finite) cell block
         inv = np.empty_like(blocks)
         inv[:, 0, 0] = blocks[:, 1, 1] / det
         inv[:, 1, 1] = blocks[:, 0, 0] / det

@@ -82,6 +82,7 @@ import numpy as np
 
 from lambdamuscle._dolfinx import MPI, PETSc, dolfinx
 from lambdamuscle.fem.matrix_assembly import CSRMatrixAssembler
+from lambdamuscle.solvers.collective import any_rank, min_over_ranks
 from lambdamuscle.solvers.krylov import (
     LINEAR_SOLVERS,
     choose_iterative,
@@ -362,14 +363,17 @@ class NewtonSolver:
         """Assemble and factorise K(w); False when the factorisation fails."""
         self.assemble_tangent()
         t0 = time.perf_counter()
+        error = ""
         try:
             self.linear.factorise()  # a direct solver's factorisation
         except PETSc.Error as exc:
-            self._have_factor = False
-            self._linear_error = f"PETSc error {exc.ierr} in the factorisation"
-            return False
+            error = f"PETSc error {exc.ierr} in the factorisation"
         finally:
             self.timings["factor"] += time.perf_counter() - t0
+        if any_rank(self.comm, error):  # one rank's error fails the iteration on all
+            self._have_factor = False
+            self._linear_error = error or "PETSc error in the factorisation on another rank"
+            return False
         self._have_factor = True
         self._factor_fresh = True
         self._reset_secant()
@@ -480,6 +484,11 @@ class NewtonSolver:
             reason = self.linear.solve(self.b, self.dw)
         except PETSc.Error as exc:
             self._linear_error = f"PETSc error {exc.ierr} in the solve"
+            reason = SOLVE_RAISED
+        # one rank's error (or reason) is every rank's: the failure decision is collective
+        reason = min_over_ranks(self.comm, reason)
+        if reason == SOLVE_RAISED:
+            self._linear_error = self._linear_error or "PETSc error in the solve on another rank"
             self._have_factor = False
             self.timings["solve"] += time.perf_counter() - t0
             return SOLVE_RAISED

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lambdamuscle._dolfinx import PETSc
+from lambdamuscle.solvers.collective import all_ranks
 from lambdamuscle.solvers.newton import NewtonResult
 
 
@@ -101,6 +102,11 @@ class Steppable:
     def restore_state(self, state) -> None: ...
 
 
+def _comm(problem):
+    """The communicator of ``problem``'s Newton solver (None before it is built: one rank)."""
+    return getattr(getattr(problem, "solver", None), "comm", None)
+
+
 def _rank_text(problem, t: float) -> str:
     """The tangent's rank deficiency at the restored (last converged) state, when the
     problem's solver can tell and it is not zero."""
@@ -145,6 +151,11 @@ def run_steps(problem, control: StepControl,
             except PETSc.Error as exc:  # anything PETSc raises is a failed attempt too
                 result = NewtonResult(False, 0, [], [], f"PETSc error {exc.ierr} in the "
                                       "solve", {})
+            if not all_ranks(_comm(problem), result.converged) and result.converged:
+                # another rank failed (an error raised there only): fail here too
+                result = NewtonResult(False, result.iterations, result.residual_norms,
+                                      result.alphas, "the solve failed on another rank",
+                                      result.timings)
             if result.converged:
                 break
             summary.failed_attempts += 1
