@@ -1,6 +1,6 @@
 """Speed-up of ``lambdamuscle sweep`` on 2 Dask workers against a sequential loop.
 
-Run: .venv/bin/python benchmarks/sweep_speedup.py [--workers 2] [--nx 48]
+Run: .venv/bin/python benchmarks/sweep_speedup.py [--workers 2] [--nx 48] [--out FILE.json]
 Eight runs of the agonist-antagonist pair (examples/antagonist.toml, nx x 2 x 2 cells;
 grid: the antagonist's sigma_max x the agonist's c) are done three times in one process:
 a sequential loop (the sweep's own task function, one run after another), the sweep on a
@@ -11,12 +11,26 @@ each phase's wall time, the speed-up (mean sequential / sweep; the sweep with an
 starting the cluster), the load average through each phase, and the CPU time other
 processes took meanwhile (all busy CPU time, psutil, minus this process tree's), since the
 machine is shared. The sweep's final probe values must equal the loop's.
+
+Per run, the wall AND the CPU seconds of the thread that ran it are recorded in the loop
+and in the workers (the CPU time does not grow when other processes take the cores; the
+wall time does), with the workers first made ready (``warm_workers``: imports, the model's
+problem built once; timed apart). Two checks say where a gap comes from:
+
+- ``pool``: the same runs on a plain ``concurrent.futures`` pool of ``--workers`` spawned
+  processes (warmed by the same function), no Dask: Dask's own share of the gap;
+- ``parallel_kernel``: a fixed pure-CPU kernel (no memory traffic) timed alone and as
+  ``--workers`` processes at once: ``scaling`` = workers x t_alone / t_together is what
+  the cores give at best (2.0 for two free cores; near 1 when the "cores" are two
+  hardware threads of one core, or another job holds one).
 """
 
 from __future__ import annotations
 
 import argparse
+import concurrent.futures as cf
 import json
+import multiprocessing as mp
 import os
 import tempfile
 import threading
@@ -30,7 +44,8 @@ import psutil  # noqa: E402
 
 from lambdamuscle.bench.machine import describe  # noqa: E402
 from lambdamuscle.sweep import expand_grid, parse_grid, run_sweep  # noqa: E402
-from lambdamuscle.sweep.task import run_point  # noqa: E402
+from lambdamuscle.sweep.engine import LOCAL_CONFIG, warm_workers  # noqa: E402
+from lambdamuscle.sweep.task import THREAD_ENV, run_point, warm_up  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 MODEL = REPO / "examples" / "antagonist.toml"
@@ -101,10 +116,66 @@ def loop(points, over, root: Path) -> list[dict]:
     return rows
 
 
+def _kernel(n: int = 3_000_000) -> tuple[float, float]:
+    """A fixed pure-Python CPU load (integer arithmetic, no memory traffic): (wall, CPU) s."""
+    t, c = time.perf_counter(), time.process_time()
+    x = 0
+    for i in range(n):
+        x = (x * 31 + i) & 0xFFFF
+    return time.perf_counter() - t, time.process_time() - c
+
+
+def parallel_kernel(workers: int) -> dict:
+    """The kernel alone, then ``workers`` copies at once in spawned processes."""
+    ctx = mp.get_context("spawn")
+    with cf.ProcessPoolExecutor(workers, mp_context=ctx) as ex:
+        list(ex.map(_kernel, [1000] * workers))  # the processes started
+        alone = ex.submit(_kernel).result()
+        together = list(ex.map(_kernel, [3_000_000] * workers))
+    t_together = max(w for w, _ in together)
+    return {"alone_wall_s": round(alone[0], 3), "alone_cpu_s": round(alone[1], 3),
+            "together_wall_s": [round(w, 3) for w, _ in together],
+            "together_cpu_s": [round(c, 3) for _, c in together],
+            "scaling": round(workers * alone[0] / t_together, 3),
+            # CPU seconds per kernel together / alone: ~1 where each process has a core of
+            # its own, ~workers where they share one core's throughput (hardware threads)
+            "cpu_inflation": round(sum(c for _, c in together) / len(together) / alone[1],
+                                   3)}
+
+
+def _pool_run(args):
+    return run_point(*args)
+
+
+def pool(points, over, root: Path, workers: int) -> tuple[list[dict], float, float]:
+    """The runs on a plain pool of spawned processes: rows, start + warm-up s, runs s."""
+    ctx = mp.get_context("spawn")
+    t = time.perf_counter()
+    ex = cf.ProcessPoolExecutor(workers, mp_context=ctx)
+    with ex:
+        list(ex.map(warm_up, [str(MODEL)] * workers,
+                    [[*over, *points[0].overrides]] * workers))
+        start = time.perf_counter() - t
+        t = time.perf_counter()
+        rows = list(ex.map(_pool_run, [(str(MODEL), [*over, *p.overrides],
+                                        str(root / p.name), p.index, p.params)
+                                       for p in points]))
+        runs = time.perf_counter() - t
+    return rows, start, runs
+
+
+def _per_run(rows) -> dict:
+    wall = [round(r["wall_s"], 3) for r in rows]
+    cpu = [round(r["cpu_s"], 3) for r in rows]
+    return {"wall_s": wall, "cpu_s": cpu, "mean_wall_s": round(sum(wall) / len(wall), 3),
+            "mean_cpu_s": round(sum(cpu) / len(cpu), 3)}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--nx", type=int, default=48)
+    ap.add_argument("--out", type=Path, default=RESULTS, help="the JSON written")
     args = ap.parse_args()
     over = [f"mesh.parameters.nx={args.nx}", "mesh.parameters.ny=2", "mesh.parameters.nz=2"]
     axes = parse_grid(GRID)
@@ -118,29 +189,47 @@ def main() -> None:
     with Meter() as m:
         seq = loop(points, over, tmp / "seq1")
     phases["sequential_1"] = m.stop()
+    import dask
     from distributed import Client, LocalCluster
 
-    from lambdamuscle.sweep.task import THREAD_ENV
     with Meter() as m:
         t = time.perf_counter()
-        cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, env=dict(THREAD_ENV))
+        with dask.config.set({**LOCAL_CONFIG,
+                              "distributed.nanny.pre-spawn-environ": dict(THREAD_ENV)}):
+            cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1,
+                                   processes=True, dashboard_address=None,
+                                   env=dict(THREAD_ENV))
         client = Client(cluster)
         start_s = time.perf_counter() - t
         t = time.perf_counter()
+        warmed = warm_workers(client, MODEL, [*over, *points[0].overrides])
+        warm_s = time.perf_counter() - t
+        t = time.perf_counter()
         res = run_sweep(MODEL, axes, tmp / "sweep", overrides=over, client=client,
-                        progress=False)
+                        progress=False, warm=False)
         sweep_s = time.perf_counter() - t
         phases["sweep"] = m.stop()
     client.close()
     cluster.close()
-    phases["sweep"].update(cluster_start_s=round(start_s, 3), runs_s=round(sweep_s, 3))
+    phases["sweep"].update(cluster_start_s=round(start_s, 3), warm_up_s=round(warm_s, 3),
+                           runs_s=round(sweep_s, 3),
+                           warm_up_per_worker=[{k: (round(v, 3) if isinstance(v, float)
+                                                    else v) for k, v in w.items()}
+                                               for w in warmed])
     assert res.failed == 0, res.rows
     with Meter() as m:
-        loop(points, over, tmp / "seq2")
+        prow, pool_start, pool_s = pool(points, over, tmp / "pool", args.workers)
+        phases["pool"] = m.stop()
+    phases["pool"].update(start_and_warm_up_s=round(pool_start, 3), runs_s=round(pool_s, 3))
+    assert all(r["status"] == "ok" for r in prow), prow
+    with Meter() as m:
+        seq2 = loop(points, over, tmp / "seq2")
     phases["sequential_2"] = m.stop()
-    for a, b in zip(seq, res.rows, strict=True):
-        assert abs(a["junction_ux_m"] - b["junction_ux_m"]) <= 1e-12 * abs(a["junction_ux_m"])
+    kernel = parallel_kernel(args.workers)
+    for a, b, c in zip(seq, res.rows, prow, strict=True):
+        for other in (b, c):
+            assert abs(a["junction_ux_m"] - other["junction_ux_m"]) <= \
+                1e-12 * abs(a["junction_ux_m"])
     seq_mean = (phases["sequential_1"]["wall_s"] + phases["sequential_2"]["wall_s"]) / 2
     out = {
         "what": f"8 antagonist runs (nx={args.nx}, 2x2 cross-section), sequential loop vs "
@@ -148,21 +237,32 @@ def main() -> None:
         "date_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime()),
         "warmup_s": round(warm, 3), "load_average_at_start": load_start, "phases": phases,
         "speedup_runs": round(seq_mean / phases["sweep"]["runs_s"], 3),
+        "speedup_with_warm_up": round(seq_mean / (phases["sweep"]["runs_s"] + warm_s), 3),
         "speedup_with_cluster_start": round(seq_mean / phases["sweep"]["wall_s"], 3),
-        "run_wall_s_sequential": [round(r["wall_s"], 3) for r in seq],
-        "run_wall_s_sweep": [round(r["wall_s"], 3) for r in res.rows],
+        "speedup_pool_runs": round(seq_mean / pool_s, 3),
+        "per_run": {"sequential_1": _per_run(seq), "sweep": _per_run(res.rows),
+                    "pool": _per_run(prow), "sequential_2": _per_run(seq2)},
+        "parallel_kernel": kernel,
         "target": ">= 1.7 on 2 workers", "machine": describe(),
     }
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text(json.dumps(out, indent=1))
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(out, indent=1))
     for k, v in phases.items():
         print(f"{k:13s} wall {v['wall_s']:7.2f} s  load(1 min) mean {v['loadavg_1min_mean']:5.2f}"
               f" max {v['loadavg_1min_max']:5.2f}  others used {v['others_cores_mean']:4.2f} "
               "cores")
-    print(f"sweep: cluster start {start_s:.2f} s, runs {sweep_s:.2f} s")
-    print(f"speed-up (mean sequential / sweep runs) = {out['speedup_runs']:.2f}x; "
-          f"with the cluster start {out['speedup_with_cluster_start']:.2f}x (target >= 1.7)")
-    print(f"written {RESULTS}")
+    print(f"sweep: cluster start {start_s:.2f} s, warm-up {warm_s:.2f} s, runs {sweep_s:.2f} s;"
+          f" plain pool: start + warm-up {pool_start:.2f} s, runs {pool_s:.2f} s")
+    for k, v in out["per_run"].items():
+        print(f"  per run {k:13s} wall {v['mean_wall_s']:6.3f} s  CPU {v['mean_cpu_s']:6.3f} s")
+    print(f"parallel kernel: {args.workers} at once give {kernel['scaling']:.2f}x one "
+          f"(alone {kernel['alone_wall_s']:.2f} s, together {kernel['together_wall_s']} s; "
+          f"CPU per kernel x{kernel['cpu_inflation']:.2f} together)")
+    print(f"speed-up (mean sequential / sweep runs) = {out['speedup_runs']:.2f}x; with the "
+          f"warm-up {out['speedup_with_warm_up']:.2f}x; with the cluster start "
+          f"{out['speedup_with_cluster_start']:.2f}x; plain pool {out['speedup_pool_runs']:.2f}x"
+          " (target >= 1.7)")
+    print(f"written {args.out}")
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ from lambdamuscle.mesh.face_muscles import (
     add_face_muscle_sets,
     read_face_muscles,
     read_fibre_macro,
+    side_muscles_named,
     union_cell_set,
 )
 from lambdamuscle.mesh.generators import box_mesh
@@ -188,11 +189,15 @@ def test_vertices_outside_warn_with_muscle_node_and_distance(tmp_path, caplog):
              "114013 4.5e-3 -1.5e-3 2e-3\n")
     fm = read_face_muscles(_write(tmp_path, nodes=nodes))
     md = box_mesh(4e-3, 4e-3, 4e-3, 4, 4, 4, origin=(0.0, -3e-3, 0.0))
-    with pytest.warns(FaceMuscleWarning, match=r"face muscles: fibre vertices outside the "
-                                               r"mesh \(distance to its surface\): RIS_left: 1 "
-                                               r"of 3 \(node 114013 at 0.50 mm\); RIS_right"):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         report = add_face_muscle_sets(md, fm, radius=0.0)
-    assert "node 114013 at 0.50 mm" in caplog.text
+    # one short warning, no log line besides it
+    texts = [str(w.message) for w in caught if issubclass(w.category, FaceMuscleWarning)]
+    assert texts == ["face muscles: fibre vertices outside the mesh: RIS_left 1 of 3 (up to "
+                     "0.50 mm, node 114013); RIS_right 3 of 3 (up to 0.71 mm, node 114013)"]
+    # (0.71 mm = the corner distance hypot(0.5, 0.5) mm of the vertex at x = 4.5, y = 1.5 mm)
+    assert caplog.text == ""
     assert report["RIS_left"]["outside"] == [(114013, pytest.approx(0.5e-3))]
     assert report["RIS_left"]["cells"] == 4  # x from 0.5 to 4 mm: the 4 cells of its row
     # the mirrored right fibre (y = +1.5 mm) lies outside the box (y < 1 mm) altogether
@@ -209,7 +214,7 @@ def test_badin_sets_counts_and_unions():
         face = load_badin_face(require_badin())
     md, rep = face.mesh, face.muscle_report
     outside = [str(w.message) for w in caught if issubclass(w.category, FaceMuscleWarning)]
-    assert len(outside) == 1 and "BUC_left: 7 of 12 (node 114021 at 4.05 mm" in outside[0]
+    assert len(outside) == 1 and "BUC_left 7 of 12 (up to 4.05 mm, node 114021)" in outside[0]
     assert len(rep) == 22
     for m in face.muscles.muscles:
         left, right = md.cell_sets[f"{m}_left"], md.cell_sets[f"{m}_right"]
@@ -238,3 +243,43 @@ def test_badin_sets_counts_and_unions():
     assert "6S+DLI" in md.cell_sets and len(f.polylines) == 1 + 4
     with pytest.raises(FaceMuscleError, match="'tissue' has no fibre polylines"):
         lm.muscle_fibres(md, "tissue")
+
+
+def test_only_the_named_muscles_are_built_and_warned_about(tmp_path):
+    nodes = ("114011 0.5e-3 -1.5e-3 2e-3\n114012 2e-3 -1.5e-3 2e-3\n"
+             "114013 4.5e-3 -1.5e-3 2e-3\n")
+    fm = read_face_muscles(_write(tmp_path, nodes=nodes))
+    md = box_mesh(4e-3, 4e-3, 4e-3, 4, 4, 4, origin=(0.0, -3e-3, 0.0))
+    md.cell_sets["oop_7M"] = np.arange(3)
+    assert side_muscles_named(fm, ["RIS"]) == ["RIS_left", "RIS_right"]
+    assert side_muscles_named(fm, ["tissue+RIS_left", "7M"], md) is None  # tissue unknown
+    md.cell_sets["tissue"] = np.arange(3, 6)
+    assert side_muscles_named(fm, ["tissue+RIS_left", "7M"], md) == ["RIS_left"]
+    assert side_muscles_named(fm, ["RISS"], md) is None  # misspelt: all, for its error
+    assert side_muscles_named(fm, ["RIS+"], md) is None
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        report = add_face_muscle_sets(md, fm, radius=0.0, only=["tissue", "7M"])
+    assert report == {} and "RIS_left" not in md.cell_sets and "RIS" not in md.cell_sets
+    assert not [w for w in caught if issubclass(w.category, FaceMuscleWarning)]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        report = add_face_muscle_sets(md, fm, radius=0.0, only=["RIS_left"])
+    assert list(report) == ["RIS_left"] and "RIS_right" not in md.cell_sets
+    np.testing.assert_array_equal(md.cell_sets["RIS"], md.cell_sets["RIS_left"])
+    texts = [str(w.message) for w in caught if issubclass(w.category, FaceMuscleWarning)]
+    assert len(texts) == 1 and "RIS_left 1 of 3" in texts[0] and "RIS_right" not in texts[0]
+
+
+def test_the_warning_is_given_on_rank_0_only(tmp_path, monkeypatch):
+    from lambdamuscle.mesh import face_muscles
+
+    nodes = "114011 0.5e-3 -1.5e-3 2e-3\n114012 2e-3 -1.5e-3 2e-3\n114013 4.5e-3 -1.5e-3 2e-3\n"
+    fm = read_face_muscles(_write(tmp_path, nodes=nodes))
+    md = box_mesh(4e-3, 4e-3, 4e-3, 4, 4, 4, origin=(0.0, -3e-3, 0.0))
+    monkeypatch.setattr(face_muscles, "_on_first_rank", lambda: False)  # as on rank 1
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        report = add_face_muscle_sets(md, fm, radius=0.0)
+    assert report["RIS_left"]["outside"]  # still in the report
+    assert not [w for w in caught if issubclass(w.category, FaceMuscleWarning)]

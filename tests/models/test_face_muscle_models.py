@@ -73,3 +73,14 @@ def test_unknown_muscle_name(tmp_path, name, fragments):
         _mesh(raw, tmp_path)
     for f in fragments:
         assert f in str(info.value), str(info.value)
+
+
+def test_only_the_face_muscles_a_model_names_are_built(tmp_path):
+    """A model on the risorius builds its two sides and no other face muscle; one on the
+    7M ring alone (the bundled fig3 files) builds none."""
+    _, md = _mesh(_raw(tmp_path, ["RIS_left", "7M"]), tmp_path)
+    built = {k for k in md.set_polylines if k.endswith(("_left", "_right"))}
+    assert built == {"RIS_left"} and "RIS" in md.cell_sets and "BUC" not in md.cell_sets
+    raw = _raw(tmp_path, ["muscle"])
+    _, md = _mesh(raw, tmp_path)
+    assert not [k for k in md.cell_sets if k.endswith(("_left", "_right"))]

@@ -41,6 +41,10 @@ def test_two_points_on_two_workers_table_reads_with_pandas(tmp_path):
     assert list(df["muscles[1].parameters.c"]) == [100, 124]
     assert list(df["folder"]) == ["run-0000_c=100", "run-0001_c=124"]
     assert (df["wall_s"] > 0).all() and list(df["time_s"]) == pytest.approx([0.2, 0.2])
+    # the CPU time of the run's own thread: positive, and never above its wall time
+    assert ((df["cpu_s"] > 0) & (df["cpu_s"] <= df["wall_s"] * 1.01)).all()
+    assert res.warm_up and all(w["error"] == "" and w["cpu_s"] > 0 for w in res.warm_up)
+    assert len({w["pid"] for w in res.warm_up}) == 2  # each of the 2 workers made ready
     # each row's probes are the last row of that run's own results.csv
     for _, r in df.iterrows():
         own = pd.read_csv(tmp_path / "sw" / r["folder"] / "results.csv").iloc[-1]
@@ -70,7 +74,8 @@ def test_restart_skips_finished_runs_and_reruns_the_rest(tmp_path, client):
     again = run_sweep(MODEL, axes, tmp_path, overrides=TINY, client=client, progress=False)
     assert (again.ran, again.skipped, again.failed) == (2, 2, 2)
     after = pd.read_csv(tmp_path / "sweep.csv")
-    pd.testing.assert_frame_equal(before.drop(columns="wall_s"), after.drop(columns="wall_s"))
+    timed = ["wall_s", "cpu_s"]
+    pd.testing.assert_frame_equal(before.drop(columns=timed), after.drop(columns=timed))
     for f, ok in zip(before["folder"], before["status"] == "ok", strict=True):
         same = (tmp_path / f / "results.csv").stat().st_mtime_ns == stamps[f]
         assert same == ok  # finished runs untouched, failed ones run again
@@ -108,3 +113,12 @@ def test_a_sweep_folder_in_use_and_a_missing_model_are_errors(tmp_path):
             run_sweep(MODEL, axes, tmp_path / "busy", progress=False)
     finally:
         held.release()
+
+
+def test_warm_up_reports_a_model_that_cannot_be_built(tmp_path):
+    from lambdamuscle.sweep.task import warm_up
+
+    ok = warm_up(str(MODEL), TINY)
+    assert ok["error"] == "" and ok["wall_s"] >= ok["cpu_s"] * 0.99 > 0
+    bad = warm_up(str(MODEL), [*TINY, "analysis.newton.max_iterations='many'"])
+    assert "max_iterations" in bad["error"]  # never raises: the runs report it too

@@ -44,6 +44,9 @@ def configure(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scheduler", metavar="ADDRESS", default=None,
                    help="run on the workers of this Dask scheduler instead of a local "
                         "cluster (default: none)")
+    p.add_argument("--no-warm-up", action="store_true",
+                   help="do not first make each worker ready (imports, the model's problem "
+                        "built once) before the runs (default: warm up)")
     p.add_argument("--no-progress", action="store_true",
                    help="no progress bar (default: a bar when stderr is a terminal)")
     p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
@@ -78,6 +81,7 @@ def sweep_command(args: argparse.Namespace) -> int:
         load_model(path, args.overrides)  # the model and the --set values are valid
         result = run_sweep(path, axes, args.out, overrides=args.overrides,
                            scheduler=args.scheduler, workers=args.workers,
+                           warm=not args.no_warm_up,
                            progress=False if args.no_progress else None)
     except (SweepError, ModelFileError) as exc:
         _say(f"lambdamuscle sweep: error: {exc}")

@@ -37,10 +37,10 @@ entries are refused) and every error names the file, the line and the value.
 from __future__ import annotations
 
 import difflib
-import logging
 import os
 import re
 import stat
+import sys
 import warnings
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -53,6 +53,7 @@ __all__ = [
     "FACE_MUSCLE_RADIUS",
     "FaceMuscleWarning",
     "add_face_muscle_sets",
+    "side_muscles_named",
     "muscle_fibres",
     "union_cell_set",
     "FaceMuscleError",
@@ -95,7 +96,6 @@ _FIBER = re.compile(r"^FIBER\s*\(\s*([^,()]+?)\s*,\s*([^,()]+?)\s*,\s*([^,()]+?)
 _ACTIV = re.compile(r"^ACTIV\s*\(\s*([^()]+?)\s*\)\s*=\s*(\S+)\s*$", re.IGNORECASE)
 
 
-_log = logging.getLogger(__name__)
 
 
 class FaceMuscleWarning(UserWarning):
@@ -444,8 +444,37 @@ def _ring_polyline(md, name: str) -> None:
     md.set_polylines[name] = [loop]
 
 
-def add_face_muscle_sets(md, muscles: FaceMuscles, radius: float = FACE_MUSCLE_RADIUS
-                         ) -> dict[str, dict]:
+def _on_first_rank() -> bool:
+    """Rank 0 of MPI's world, or True where mpi4py is not in use (no import for it)."""
+    mpi = sys.modules.get("mpi4py.MPI")
+    return mpi is None or not mpi.Is_initialized() or mpi.COMM_WORLD.rank == 0
+
+
+def side_muscles_named(muscles: FaceMuscles, names: Iterable[str], md=None) -> list[str] | None:
+    """The side-muscles (``"RIS_left"``) that ``names`` ask for: a side by its name, a muscle
+    (``"RIS"``) as both of its sides, the parts of a union (``"OOP+MENT"``, a list). None
+    (all of them) when a part is none of these and not a cell set of ``md`` (a ring, by its
+    name or its own: ``"oop_7M"``, ``"7M"``), or a union is malformed: a misspelt name,
+    whose error (raised where the name is used) then lists every muscle."""
+    sides = set(muscles.names)
+    wanted: set[str] = set()
+    for name in names:
+        try:
+            parts = split_muscle_names(name)
+        except FaceMuscleError:  # reported where the name is used, with its field
+            return None
+        for part in parts:
+            if part in sides:
+                wanted.add(part)
+            elif part in muscles.muscles:
+                wanted.update(f"{part}_{s}" for s in SIDES if f"{part}_{s}" in sides)
+            elif md is None or not (part in md.cell_sets or RING_PREFIX + part in md.cell_sets):
+                return None
+    return [n for n in muscles.names if n in wanted]
+
+
+def add_face_muscle_sets(md, muscles: FaceMuscles, radius: float = FACE_MUSCLE_RADIUS,
+                         only: Iterable[str] | None = None) -> dict[str, dict]:
     """Make each side-muscle a cell set of ``md`` with its fibres (``md.set_polylines``):
     ``"RIS_left"``, ``"RIS_right"`` and ``"RIS"`` (both). A muscle's cells are those its
     fibres pass through and those whose centroid lies within ``radius`` of a fibre
@@ -457,9 +486,16 @@ def add_face_muscle_sets(md, muscles: FaceMuscles, radius: float = FACE_MUSCLE_R
     face gives its OOP; 3 mm gives 1.8 cm^3, 6 mm (the distance ArtiSynth's
     ``addElementsNearFibres`` uses in BadinFemMuscleFaceDemo) 9.1 cm^3, twice the ring.
 
-    Warns once (:class:`FaceMuscleWarning` and a log line) when fibre vertices lie outside
-    the mesh, naming for each muscle the vertices and their distances to the mesh surface. Returns
-    per side-muscle: cells, cells passed through, vertices outside."""
+    ``only``: the names a model uses (cell sets, muscles, unions); only the side-muscles they
+    name are built (:func:`side_muscles_named`; all of them when a name is unknown, or with
+    ``only = None``). A side-muscle costs a search of the cells near its fibres, so a model
+    on the ``7M`` ring alone builds none.
+
+    Warns once, on MPI rank 0 only (one :class:`FaceMuscleWarning` per load), when fibre
+    vertices of the muscles built lie outside the mesh: per muscle how many and the
+    farthest distance to the mesh surface; the vertices and distances are in the returned
+    report. Returns per side-muscle built: cells, cells passed through, vertices outside
+    (node id, distance in m)."""
     from lambdamuscle.mesh.polyline_cells import (
         cells_near_polylines,
         distance_to_boundary,
@@ -468,7 +504,8 @@ def add_face_muscle_sets(md, muscles: FaceMuscles, radius: float = FACE_MUSCLE_R
 
     report: dict[str, dict] = {}
     notes: list[str] = []
-    for name in muscles.names:
+    build = None if only is None else side_muscles_named(muscles, only, md)
+    for name in muscles.names if build is None else build:
         polys = muscles.fibres[name]
         cells, through = cells_near_polylines(md, polys, radius)
         ids, first = np.unique([i for t in muscles.node_ids[name] for i in t],
@@ -482,18 +519,19 @@ def add_face_muscle_sets(md, muscles: FaceMuscles, radius: float = FACE_MUSCLE_R
         if len(out):
             dist = distance_to_boundary(md, verts[out])
             outside = [(int(ids[k]), float(d)) for k, d in zip(out, dist, strict=True)]
-            notes.append(f"{name}: {len(out)} of {len(verts)} (" + ", ".join(
-                f"node {i} at {d * 1e3:.2f} mm" for i, d in outside) + ")")
+            far = max(outside, key=lambda o: o[1])
+            notes.append(f"{name} {len(out)} of {len(verts)} (up to {far[1] * 1e3:.2f} mm, "
+                         f"node {far[0]})")
         md.cell_sets[name] = cells
         md.set_polylines[name] = [p.copy() for p in polys]
         report[name] = {"cells": len(cells), "through": len(through), "outside": outside}
-    if notes:
-        msg = ("face muscles: fibre vertices outside the mesh (distance to its surface): "
-               + "; ".join(notes))
-        _log.warning(msg)
-        warnings.warn(msg, FaceMuscleWarning, stacklevel=2)
+    if notes and _on_first_rank():
+        warnings.warn("face muscles: fibre vertices outside the mesh: " + "; ".join(notes),
+                      FaceMuscleWarning, stacklevel=2)
     for base in muscles.muscles:
-        sides = [f"{base}_{s}" for s in SIDES if f"{base}_{s}" in muscles.fibres]
+        sides = [f"{base}_{s}" for s in SIDES if f"{base}_{s}" in report]
+        if not sides:
+            continue
         md.cell_sets[base] = np.unique(np.concatenate([md.cell_sets[s] for s in sides]))
         md.set_polylines[base] = [p.copy() for s in sides for p in md.set_polylines[s]]
     return report

@@ -104,16 +104,18 @@ def _length(v, path, dim: str = "length") -> float:
 
 
 def _badin_face(folder: Path, ring: str, muscle_radius: float = 4e-3,
-                refine: int = 1) -> MeshData:
+                refine: int = 1, names=None) -> MeshData:
     """The Badin face data in ``folder`` (:mod:`lambdamuscle.models.badin_face`): its sets,
     ring fibres on the orbicularis oris ring ``ring``, whose cells are also the set
     ``muscle``, and the face muscles (``RIS_left``, ``RIS_right``, ``RIS``, ...: cells within
-    ``muscle_radius`` of their fibres, fibre polylines in ``md.set_polylines``)."""
+    ``muscle_radius`` of their fibres, fibre polylines in ``md.set_polylines``): only those
+    ``names`` (the model's cell-set names) name, all with None."""
     from lambdamuscle.mesh.face_muscles import FaceMuscleError
     from lambdamuscle.models.badin_face import FaceDataError, load_badin_face
 
     try:
-        face = load_badin_face(folder, ring, muscle_radius, refine)
+        wanted = None if names is None else [n for n in names if n != "muscle"]  # the ring
+        face = load_badin_face(folder, ring, muscle_radius, refine, muscles=wanted)
     except (FaceDataError, MeshReadError, MeshQualityError, FibreError,
             FaceMuscleError) as exc:
         msg = str(exc)
@@ -125,7 +127,7 @@ def _badin_face(folder: Path, ring: str, muscle_radius: float = 4e-3,
     return md
 
 
-def _generate(gen: str, params: dict, folder: Path = Path(".")) -> MeshData:
+def _generate(gen: str, params: dict, folder: Path = Path("."), names=None) -> MeshData:
     a = _generator_args(gen, params)
     p = ("mesh", "parameters")
     if gen == "badin-face":
@@ -133,7 +135,7 @@ def _generate(gen: str, params: dict, folder: Path = Path(".")) -> MeshData:
             raise ModelFileError("allowed: 1 (the face as read), 2 or 4 (each cell edge split "
                                  "into 2 or 4: 8 or 64 times the cells)",
                                  path=(*p, "refine"), value=a["refine"])
-        return _badin_face(folder, a["ring"], a["muscle_radius"], a["refine"])
+        return _badin_face(folder, a["ring"], a["muscle_radius"], a["refine"], names)
     if gen == "box":
         n = a["nx"] * a["ny"] * a["nz"] * (1 if a["cell_type"] == "hexahedron" else 6)
         if n > MAX_CELLS:
@@ -400,6 +402,15 @@ def _fibres(model: Model, md: MeshData) -> None:
         md.cell_fibres = field
 
 
+def _set_names(model: Model) -> list[str]:
+    """Every cell-set name the model's materials, muscles and mesh.cell_sets name (the
+    generator builds only the face muscles among them)."""
+    names = [m.cell_set for m in model.materials] + [mu.cell_set for mu in model.muscles]
+    for spec in model.spec.mesh.cell_sets.values():  # the sources that name other sets
+        names += [*(spec.union or []), *spec.exclude] + ([spec.mesh] if spec.mesh else [])
+    return names
+
+
 def build_mesh(model: Model) -> MeshData:
     """The model's mesh with its sets and fibres (errors name the model file and field)."""
     try:
@@ -413,7 +424,7 @@ def _build_mesh(model: Model) -> MeshData:
     if m.file is not None:
         md = _read(model)
     else:
-        md = _generate(m.generator, m.parameters, model.data_folder)
+        md = _generate(m.generator, m.parameters, model.data_folder, _set_names(model))
         if m.scale != 1.0:
             md = md.copy(points=md.points * m.scale,
                          set_polylines={k: [p * m.scale for p in v]

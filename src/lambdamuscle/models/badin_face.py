@@ -39,6 +39,7 @@ Models), loaded from a folder laid out like ``../shared/data/badin-face/``.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -157,10 +158,13 @@ def teeth_surface_nodes(md: MeshData) -> np.ndarray:
 
 
 def load_badin_face(folder: str | Path, ring: str = "7M",
-                    muscle_radius: float = FACE_MUSCLE_RADIUS, refine: int = 1) -> FaceModelData:
+                    muscle_radius: float = FACE_MUSCLE_RADIUS, refine: int = 1,
+                    muscles: Iterable[str] | None = None) -> FaceModelData:
     """The face in ``folder`` (module notes); ``refine`` > 1 splits every cell edge into that
     many parts (a power of 2), sets, fibres, muscle polylines and lip points carried over
-    (:mod:`lambdamuscle.mesh.refine`)."""
+    (:mod:`lambdamuscle.mesh.refine`). ``muscles``: the cell-set and muscle names the caller
+    will use; only the face muscles among them are made cell sets (all with None;
+    :func:`~lambdamuscle.mesh.face_muscles.add_face_muscle_sets`)."""
     folder = Path(folder)
     if not folder.is_dir():
         raise FaceDataError(f"face model folder {folder} does not exist")
@@ -202,9 +206,10 @@ def load_badin_face(folder: str | Path, ring: str = "7M",
     md.node_sets["commissure_left"] = np.array([left])
     md.node_sets["commissure_right"] = np.array([right])
     lip_contact_surfaces(md, folder, z_slit)  # upper_lip_contact, lower_lip_contact
+    wanted = None if muscles is None else list(muscles)
     muscles = report = None
     if (folder / NODE_FILE).exists() or (folder / MACRO_FILE).exists():
         muscles = read_face_muscles(folder)
-        report = add_face_muscle_sets(md, muscles, muscle_radius)
+        report = add_face_muscle_sets(md, muscles, muscle_radius, only=wanted)
     return FaceModelData(refine_by_factor(md, refine), muscle, up, lo, z_slit=z_slit,
                          muscles=muscles, muscle_report=report)

@@ -54,7 +54,7 @@ class FaceSetup:
 def badin_setup(folder: str | Path, ring: str = "7M") -> FaceSetup:
     from lambdamuscle.models.badin_face import TEETH_FACING, load_badin_face
 
-    f = load_badin_face(folder, ring)
+    f = load_badin_face(folder, ring, muscles=())  # the ring and tissue: no face muscles
     return FaceSetup("badin-face", f.mesh, f.muscle_set, "tissue", f.fixed_sets,
                      f.upper_lip_node, f.lower_lip_node, teeth_set="teeth_surface",
                      teeth_facing=TEETH_FACING, teeth="contact", model_name="badin_face",

@@ -29,11 +29,16 @@ from pathlib import Path
 from lambdamuscle.io.atomic import atomic_write_text
 from lambdamuscle.io.run_folder import FolderError, RunFolder
 from lambdamuscle.sweep.grid import GridAxis, SweepError, SweepPoint, expand_grid
-from lambdamuscle.sweep.task import THREAD_ENV, completed_row, run_point
+from lambdamuscle.sweep.task import THREAD_ENV, completed_row, run_point, warm_up
 
-__all__ = ["SweepResult", "SweepTable", "run_sweep"]
+__all__ = ["SweepResult", "SweepTable", "run_sweep", "warm_workers"]
 
-HEAD = ["run", "folder", "status", "error", "wall_s", "steps", "time_s", "newton_iterations"]
+HEAD = ["run", "folder", "status", "error", "wall_s", "cpu_s", "steps", "time_s",
+        "newton_iterations"]
+#: Dask settings of the local cluster: one failure retried, and no statistical profiler
+#: (it samples each worker's task thread every 10 ms, taking the GIL from the run)
+LOCAL_CONFIG = {"distributed.scheduler.allowed-failures": 1,
+                "distributed.worker.profile.enabled": False}
 
 
 def _cell(v):
@@ -85,6 +90,8 @@ class SweepResult:
     skipped: int = 0
     failed: int = 0
     points: list[SweepPoint] = field(default_factory=list)
+    #: per worker: what making it ready took (:func:`~lambdamuscle.sweep.task.warm_up`)
+    warm_up: list[dict] = field(default_factory=list)
 
 
 def _client(scheduler: str | None, workers: int | None):
@@ -102,12 +109,29 @@ def _client(scheduler: str | None, workers: int | None):
     n = workers if workers is not None else (os.cpu_count() or 1)
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise SweepError(f"--workers = {workers!r}: allowed: a whole number >= 1")
-    with dask.config.set({"distributed.scheduler.allowed-failures": 1,
+    with dask.config.set({**LOCAL_CONFIG,
                           "distributed.nanny.pre-spawn-environ": dict(THREAD_ENV)}):
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                dashboard_address=None, silence_logs=logging.ERROR,
                                env=dict(THREAD_ENV))
     return Client(cluster), cluster
+
+
+def warm_workers(client, model_file: Path, overrides: list[str]) -> list[dict]:
+    """:func:`warm_up` once on each worker the client has now (as a task pinned to it, in
+    the thread the runs use); what each took."""
+    addresses = list(client.scheduler_info().get("workers", {}))
+    futures = [client.submit(warm_up, str(model_file), overrides, workers=[a],
+                             allow_other_workers=False, pure=False,
+                             key=f"lambdamuscle-warm-{i}-{os.getpid()}-{id(overrides)}")
+               for i, a in enumerate(addresses)]
+    done = []
+    for fut in futures:
+        try:
+            done.append(fut.result())
+        except Exception as exc:  # a worker lost while warming: its runs will say so
+            done.append({"error": f"{type(exc).__name__}: {exc}"})
+    return done
 
 
 def _progress(show: bool):
@@ -131,12 +155,16 @@ def _progress(show: bool):
 def run_sweep(model_file: str | Path, axes: Sequence[GridAxis], out: str | Path, *,
               overrides: Sequence[str] = (), scheduler: str | None = None,
               workers: int | None = None, progress: bool | None = None,
-              client=None, on_row: Callable[[dict], None] | None = None) -> SweepResult:
+              client=None, on_row: Callable[[dict], None] | None = None,
+              warm: bool = True) -> SweepResult:
     """Run every point of the grid ``axes`` (each with ``overrides`` first) into
     ``out/<point name>`` and write ``out/sweep.csv``; see the module docstring.
 
     ``client``: an existing :class:`distributed.Client` to use (then ``scheduler`` and
-    ``workers`` are not used). ``on_row(row)`` is called as each run finishes."""
+    ``workers`` are not used). ``on_row(row)`` is called as each run finishes. ``warm``:
+    first make each worker ready (:func:`~lambdamuscle.sweep.task.warm_up`: imports, the
+    model's problem built once), so that no run carries a worker's start-up;
+    ``result.warm_up`` records what each took."""
     model_file = Path(model_file).resolve()
     if not model_file.is_file():
         raise SweepError(f"MODEL.toml = {str(model_file)!r}: no such file")
@@ -165,7 +193,7 @@ def run_sweep(model_file: str | Path, axes: Sequence[GridAxis], out: str | Path,
         result = SweepResult(out, table.path, [], skipped=skipped, points=points)
         if todo:
             _run(model_file, todo, out, list(overrides), table, result, scheduler, workers,
-                 progress, client, on_row)
+                 progress, client, on_row, warm)
         result.rows = [table.rows[r] for r in sorted(table.rows)]
         result.failed = sum(r.get("status") != "ok" for r in result.rows)
         return result
@@ -175,13 +203,15 @@ def run_sweep(model_file: str | Path, axes: Sequence[GridAxis], out: str | Path,
 
 def _run(model_file: Path, todo: list[SweepPoint], out: Path, overrides: list[str],
          table: SweepTable, result: SweepResult, scheduler, workers, progress, client,
-         on_row) -> None:
+         on_row, warm: bool = True) -> None:
     from distributed import as_completed
 
     own = client is None
     cluster = None
     if own:
         client, cluster = _client(scheduler, workers)
+    if warm:
+        result.warm_up = warm_workers(client, model_file, [*overrides, *todo[0].overrides])
     show = (sys.stderr.isatty() if progress is None else progress)
     bar = _progress(show)
     try:

@@ -20,7 +20,7 @@ from pathlib import Path
 from lambdamuscle.io.atomic import atomic_write_text
 from lambdamuscle.io.run_folder import MANIFEST
 
-__all__ = ["POINT_FILE", "THREAD_ENV", "completed_row", "run_point"]
+__all__ = ["POINT_FILE", "THREAD_ENV", "completed_row", "run_point", "warm_up"]
 
 POINT_FILE = "sweep-run.json"
 #: set in every worker so that BLAS/OpenMP pools do not oversubscribe the cores
@@ -59,10 +59,11 @@ def run_point(model_file: str, overrides: list[str], folder: str, index: int,
     """Run the model with ``overrides`` into ``folder``; the sweep-table row (never raises)."""
     for k, v in THREAD_ENV.items():
         os.environ.setdefault(k, v)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     out = Path(folder)
     row: dict = {"run": index, "folder": out.name, "status": "failed", "error": "",
-                 "wall_s": 0.0, "steps": 0, "time_s": 0.0, "newton_iterations": 0}
+                 "wall_s": 0.0, "cpu_s": 0.0, "steps": 0, "time_s": 0.0,
+                 "newton_iterations": 0}
     try:
         from lambdamuscle._dolfinx import MPI
         from lambdamuscle.modelfile import ModelFileError, load_model, run_model
@@ -84,6 +85,7 @@ def run_point(model_file: str, overrides: list[str], folder: str, index: int,
     except Exception as exc:  # a run's failure is data for the table, not a crash
         row["error"] = f"{type(exc).__name__}: {_first_line(str(exc))}"
     row["wall_s"] = time.perf_counter() - t0
+    row["cpu_s"] = time.thread_time() - c0  # the CPU time of the thread that ran it
     record = {"overrides": list(overrides), "params": params, "row": row}
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -116,3 +118,26 @@ def completed_row(folder: Path, overrides: list[str]) -> dict | None:
     if not isinstance(summary, dict) or summary.get("status") != "finished":
         return None
     return row
+
+
+def warm_up(model_file: str, overrides: list[str]) -> dict:
+    """Make a fresh worker process ready to run: import DOLFINx and this package, load the
+    model and build its problem once (the forms' compiled modules are loaded from the form
+    cache, or compiled into it) on one rank, then drop it. The runs after it reuse the
+    imported modules and loaded kernels, as a loop in one process does after its first run.
+    Never raises (a model that cannot be built fails in its runs): returns the process id,
+    the wall and CPU seconds spent, and the error's first line or ''."""
+    for k, v in THREAD_ENV.items():
+        os.environ.setdefault(k, v)
+    t0, c0 = time.perf_counter(), time.thread_time()
+    error = ""
+    try:
+        from lambdamuscle._dolfinx import MPI
+        from lambdamuscle.modelfile import load_model
+        from lambdamuscle.modelfile.runner import prepare
+
+        prepare(load_model(model_file, list(overrides)), comm=MPI.COMM_SELF)
+    except Exception as exc:  # the runs report it
+        error = f"{type(exc).__name__}: {_first_line(str(exc))}"
+    return {"pid": os.getpid(), "wall_s": time.perf_counter() - t0,
+            "cpu_s": time.thread_time() - c0, "error": error}
