@@ -99,6 +99,7 @@ from lambdamuscle.solvers.linear import (
     ksp_reason_name,
     null_pivots,
 )
+from lambdamuscle.solvers.petsc_options import clear_prefix_on_release
 
 #: the reason _linear_solve returns when PETSc raised an error in the solve, or the update
 #: it gave is not finite
@@ -246,6 +247,8 @@ class NewtonSolver:
         opts = PETSc.Options()
         for key, value in self.options.petsc_options.items():
             opts[prefix + key] = value
+        #: removes this solver's options from PETSc's table when it is destroyed or freed
+        self._clear_options = clear_prefix_on_release(self, prefix)
         self.timings = {"residual": 0.0, "tangent": 0.0, "factor": 0.0, "solve": 0.0}
         self._gap = dolfinx.fem.petsc.create_vector(w.function_space)
         self._have_factor = False   # self.A holds a factorised tangent
@@ -703,3 +706,4 @@ class NewtonSolver:
         self._reset_secant()
         if self._raw is not None:
             self._raw.destroy()
+        self._clear_options()

@@ -15,10 +15,12 @@ from __future__ import annotations
 
 import math
 import re
+import weakref
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-__all__ = ["ALLOWED_KEYS", "KSP_TYPES", "PC_TYPES", "PetscOptionError", "check_petsc_options"]
+__all__ = ["ALLOWED_KEYS", "KSP_TYPES", "PC_TYPES", "PetscOptionError", "check_petsc_options",
+           "clear_prefix", "clear_prefix_on_release"]
 
 #: Krylov methods (all in PETSc 3.25 without extra packages)
 KSP_TYPES = ("preonly", "gmres", "fgmres", "lgmres", "cg", "minres", "bcgs", "bicg", "cgs",
@@ -175,3 +177,26 @@ def check_petsc_options(options: Mapping) -> dict:
                                    f"{', '.join(_FIXED)}, mat_mumps_icntl_N, mat_mumps_cntl_N")
         out[key] = _value(key, value, rule)
     return out
+
+
+def clear_prefix(prefix: str) -> int:
+    """Remove every option under ``prefix`` (``lm_newton_3_``) from PETSc's global options
+    table; the number removed. A solver's options are read when its KSP and PC are set up;
+    those of a solver never set up (a problem built and not solved: the fieldsplit blocks'
+    options are read at the first solve) would otherwise stay in the table and PETSc would
+    list them at exit as set and never used."""
+    from lambdamuscle._dolfinx import PETSc
+
+    opts = PETSc.Options()
+    names = [k for k in opts.getAll() if k.startswith(prefix)]
+    for k in names:
+        opts.delValue(k)
+    return len(names)
+
+
+def clear_prefix_on_release(owner, prefix: str) -> weakref.finalize:
+    """Clear ``prefix``'s options (:func:`clear_prefix`) when ``owner`` is garbage collected,
+    or at interpreter exit (before PETSc finalises: ``weakref.finalize`` runs its exit hooks
+    first, as it registers them after petsc4py's), whichever comes first. Calling the
+    returned finaliser clears them now (once)."""
+    return weakref.finalize(owner, clear_prefix, prefix)
