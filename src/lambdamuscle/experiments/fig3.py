@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lambdamuscle._dolfinx import MPI
 from lambdamuscle.experiments.protrusion import (
     ProtrusionSettings,
     command_ramp_time,
@@ -68,6 +69,15 @@ def run_fig3(setup: FaceSetup, base: ProtrusionSettings, out: str | Path,
         if model == "dfm" and dfm_lambda_final is not None:
             s = replace(s, dfm_lambda_final=dfm_lambda_final)
         results[model] = run_protrusion(setup, s, out / model, overwrite=overwrite)
+    comm = MPI.COMM_WORLD
+    summary = _summarise(setup, base, out, results, dfm_lambda_final) if comm.rank == 0 \
+        else None
+    return comm.bcast(summary, root=0)  # the files and pictures are rank 0's
+
+
+def _summarise(setup: FaceSetup, base: ProtrusionSettings, out: Path, results: dict,
+               dfm_lambda_final: float | None) -> dict:
+    """fig3.json, fig3_protrusion.csv and the pictures from both runs' files (one rank)."""
     hist = {m: _history(out / m / "protrusion.csv") for m in results}
     states = {m: np.load(out / m / "final_state.npz") for m in results}
     dist = np.linalg.norm(states["dfm"]["displacement"] - states["hill"]["displacement"],

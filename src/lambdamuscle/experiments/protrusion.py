@@ -332,19 +332,31 @@ def _write_protrusion_csv(out: Path) -> list[list[float]]:
 
 
 def final_displacement(pr: SolidProblem) -> tuple[np.ndarray, np.ndarray]:
-    """(points, displacement) at the displacement dofs (serial)."""
+    """(points, displacement) at the displacement dofs: all of them on one rank; on several,
+    the dofs each rank owns gathered on rank 0, rank by rank (the other ranks get empty
+    arrays). Collective."""
     V, mapping = pr.displacement_space()
-    return V.tabulate_dof_coordinates(), pr.w.x.array[mapping].reshape(-1, 3)
+    x, u = V.tabulate_dof_coordinates(), pr.w.x.array[mapping].reshape(-1, 3)
+    comm = pr.mesh.comm
+    if comm.size == 1:
+        return x, u
+    n = V.dofmap.index_map.size_local  # owned nodes come first; the rest are ghosts
+    parts = comm.gather((x[:n], u[:n]), root=0)
+    if comm.rank != 0:
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    return np.vstack([p[0] for p in parts]), np.vstack([p[1] for p in parts])
 
 
 def _final_shape(pr: SolidProblem, setup: FaceSetup, out: Path, label: str) -> None:
-    if pr.mesh.comm.size > 1:
-        return
+    """final_state.npz and final.png, written on rank 0 (any number of ranks)."""
+    comm = pr.mesh.comm
     x, u = final_displacement(pr)
-    np.savez_compressed(out / "final_state.npz", points=x, displacement=u)
-    try:
-        from lambdamuscle.io.render import render_views
-        render_views(setup, [(label, x, u)], out / "final.png",
-                     title=f"{setup.name}: final shape")
-    except Exception as exc:  # rendering is a convenience: report, never lose the run
-        print(f"final.png not rendered: {exc}", file=sys.stderr)
+    if comm.rank == 0:
+        np.savez_compressed(out / "final_state.npz", points=x, displacement=u)
+        try:
+            from lambdamuscle.io.render import render_views
+            render_views(setup, [(label, x, u)], out / "final.png",
+                         title=f"{setup.name}: final shape")
+        except Exception as exc:  # rendering is a convenience: report, never lose the run
+            print(f"final.png not rendered: {exc}", file=sys.stderr)
+    comm.Barrier()  # written before any rank reads it
