@@ -27,7 +27,8 @@ from lambdamuscle.solvers.collective import all_ranks, any_rank, min_over_ranks
 from lambdamuscle.solvers.linear import ReducedSolve
 from lambdamuscle.solvers.stepping import StepControl, run_steps
 
-CASES = ("none", "factorise-raises", "solve-raises", "singular-cell-block", "step-raises")
+CASES = ("none", "factorise-raises", "solve-raises", "singular-cell-block", "step-raises",
+         "forming-s-raises")
 #: the rank that sees the failure
 FAILING_RANK = 1
 
@@ -96,6 +97,15 @@ def run_case(case: str) -> dict:
             K.assemble()  # collective: every rank
 
         linear._take_blocks = take
+    elif case == "forming-s-raises":  # S = K_rr - K_rc D^-1 K_cr fails on this rank only
+        real_subtract = linear._subtract_product  # (the refined face's first loaded step)
+
+        def subtract():
+            if first():
+                raise PETSc.Error(75)
+            real_subtract()
+
+        linear._subtract_product = subtract
     elif case == "step-raises":  # Newton converged here, then an error on this rank only
         real_problem_solve = pr.solve
 

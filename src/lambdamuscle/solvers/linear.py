@@ -54,7 +54,7 @@ import time
 import numpy as np
 
 from lambdamuscle._dolfinx import MPI, PETSc, dolfinx
-from lambdamuscle.solvers.collective import any_rank
+from lambdamuscle.solvers.collective import any_rank, min_over_ranks
 
 LINEAR_SYSTEMS = ("condensed", "free", "full")
 
@@ -281,6 +281,8 @@ class ReducedSolve:
         self._n_pairs = 0 if pairs is None else len(pairs)
         self.S = self.Krc = self.Kcr = self.Kcc = None
         self.Dinv = self.T = None
+        #: where the last factorise() failed, when it failed before the factorisation
+        self.failure_stage = ""
         self.ksp = _new_ksp(comm, prefix)  # its operator S is set at the first factorisation
         self.factor_choice = FactorChoice(self.ksp, symmetric)
         self._operator_set = False  # (not S is None: a first factorise may fail after S is made)
@@ -357,17 +359,30 @@ class ReducedSolve:
             self.Dinv = D
         self.Dinv.setValuesCOO(inv.ravel(), addv=PETSc.InsertMode.INSERT_VALUES)
 
+    def _subtract_product(self) -> None:
+        """S = K_rr - K_rc D^-1 K_cr in K_rr's storage (its pattern holds the product's)."""
+        self.S.axpy(-1.0, self.T, structure=self._axpy_structure)
+
     def factorise(self) -> None:
-        """Form S from the current K and factorise it; PETSc.Error when that fails."""
+        """Form S from the current K and factorise it; PETSc.Error when that fails (on
+        every rank when forming S failed on one)."""
         t0 = time.perf_counter()
+        self.failure_stage = ""
         self._take_blocks()
         if self.condensed:
             self._invert_cell_blocks()
             self.T = self.Krc.matMatMult(self.Dinv, self.Kcr, result=self.T)
             if self._axpy_structure is None:
                 self._axpy_structure = self._pattern_relation()
-            # S = K_rr - K_rc D^-1 K_cr in K_rr's storage (its pattern holds the product's)
-            self.S.axpy(-1.0, self.T, structure=self._axpy_structure)
+            code = 0
+            try:
+                self._subtract_product()
+            except PETSc.Error as exc:  # local work: decided on all ranks before the next
+                code = int(exc.ierr) or 1  # collective (the symmetry test's products)
+            code = -min_over_ranks(self.A.getComm(), -code)
+            if code:
+                self.failure_stage = f"forming S = K_rr - K_rc D^-1 K_cr (PETSc error {code})"
+                raise PETSc.Error(code)
         self.last_reduction_s = time.perf_counter() - t0
         if not self._operator_set:
             self.ksp.setOperators(self.S)

@@ -370,7 +370,9 @@ class NewtonSolver:
         try:
             self.linear.factorise()  # a direct solver's factorisation
         except PETSc.Error as exc:
-            error = f"PETSc error {exc.ierr} in the factorisation"
+            stage = getattr(self.linear, "failure_stage", "")
+            error = f"PETSc error {exc.ierr} in the factorisation" + (
+                f", {stage}" if stage else "")
         finally:
             self.timings["factor"] += time.perf_counter() - t0
         if any_rank(self.comm, error):  # one rank's error fails the iteration on all
