@@ -53,7 +53,7 @@ import time
 
 import numpy as np
 
-from lambdamuscle._dolfinx import MPI, PETSc, dolfinx
+from lambdamuscle._dolfinx import PETSc, dolfinx
 from lambdamuscle.solvers.collective import any_rank, min_over_ranks
 
 LINEAR_SYSTEMS = ("condensed", "free", "full")
@@ -312,14 +312,19 @@ class ReducedSolve:
             self.Kcc = take(self.is_c, self.is_c, self.Kcc)
 
     def _pattern_relation(self):
-        """SAME_NONZERO_PATTERN when T's (row, global column) pattern equals K_rr's on every
-        rank (then the diagonal and off-diagonal parts match too, and the axpy is one pass
-        over the values), else SUBSET_NONZERO_PATTERN (T's lies inside K_rr's)."""
+        """SAME_NONZERO_PATTERN on one rank when T's (row, column) pattern equals K_rr's (the
+        axpy is then one pass over the values), else SUBSET_NONZERO_PATTERN (T's lies inside
+        K_rr's). On several ranks always SUBSET: equal (row, global column) patterns do not
+        make the off-diagonal blocks' column maps equal (on the refined face one rank's
+        K_rr kept 3024 off-process columns against T's 3021), and PETSc's SAME path then
+        failed on that rank alone (error 60) or left S with T's column map, so that the next
+        MatCreateSubMatrix into S refused it ("Cannot reuse matrix. wrong size")."""
+        S = PETSc.Mat.Structure
+        if self.A.getComm().getSize() > 1:
+            return S.SUBSET_NONZERO_PATTERN
         pi, pj, _ = self.S.getValuesCSR()
         ti, tj, _ = self.T.getValuesCSR()
         same = len(pj) == len(tj) and np.array_equal(pi, ti) and np.array_equal(pj, tj)
-        same = bool(self.A.getComm().tompi4py().allreduce(int(same), op=MPI.MIN))
-        S = PETSc.Mat.Structure
         return S.SAME_NONZERO_PATTERN if same else S.SUBSET_NONZERO_PATTERN
 
     def _invert_cell_blocks(self) -> None:
