@@ -315,10 +315,10 @@ class ReducedSolve:
         """SAME_NONZERO_PATTERN on one rank when T's (row, column) pattern equals K_rr's (the
         axpy is then one pass over the values), else SUBSET_NONZERO_PATTERN (T's lies inside
         K_rr's). On several ranks always SUBSET: equal (row, global column) patterns do not
-        make the off-diagonal blocks' column maps equal (on the refined face one rank's
-        K_rr kept 3024 off-process columns against T's 3021), and PETSc's SAME path then
-        failed on that rank alone (error 60) or left S with T's column map, so that the next
-        MatCreateSubMatrix into S refused it ("Cannot reuse matrix. wrong size")."""
+        make the off-diagonal blocks' column maps equal (on the refined face, on one rank,
+        K_rr's off-diagonal block has 3024 columns, K_rr - T assembled on its own pattern
+        3021: K_rr keeps off-process columns without entries), and PETSc's SAME path, which
+        adds the blocks as they are stored, failed on that rank alone (error 60)."""
         S = PETSc.Mat.Structure
         if self.A.getComm().getSize() > 1:
             return S.SUBSET_NONZERO_PATTERN
