@@ -53,7 +53,8 @@ import time
 
 import numpy as np
 
-from lambdamuscle._dolfinx import MPI, PETSc, dolfinx
+from lambdamuscle._dolfinx import PETSc, dolfinx
+from lambdamuscle.solvers.collective import any_rank, min_over_ranks
 
 LINEAR_SYSTEMS = ("condensed", "free", "full")
 
@@ -107,6 +108,7 @@ def diagnose_failure(ksp: PETSc.KSP, rank: bool = False) -> str:
     numerically singular matrix, its rank deficiency), or '' when it reports nothing.
     ``rank``: count the null pivots even when MUMPS reported no error (a solve that gave a
     non-finite update)."""
+    raised = False
     try:
         pc = ksp.getPC()
         if pc.getType() not in ("lu", "cholesky") or pc.getFactorSolverType() != "mumps":
@@ -117,6 +119,9 @@ def diagnose_failure(ksp: PETSc.KSP, rank: bool = False) -> str:
         info2 = int(F.getMumpsInfog(2))
         A = ksp.getOperators()[0]
     except PETSc.Error:
+        raised = True
+    # null_pivots below is a collective factorisation: all ranks go there, or none
+    if any_rank(ksp.getComm(), raised):
         return ""
     if info >= 0:
         n = null_pivots(A) if rank else None
@@ -276,6 +281,8 @@ class ReducedSolve:
         self._n_pairs = 0 if pairs is None else len(pairs)
         self.S = self.Krc = self.Kcr = self.Kcc = None
         self.Dinv = self.T = None
+        #: where the last factorise() failed, when it failed before the factorisation
+        self.failure_stage = ""
         self.ksp = _new_ksp(comm, prefix)  # its operator S is set at the first factorisation
         self.factor_choice = FactorChoice(self.ksp, symmetric)
         self._operator_set = False  # (not S is None: a first factorise may fail after S is made)
@@ -305,14 +312,19 @@ class ReducedSolve:
             self.Kcc = take(self.is_c, self.is_c, self.Kcc)
 
     def _pattern_relation(self):
-        """SAME_NONZERO_PATTERN when T's (row, global column) pattern equals K_rr's on every
-        rank (then the diagonal and off-diagonal parts match too, and the axpy is one pass
-        over the values), else SUBSET_NONZERO_PATTERN (T's lies inside K_rr's)."""
+        """SAME_NONZERO_PATTERN on one rank when T's (row, column) pattern equals K_rr's (the
+        axpy is then one pass over the values), else SUBSET_NONZERO_PATTERN (T's lies inside
+        K_rr's). On several ranks always SUBSET: equal (row, global column) patterns do not
+        make the off-diagonal blocks' column maps equal (on the refined face, on one rank,
+        K_rr's off-diagonal block has 3024 columns, K_rr - T assembled on its own pattern
+        3021: K_rr keeps off-process columns without entries), and PETSc's SAME path, which
+        adds the blocks as they are stored, failed on that rank alone (error 60)."""
+        S = PETSc.Mat.Structure
+        if self.A.getComm().getSize() > 1:
+            return S.SUBSET_NONZERO_PATTERN
         pi, pj, _ = self.S.getValuesCSR()
         ti, tj, _ = self.T.getValuesCSR()
         same = len(pj) == len(tj) and np.array_equal(pi, ti) and np.array_equal(pj, tj)
-        same = bool(self.A.getComm().tompi4py().allreduce(int(same), op=MPI.MIN))
-        S = PETSc.Mat.Structure
         return S.SAME_NONZERO_PATTERN if same else S.SUBSET_NONZERO_PATTERN
 
     def _invert_cell_blocks(self) -> None:
@@ -322,7 +334,10 @@ class ReducedSolve:
         indptr, cols, vals = Kcc.getValuesCSR()
         rows = np.repeat(np.arange(len(indptr) - 1), np.diff(indptr))
         cols = np.asarray(cols) - r0
-        if np.any(cols // 2 != rows // 2):
+        comm = Kcc.getComm()
+        # both checks are decided on all ranks together: a rank that gave up alone would
+        # leave the others waiting in the triple product (solvers/collective.py)
+        if any_rank(comm, np.any(cols // 2 != rows // 2)):
             raise PETSc.Error(62)  # coupling between cells: not cell-wise
         blocks = np.zeros((self._n_pairs, 2, 2))
         blocks[rows // 2, rows % 2, cols % 2] = vals
@@ -330,8 +345,8 @@ class ReducedSolve:
         off = blocks[:, 0, 1] * blocks[:, 1, 0]
         det = diag - off
         # relative to its two terms: p (Pa) and J (1) make the entries differ by ~kappa
-        if not np.all(np.abs(det) > 1e-13 * (np.abs(diag) + np.abs(off))):
-            raise PETSc.Error(71)  # a singular cell block
+        if any_rank(comm, not np.all(np.abs(det) > 1e-13 * (np.abs(diag) + np.abs(off)))):
+            raise PETSc.Error(71)  # a singular (or non-finite) cell block
         inv = np.empty_like(blocks)
         inv[:, 0, 0] = blocks[:, 1, 1] / det
         inv[:, 1, 1] = blocks[:, 0, 0] / det
@@ -349,17 +364,30 @@ class ReducedSolve:
             self.Dinv = D
         self.Dinv.setValuesCOO(inv.ravel(), addv=PETSc.InsertMode.INSERT_VALUES)
 
+    def _subtract_product(self) -> None:
+        """S = K_rr - K_rc D^-1 K_cr in K_rr's storage (its pattern holds the product's)."""
+        self.S.axpy(-1.0, self.T, structure=self._axpy_structure)
+
     def factorise(self) -> None:
-        """Form S from the current K and factorise it; PETSc.Error when that fails."""
+        """Form S from the current K and factorise it; PETSc.Error when that fails (on
+        every rank when forming S failed on one)."""
         t0 = time.perf_counter()
+        self.failure_stage = ""
         self._take_blocks()
         if self.condensed:
             self._invert_cell_blocks()
             self.T = self.Krc.matMatMult(self.Dinv, self.Kcr, result=self.T)
             if self._axpy_structure is None:
                 self._axpy_structure = self._pattern_relation()
-            # S = K_rr - K_rc D^-1 K_cr in K_rr's storage (its pattern holds the product's)
-            self.S.axpy(-1.0, self.T, structure=self._axpy_structure)
+            code = 0
+            try:
+                self._subtract_product()
+            except PETSc.Error as exc:  # local work: decided on all ranks before the next
+                code = int(exc.ierr) or 1  # collective (the symmetry test's products)
+            code = -min_over_ranks(self.A.getComm(), -code)
+            if code:
+                self.failure_stage = f"forming S = K_rr - K_rc D^-1 K_cr (PETSc error {code})"
+                raise PETSc.Error(code)
         self.last_reduction_s = time.perf_counter() - t0
         if not self._operator_set:
             self.ksp.setOperators(self.S)

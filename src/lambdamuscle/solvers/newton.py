@@ -91,6 +91,7 @@ import numpy as np
 
 from lambdamuscle._dolfinx import MPI, PETSc, dolfinx
 from lambdamuscle.fem.matrix_assembly import CSRMatrixAssembler
+from lambdamuscle.solvers.collective import any_rank, min_over_ranks
 from lambdamuscle.solvers.krylov import (
     LINEAR_SOLVERS,
     choose_iterative,
@@ -107,6 +108,7 @@ from lambdamuscle.solvers.linear import (
     ksp_reason_name,
     null_pivots,
 )
+from lambdamuscle.solvers.petsc_options import clear_prefix_on_release
 
 #: the reason _linear_solve returns when PETSc raised an error in the solve, or the update
 #: it gave is not finite
@@ -265,6 +267,8 @@ class NewtonSolver:
         opts = PETSc.Options()
         for key, value in self.options.petsc_options.items():
             opts[prefix + key] = value
+        #: removes this solver's options from PETSc's table when it is destroyed or freed
+        self._clear_options = clear_prefix_on_release(self, prefix)
         self.timings = {"residual": 0.0, "tangent": 0.0, "factor": 0.0, "solve": 0.0}
         self._gap = dolfinx.fem.petsc.create_vector(w.function_space)
         self._have_factor = False   # self.A holds a factorised tangent
@@ -382,14 +386,19 @@ class NewtonSolver:
         """Assemble and factorise K(w); False when the factorisation fails."""
         self.assemble_tangent()
         t0 = time.perf_counter()
+        error = ""
         try:
             self.linear.factorise()  # a direct solver's factorisation
         except PETSc.Error as exc:
-            self._have_factor = False
-            self._linear_error = f"PETSc error {exc.ierr} in the factorisation"
-            return False
+            stage = getattr(self.linear, "failure_stage", "")
+            error = f"PETSc error {exc.ierr} in the factorisation" + (
+                f", {stage}" if stage else "")
         finally:
             self.timings["factor"] += time.perf_counter() - t0
+        if any_rank(self.comm, error):  # one rank's error fails the iteration on all
+            self._have_factor = False
+            self._linear_error = error or "PETSc error in the factorisation on another rank"
+            return False
         self._have_factor = True
         self._factor_fresh = True
         self._reset_secant()
@@ -501,6 +510,11 @@ class NewtonSolver:
             reason = self.linear.solve(self.b, self.dw)
         except PETSc.Error as exc:
             self._linear_error = f"PETSc error {exc.ierr} in the solve"
+            reason = SOLVE_RAISED
+        # one rank's error (or reason) is every rank's: the failure decision is collective
+        reason = min_over_ranks(self.comm, reason)
+        if reason == SOLVE_RAISED:
+            self._linear_error = self._linear_error or "PETSc error in the solve on another rank"
             self._have_factor = False
             self.timings["solve"] += time.perf_counter() - t0
             return SOLVE_RAISED
@@ -724,3 +738,4 @@ class NewtonSolver:
         self._reset_secant()
         if self._raw is not None:
             self._raw.destroy()
+        self._clear_options()
