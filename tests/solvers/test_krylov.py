@@ -8,7 +8,12 @@ import numpy as np
 import pytest
 
 from lambdamuscle._dolfinx import PETSc
-from lambdamuscle.bench.cube import cube_answers, cube_control, cube_problem
+from lambdamuscle.bench.cube import (
+    cube_answers,
+    cube_control,
+    cube_problem,
+    cube_uniaxial_state,
+)
 from lambdamuscle.fem.fe_mesh import create_fe_mesh
 from lambdamuscle.fem.solid import MaterialRegion, SolidProblem
 from lambdamuscle.materials.blemker import Blemker
@@ -154,6 +159,42 @@ def test_the_condensed_tangent_is_symmetric():
     St.transpose()
     St.axpy(-1.0, S)
     assert St.norm() <= 1e-12 * S.norm()
+
+
+def _krylov_iterations_on_one_tangent(n: int, t: float = 0.1) -> int:
+    """GMRES iterations of the default fieldsplit to 1e-6 on the cube-n tangent at its exact
+    state of t, for a fixed random right-hand side on the free displacement rows."""
+    pr = cube_problem(n, linear_solver="iterative")
+    pr.build()
+    pr.set_time(t)
+    cube_uniaxial_state(pr, t)
+    s = pr._solver
+    assert s.assemble_residual()[0] < 1e-12  # the homogeneous state is the equilibrium
+    s.assemble_tangent()
+    b = s.b.duplicate()
+    b.array[:] = np.random.default_rng(1).standard_normal(len(b.array))
+    b.array[s._bc_dofs] = 0.0
+    b.array[cellwise_pairs(pr.W).ravel()] = 0.0
+    lin = FieldSplitSolve(s.A, pr.W, cellwise_pairs(pr.W), s._bc_dofs, f"test_krylov_h{n}_",
+                          forcing=ForcingTerm(fixed=1e-6))
+    lin.factorise()
+    x = b.duplicate()
+    assert lin.solve(b, x) > 0
+    y = b.duplicate()
+    s.A.mult(x, y)
+    y.axpy(-1.0, b)
+    assert y.norm() <= 1.01e-6 * b.norm()
+    its = lin.iterations[-1]
+    lin.destroy()
+    return its
+
+
+def test_krylov_iterations_are_bounded_and_about_flat_in_n():
+    # default (4 Chebyshev / Jacobi steps a level): 36 and 52 iterations; with 2 steps (the
+    # earlier default) 47 and 93, which fails the ratio bound
+    coarse, fine = (_krylov_iterations_on_one_tangent(n) for n in (6, 12))
+    assert fine <= 80
+    assert fine <= 1.6 * coarse
 
 
 def test_forcing_term_eisenstat_walker():

@@ -25,11 +25,11 @@ FEBIO = {
 
 
 def cube_problem(n: int, comm=None, linear_solver: str = "direct",
-                 petsc_options: dict | None = None):
+                 petsc_options: dict | None = None, params: dict | None = None):
     """The cube of n^3 hexahedra (a SolidProblem, not yet built); ``linear_solver``: Newton's
     ("direct", "iterative" or "auto", :class:`~lambdamuscle.solvers.newton.NewtonOptions`),
     ``petsc_options``: added to Newton's (e.g. {"pc_type": "gamg"}: GAMG on the condensed
-    displacement system)."""
+    displacement system); ``params``: the Blemker parameters (:data:`PARAMS` by default)."""
     from lambdamuscle._dolfinx import MPI
     from lambdamuscle.fem.boundary import Dirichlet
     from lambdamuscle.fem.fe_mesh import create_fe_mesh
@@ -50,7 +50,8 @@ def cube_problem(n: int, comm=None, linear_solver: str = "direct",
     newton.petsc_options.update(petsc_options or {})
     bcs = [Dirichlet("xmin", 0), Dirichlet(at(0.0), 1), Dirichlet(at(0.0), 2),
            Dirichlet(at(L), 2), Dirichlet("xmax", 0, lambda t: (STRETCH - 1.0) * L * t)]
-    return SolidProblem(fm, [MaterialRegion("all", Blemker(**PARAMS))],
+    law = Blemker(**(PARAMS if params is None else params))
+    return SolidProblem(fm, [MaterialRegion("all", law)],
                         fibres=(1.0, 0.0, 0.0), dirichlet=bcs,
                         newton=newton)
 
@@ -75,3 +76,25 @@ def cube_answers(pr) -> dict:
             "P11_Pa": float(pr.average_first_piola()[0, 0]),
             "u_nodal_norm_m": float(np.sqrt(u2)),
             "P11_closed_form_Pa": float(analytic.uniaxial("blemker", PARAMS, STRETCH).P11)}
+
+
+def cube_uniaxial_state(pr, t: float) -> None:
+    """Set the cube's fields to its exact equilibrium at pseudo-time t: the homogeneous
+    uniaxial stretch F = diag(l, s, s), l = 1 + 0.5 t, s from sigma22 = 0 (the closed form of
+    :func:`lambdamuscle.analytic.uniaxial`), J~ = l s^2 and p = U'(J~) = kappa ln(J~) / J~
+    (the Q1/P0/P0 fields interpolate an affine u exactly, so R = 0 to round-off); for a
+    tangent at a known state without a Newton solve (``benchmarks/krylov_study.py``)."""
+    import math
+
+    from lambdamuscle import analytic
+
+    params = {name: float(pr.regions[0].material.__dict__[name]) for name in PARAMS}
+    lam = 1.0 + (STRETCH - 1.0) * float(t)
+    res = analytic.uniaxial("blemker", params, lam)
+    s, J = float(res.lateral), float(res.J)
+    p = params["kappa"] * math.log(J) / J
+    pr.w.sub(0).interpolate(lambda x: np.vstack([(lam - 1.0) * x[0], (s - 1.0) * x[1],
+                                                 (s - 1.0) * x[2]]))
+    for i, value in ((1, p), (2, J)):
+        pr.w.sub(i).interpolate(lambda x, v=value: np.full(x.shape[1], v))
+    pr.w.x.scatter_forward()

@@ -419,7 +419,7 @@ FIELDSPLIT_DEFAULTS = {
     "fieldsplit_u_pc_gamg_coarse_eq_limit": 1000,
     "fieldsplit_u_mg_levels_ksp_type": "chebyshev",
     "fieldsplit_u_mg_levels_pc_type": "jacobi",
-    "fieldsplit_u_mg_levels_ksp_max_it": 2,
+    "fieldsplit_u_mg_levels_ksp_max_it": 4,
     "fieldsplit_c_ksp_type": "preonly",
     "fieldsplit_c_pc_type": "pbjacobi",
 }
