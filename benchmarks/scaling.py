@@ -74,6 +74,12 @@ def _row(d: dict) -> dict:
         "iteration_wall_s": d["wall_s"] / its,
         # the whole worker's CPU (construction, build, the reference solve included)
         "iteration_cpu_s_per_rank": d.get("cpu_s", math.nan) / d["ranks"] / its,
+        # wall per Newton iteration times the share of a core the worker got on average
+        # (its CPU over its wall time): the Newton part's CPU per iteration, less sensitive
+        # to the other jobs than the wall time
+        "iteration_cpu_share_s": d["wall_s"] / its * d.get("cpu_s_per_wall_s_per_rank",
+                                                            math.nan),
+        "load_average_start_end": [d.get("load_average_start"), d.get("load_average_end")],
         "split_per_iteration_s": d.get("per_iteration_s"),
         "krylov_per_newton_iteration": kry.get("krylov_per_newton_iteration"),
         "krylov_per_solve_max": kry.get("krylov_per_solve_max"),
@@ -134,15 +140,23 @@ def collect(runs: Path, t_end: float) -> dict:
     fits = {}
     for solver in ("iterative", "direct"):
         for ranks in (1, 2):
-            pts = sorted((r["unknowns"], r["iteration_wall_s"], r["iteration_cpu_s_per_rank"])
+            pts = sorted((r["unknowns"], r["iteration_wall_s"], r["iteration_cpu_s_per_rank"],
+                          r["iteration_cpu_share_s"], r["krylov_per_newton_iteration"] or 0.0)
                          for r in rows if r["solver"] == solver and r["ranks"] == ranks
-                         and r["t_end"] <= t_end)
+                         and r["t_end"] <= t_end and r["status"] == "ok")
             if len(pts) >= 2 and pts[-1][0] > pts[0][0]:
-                (n0, w0, c0), (n1, w1, c1) = pts[0], pts[-1]
+                (n0, w0, c0, s0, k0), (n1, w1, c1, s1, k1) = pts[0], pts[-1]
+
+                def slope(a, b, n0=n0, n1=n1):
+                    ok = a > 0 and b > 0 and math.isfinite(a) and math.isfinite(b)
+                    return math.log(b / a) / math.log(n1 / n0) if ok else None
+
                 fits[f"{solver}_np{ranks}"] = {
                     "from_unknowns": n0, "to_unknowns": n1,
-                    "wall_exponent": math.log(w1 / w0) / math.log(n1 / n0),
-                    "cpu_exponent": math.log(c1 / c0) / math.log(n1 / n0)}
+                    "wall_exponent": slope(w0, w1),
+                    "cpu_share_exponent": slope(s0, s1),
+                    "cpu_exponent_whole_worker": slope(c0, c1),
+                    "krylov_per_newton_iteration_exponent": slope(k0, k1)}
     machine = {}
     mfile = RESULTS / "machine.json"
     if mfile.exists():
@@ -165,7 +179,7 @@ def plot(data: dict, png: Path) -> None:
              ("gamg", 1): ("tab:gray", "^", ":"), ("gamg", 2): ("tab:gray", "v", ":")}
     for (solver, ranks), (color, marker, ls) in style.items():
         pts = sorted((r["unknowns"], r["iteration_wall_s"], max(r["peak_rss_mib_per_rank"]),
-                      r["iteration_cpu_s_per_rank"])
+                      r["iteration_cpu_share_s"])
                      for r in rows if r["solver"] == solver and r["ranks"] == ranks)
         if not pts:
             continue
@@ -173,10 +187,10 @@ def plot(data: dict, png: Path) -> None:
         label = f"{solver}, {ranks} rank{'s' if ranks > 1 else ''}"
         ax_t.plot(n, t, color=color, marker=marker, ls=ls, label=label + " (wall)")
         ax_t.plot(n, c, color=color, marker=marker, ls=ls, mfc="none", alpha=0.5, lw=0.8,
-                  label=label + " (CPU of the run + set-up, per rank)")
+                  label=label + " (wall x the worker's CPU share)")
         ax_m.plot(n, m, color=color, marker=marker, ls=ls, label=label)
-    it = sorted((r["unknowns"], r["iteration_wall_s"]) for r in rows
-                if r["solver"] == "iterative")
+    it = sorted((r["unknowns"], r["iteration_cpu_share_s"]) for r in rows
+                if r["solver"] == "iterative" and r["ranks"] == 1)
     if it:
         n0, t0 = it[0]
         n_hi = max(r["unknowns"] for r in rows)

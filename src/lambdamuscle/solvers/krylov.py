@@ -8,9 +8,9 @@ Two paths (``NewtonOptions.linear_solver = "iterative"``, :func:`iterative_solve
 
       P^-1 = [A_uu A_uc; 0 S_c]^-1,   S_c ~ A_cc - A_cu diag(A_uu)^-1 A_uc  ("selfp"),
 
-  A_uu^-1 by one V-cycle of smoothed-aggregation AMG (GAMG, Chebyshev / Jacobi smoothing),
-  S_c^-1 by its 2 x 2 (p, J) blocks (point-block Jacobi). The penalty kappa lives in the
-  (p, J) block (U''(J) in A_JJ), not in A_uu, so GAMG sees the deviatoric + geometric
+  A_uu^-1 by one V-cycle of smoothed-aggregation AMG (GAMG, 4 Chebyshev / Jacobi steps a
+  level), S_c^-1 by its 2 x 2 (p, J) blocks (point-block Jacobi). The penalty kappa lives in
+  the (p, J) block (U''(J) in A_JJ), not in A_uu, so GAMG sees the deviatoric + geometric
   stiffness only; the Krylov iterations hardly change with kappa / mu.
 - :class:`IterativeSolve` (``petsc_options = {"pc_type": "gamg"}``, and a displacement-only
   space): GMRES + GAMG on the condensed displacement system of
@@ -22,6 +22,30 @@ Two paths (``NewtonOptions.linear_solver = "iterative"``, :func:`iterative_solve
   degrades as kappa / mu grows: on the cube-10 tangent after one step (mu = 1000 Pa,
   GMRES to 1e-6), 16, 33, 96, 323 iterations for kappa = 1e4, 1e5, 1e6, 1e7 Pa, where the
   fieldsplit takes 29 (kappa = 1e5) and 33 (1e7); 36 on cube-20 at kappa = 1e7.
+
+**Growth with the resolution** (``benchmarks/krylov_study.py``: one tangent of the cube at
+its exact homogeneous state, GMRES to 1e-6 from 0 on a random right-hand side on the free
+displacement rows; iterations at N = 10 -> 20, t = 0.1 (stretch 1.05) and t = 0.9 (1.45)):
+
+- GAMG on A_uu alone: 21 -> 25 and 77 -> 92. The displacement block is nearly h-robust;
+  the stretched state is harder (the fibre stiffness, ~1e5 Pa against g1 = 500 Pa, makes
+  it strongly anisotropic).
+- The whole fieldsplit with 2 smoothing steps a level (the earlier default): 81 -> 126 and
+  175 -> 219. With 4: 51 -> 66 and 121 -> 156 (the default); 6: 40 -> 53 and 110 -> 143 at
+  more work a V-cycle. The one V-cycle on A_uu is the weak piece: its error is what the
+  outer GMRES has to make up, and it grows with N when the V-cycle is weak.
+- Not better: the pressure mass as the Schur complement (-|Omega_e| / mu_s on the p-p entry
+  of the cell's (p, J) block, mu_s = 500 Pa: 176 -> 186 and 229 -> 259); GAMG on the whole
+  selfp Schur complement instead of its 2 x 2 blocks (46 -> 66 at t = 0.1, but twice the
+  time); the full Schur factorisation (73 -> 117), the lower one (90 -> 160); the GAMG
+  threshold 0.05 (81 -> 126, as 0.01). Q1/P0 is not inf-sup stable, so no cell-wise
+  (mass-like) Schur approximation is h-uniform; selfp's cell blocks follow the local
+  stiffness, which the constant 1 / mu_s does not.
+- N = 6 -> 12, t = 0.1: 36 -> 52 (4 steps), 47 -> 93 (2 steps); tests/solvers/test_krylov.py
+  bounds the ratio.
+- Re-using the GAMG hierarchy across Newton iterations would save its set-up, 4 % of the
+  Krylov time on cube-20 (13.5 s of set-up against 309 s in the solves over 11 Newton
+  iterations, 1 rank): not done.
 
 Both keep every displacement dof, the Dirichlet ones included (identity rows and columns,
 as DOLFINx assembles K; dw_D = R_D is set exactly after the Krylov solve), ordered node by
