@@ -10,6 +10,7 @@ options on top of ``solvers.krylov.FIELDSPLIT_DEFAULTS``; ``uonly`` is GMRES + t
 on the displacement block A_uu alone (the piece the fieldsplit inverts approximately).
 
     .venv/bin/python benchmarks/krylov_study.py --n 6 12 --t 0.1 0.5 --variants default sm2
+    .venv/bin/python benchmarks/krylov_study.py --n 10 --kappa 1e5 1e7 1e9
     .venv/bin/python benchmarks/krylov_study.py --n 10 20 --t 0.1 0.9 \
         --json benchmarks/results/krylov_study.json
 
@@ -41,11 +42,13 @@ VARIANTS = {
 }
 
 
-def tangent(n: int, t: float, dt: float = 0.1):
-    """(problem, Newton solver) with K at the exact state of t and b = R at t + dt."""
-    from lambdamuscle.bench.cube import cube_problem, cube_uniaxial_state
+def tangent(n: int, t: float, kappa: float | None = None, dt: float = 0.1):
+    """(problem, Newton solver) with K at the exact state of t and b = R at t + dt;
+    ``kappa``: the bulk modulus (Pa; the cube's 1e7 by default)."""
+    from lambdamuscle.bench.cube import PARAMS, cube_problem, cube_uniaxial_state
 
-    pr = cube_problem(n, linear_solver="iterative")
+    params = None if kappa is None else dict(PARAMS, kappa=float(kappa))
+    pr = cube_problem(n, linear_solver="iterative", params=params)
     pr.build()
     pr.set_time(t)
     cube_uniaxial_state(pr, t)
@@ -123,6 +126,27 @@ def solve_uonly(pr, s, b, prefix: str) -> dict:
             "cpu_s": time.process_time() - t0}
 
 
+def study(n: int, t: float, kappa: float, variants: list[str], first: int) -> list[dict]:
+    """One tangent (N = n, state of t, bulk modulus kappa), each variant solved once."""
+    from lambdamuscle._dolfinx import MPI
+
+    comm = MPI.COMM_WORLD
+    pr, s = tangent(n, t, kappa)
+    b = random_rhs(pr, s)
+    rows = []
+    for v in variants:
+        prefix = f"kstudy_{v.replace('-', '_').replace('.', '')}_{n}_{first + len(rows)}_"
+        got = solve_uonly(pr, s, b, prefix) if VARIANTS[v] is None else \
+            solve_fieldsplit(pr, s, b, VARIANTS[v], prefix)
+        rows.append({"n": n, "t": t, "kappa": kappa, "variant": v,
+                     "unknowns": s.A.getSize()[0], "ranks": comm.size, **got})
+        if comm.rank == 0:
+            print(f"N={n:3d} t={t:.2f} kappa={kappa:.0e} {v:15s} "
+                  f"its={got['iterations']:4d} reason={got['reason']:3d} "
+                  f"rel={got['relative_residual']:.1e} cpu={got['cpu_s']:.2f}s", flush=True)
+    return rows
+
+
 def main(argv: list[str] | None = None) -> int:
     from lambdamuscle._dolfinx import MPI
 
@@ -130,25 +154,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--n", type=int, nargs="+", default=[6, 12])
     p.add_argument("--t", type=float, nargs="+", default=[0.1])
     p.add_argument("--variants", nargs="+", default=["default"], choices=sorted(VARIANTS))
+    p.add_argument("--kappa", type=float, nargs="+", default=[1e7],
+                   help="bulk moduli (Pa; g1 = g2 = 500 Pa)")
     p.add_argument("--json", type=Path)
     a = p.parse_args(argv)
     comm = MPI.COMM_WORLD
     rows = []
-    for n in a.n:
-        for t in a.t:
-            pr, s = tangent(n, t)
-            b = random_rhs(pr, s)
-            for v in a.variants:
-                prefix = f"kstudy_{v.replace('-', '_').replace('.', '')}_{n}_{len(rows)}_"
-                got = solve_uonly(pr, s, b, prefix) if VARIANTS[v] is None else \
-                    solve_fieldsplit(pr, s, b, VARIANTS[v], prefix)
-                row = {"n": n, "t": t, "variant": v, "unknowns": s.A.getSize()[0],
-                       "ranks": comm.size, **got}
-                rows.append(row)
-                if comm.rank == 0:
-                    print(f"N={n:3d} t={t:.2f} {v:15s} its={got['iterations']:4d} "
-                          f"reason={got['reason']:3d} rel={got['relative_residual']:.1e} "
-                          f"cpu={got['cpu_s']:.2f}s", flush=True)
+    for kappa in a.kappa:
+        for n in a.n:
+            for t in a.t:
+                rows += study(n, t, kappa, a.variants, len(rows))
     if a.json and comm.rank == 0:
         a.json.write_text(json.dumps(rows, indent=1) + "\n")
     return 0

@@ -27,9 +27,9 @@ Two paths (``NewtonOptions.linear_solver = "iterative"``, :func:`iterative_solve
 its exact homogeneous state, GMRES to 1e-6 from 0 on a random right-hand side on the free
 displacement rows; iterations at N = 10 -> 20, t = 0.1 (stretch 1.05) and t = 0.9 (1.45)):
 
-- GAMG on A_uu alone: 21 -> 25 and 77 -> 92. The displacement block is nearly h-robust;
-  the stretched state is harder (the fibre stiffness, ~1e5 Pa against g1 = 500 Pa, makes
-  it strongly anisotropic).
+- GAMG on A_uu alone (GMRES, the same V-cycle): 15 -> 18 and 56 -> 70. The displacement
+  block is nearly h-robust; the stretched state is harder (the fibre stiffness, ~1e5 Pa
+  against g1 = 500 Pa, makes it strongly anisotropic).
 - The whole fieldsplit with 2 smoothing steps a level (the earlier default): 81 -> 126 and
   175 -> 219. With 4: 51 -> 66 and 121 -> 156 (the default); 6: 40 -> 53 and 110 -> 143 at
   more work a V-cycle. The one V-cycle on A_uu is the weak piece: its error is what the
@@ -43,6 +43,7 @@ displacement rows; iterations at N = 10 -> 20, t = 0.1 (stretch 1.05) and t = 0.
   stiffness, which the constant 1 / mu_s does not.
 - N = 6 -> 12, t = 0.1: 36 -> 52 (4 steps), 47 -> 93 (2 steps); tests/solvers/test_krylov.py
   bounds the ratio.
+- kappa = 1e5, 1e7, 1e9 Pa (kappa / g1 = 2e2 ... 2e6), N = 10, t = 0.1: 32, 51, 56.
 - Re-using the GAMG hierarchy across Newton iterations would save its set-up, 4 % of the
   Krylov time on cube-20 (13.5 s of set-up against 309 s in the solves over 11 Newton
   iterations, 1 rank): not done.
