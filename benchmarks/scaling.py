@@ -20,7 +20,8 @@ Run one at a time (the big cases use most of the machine):
     .venv/bin/python benchmarks/scaling.py run cube-20-iter:1 cube-50-iter:2 ... [--t-end T]
     .venv/bin/python benchmarks/scaling.py plot [--t-end T]
 
-RUNS defaults to benchmarks/results/scaling_runs (``--runs DIR``).
+RUNS defaults to benchmarks/results/scaling_runs (``--runs DIR``); with another RUNS,
+scaling.json and scaling.png are written into RUNS, not results/.
 """
 
 from __future__ import annotations
@@ -250,9 +251,11 @@ def main(argv: list[str] | None = None) -> int:
             case, _, ranks = spec.partition(":")
             run_one(case, int(ranks or 1), args.runs, args.t_end)
     data = collect(args.runs, args.t_end)
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "scaling.json").write_text(json.dumps(data, indent=1))
-    plot(data, RESULTS / "scaling.png")
+    # results/ holds the figures of results/scaling_runs; another RUNS keeps its own
+    out = RESULTS if args.runs.resolve() == RUNS.resolve() else args.runs
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "scaling.json").write_text(json.dumps(data, indent=1))
+    plot(data, out / "scaling.png")
     print(table(data))
     print(json.dumps(data["exponents_time_per_newton_iteration"], indent=1))
     return 0
