@@ -101,13 +101,17 @@ from lambdamuscle.solvers.linear import ReducedSolve, ksp_reason_name
 LINEAR_SOLVERS = ("direct", "iterative", "auto")
 
 #: with linear_solver = "auto", the number of unknowns of K (all fields) from which the
-#: iterative path is taken. On the cube (benchmarks/README.md, "Scaling") the direct path
-#: is the faster up to cube-20 (43 783 unknowns) at least: there the iterative one costs
-#: about as much per Newton iteration and takes 2-5x the Newton iterations. The direct cost
-#: per iteration grew as n^1.7 from cube-20 to cube-30 and its memory as n^1.15 (1.0 -> 4.0
-#: GiB on one rank), and its factor would pass ~8 GiB near cube-40; the threshold sits
-#: between cube-30 and cube-40 on that extrapolation, not on a measured crossover
-AUTO_MIN_UNKNOWNS = 200_000
+#: iterative path is taken. Measured on the cube to t = 0.1 (benchmarks/scaling.py, 1 rank,
+#: README "Scaling"), CPU per Newton iteration (wall x the worker's CPU share, loaded
+#: machine): direct 2.5 s (cube-20, 43 783 unknowns) and 18.5 s (cube-30, 143 373: n^1.69),
+#: iterative 3.0 s and 8.9 s (n^0.91); Newton iterations for the step: direct 3, iterative
+#: 11 and 20 (a Krylov solve reached max_it and the step was cut). Per step the direct path
+#: is 4.4x (cube-20) and 3.2x (cube-30) the faster; the per-iteration exponents put the
+#: crossover at 0.3-0.6 million unknowns (extrapolated: the direct path was not run past
+#: cube-30; its peak, 2.3 GiB there and growing as n^1.15, would be ~12 GiB at 0.6 M
+#: against the iterative path's 0.75 GiB at cube-30). Hence 500 000: cube-40 (334 763
+#: unknowns) direct, cube-50 (647 953) iterative
+AUTO_MIN_UNKNOWNS = 500_000
 
 #: PETSc options of :class:`IterativeSolve` (GAMG on S); the user's petsc_options override
 #: them (except the direct solver's defaults ksp_type = preonly, pc_type = lu, a factor
