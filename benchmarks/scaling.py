@@ -186,9 +186,9 @@ def plot(data: dict, png: Path) -> None:
             continue
         n, t, m, c = zip(*pts, strict=True)
         label = f"{solver}, {ranks} rank{'s' if ranks > 1 else ''}"
-        ax_t.plot(n, t, color=color, marker=marker, ls=ls, label=label + " (wall)")
+        ax_t.plot(n, t, color=color, marker=marker, ls=ls, label=label + ", wall")
         ax_t.plot(n, c, color=color, marker=marker, ls=ls, mfc="none", alpha=0.5, lw=0.8,
-                  label=label + " (wall x the worker's CPU share)")
+                  label=label + ", CPU share")
         ax_m.plot(n, m, color=color, marker=marker, ls=ls, label=label)
     it = sorted((r["unknowns"], r["iteration_cpu_share_s"]) for r in rows
                 if r["solver"] == "iterative" and r["ranks"] == 1)
@@ -210,7 +210,11 @@ def plot(data: dict, png: Path) -> None:
     for ax in (ax_t, ax_m):
         ax.xaxis.set_minor_formatter(NullFormatter())
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
+    lo, hi = ax_t.get_ylim()
+    ax_t.set_ylim(lo, hi * (hi / lo) ** 0.6)  # room above the curves for the legend
+    ax_t.legend(fontsize=6.5, loc="upper left", ncol=2,
+                title="CPU share: wall x the worker's CPU / wall", title_fontsize=6.5)
+    ax_m.legend(fontsize=8, loc="upper left")
     ax_t.yaxis.set_minor_formatter(NullFormatter())
     ax_m.yaxis.set_minor_formatter(FormatStrFormatter("%.0f"))
     fig.tight_layout()
