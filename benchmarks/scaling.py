@@ -20,7 +20,8 @@ Run one at a time (the big cases use most of the machine):
     .venv/bin/python benchmarks/scaling.py run cube-20-iter:1 cube-50-iter:2 ... [--t-end T]
     .venv/bin/python benchmarks/scaling.py plot [--t-end T]
 
-RUNS defaults to benchmarks/results/scaling_runs (``--runs DIR``).
+RUNS defaults to benchmarks/results/scaling_runs (``--runs DIR``); with another RUNS,
+scaling.json and scaling.png are written into RUNS, not results/.
 """
 
 from __future__ import annotations
@@ -74,6 +75,12 @@ def _row(d: dict) -> dict:
         "iteration_wall_s": d["wall_s"] / its,
         # the whole worker's CPU (construction, build, the reference solve included)
         "iteration_cpu_s_per_rank": d.get("cpu_s", math.nan) / d["ranks"] / its,
+        # wall per Newton iteration times the share of a core the worker got on average
+        # (its CPU over its wall time): the Newton part's CPU per iteration, less sensitive
+        # to the other jobs than the wall time
+        "iteration_cpu_share_s": d["wall_s"] / its * d.get("cpu_s_per_wall_s_per_rank",
+                                                            math.nan),
+        "load_average_start_end": [d.get("load_average_start"), d.get("load_average_end")],
         "split_per_iteration_s": d.get("per_iteration_s"),
         "krylov_per_newton_iteration": kry.get("krylov_per_newton_iteration"),
         "krylov_per_solve_max": kry.get("krylov_per_solve_max"),
@@ -134,15 +141,23 @@ def collect(runs: Path, t_end: float) -> dict:
     fits = {}
     for solver in ("iterative", "direct"):
         for ranks in (1, 2):
-            pts = sorted((r["unknowns"], r["iteration_wall_s"], r["iteration_cpu_s_per_rank"])
+            pts = sorted((r["unknowns"], r["iteration_wall_s"], r["iteration_cpu_s_per_rank"],
+                          r["iteration_cpu_share_s"], r["krylov_per_newton_iteration"] or 0.0)
                          for r in rows if r["solver"] == solver and r["ranks"] == ranks
-                         and r["t_end"] <= t_end)
+                         and r["t_end"] <= t_end and r["status"] == "ok")
             if len(pts) >= 2 and pts[-1][0] > pts[0][0]:
-                (n0, w0, c0), (n1, w1, c1) = pts[0], pts[-1]
+                (n0, w0, c0, s0, k0), (n1, w1, c1, s1, k1) = pts[0], pts[-1]
+
+                def slope(a, b, n0=n0, n1=n1):
+                    ok = a > 0 and b > 0 and math.isfinite(a) and math.isfinite(b)
+                    return math.log(b / a) / math.log(n1 / n0) if ok else None
+
                 fits[f"{solver}_np{ranks}"] = {
                     "from_unknowns": n0, "to_unknowns": n1,
-                    "wall_exponent": math.log(w1 / w0) / math.log(n1 / n0),
-                    "cpu_exponent": math.log(c1 / c0) / math.log(n1 / n0)}
+                    "wall_exponent": slope(w0, w1),
+                    "cpu_share_exponent": slope(s0, s1),
+                    "cpu_exponent_whole_worker": slope(c0, c1),
+                    "krylov_per_newton_iteration_exponent": slope(k0, k1)}
     machine = {}
     mfile = RESULTS / "machine.json"
     if mfile.exists():
@@ -165,18 +180,18 @@ def plot(data: dict, png: Path) -> None:
              ("gamg", 1): ("tab:gray", "^", ":"), ("gamg", 2): ("tab:gray", "v", ":")}
     for (solver, ranks), (color, marker, ls) in style.items():
         pts = sorted((r["unknowns"], r["iteration_wall_s"], max(r["peak_rss_mib_per_rank"]),
-                      r["iteration_cpu_s_per_rank"])
+                      r["iteration_cpu_share_s"])
                      for r in rows if r["solver"] == solver and r["ranks"] == ranks)
         if not pts:
             continue
         n, t, m, c = zip(*pts, strict=True)
         label = f"{solver}, {ranks} rank{'s' if ranks > 1 else ''}"
-        ax_t.plot(n, t, color=color, marker=marker, ls=ls, label=label + " (wall)")
+        ax_t.plot(n, t, color=color, marker=marker, ls=ls, label=label + ", wall")
         ax_t.plot(n, c, color=color, marker=marker, ls=ls, mfc="none", alpha=0.5, lw=0.8,
-                  label=label + " (CPU of the run + set-up, per rank)")
+                  label=label + ", CPU share")
         ax_m.plot(n, m, color=color, marker=marker, ls=ls, label=label)
-    it = sorted((r["unknowns"], r["iteration_wall_s"]) for r in rows
-                if r["solver"] == "iterative")
+    it = sorted((r["unknowns"], r["iteration_cpu_share_s"]) for r in rows
+                if r["solver"] == "iterative" and r["ranks"] == 1)
     if it:
         n0, t0 = it[0]
         n_hi = max(r["unknowns"] for r in rows)
@@ -195,7 +210,11 @@ def plot(data: dict, png: Path) -> None:
     for ax in (ax_t, ax_m):
         ax.xaxis.set_minor_formatter(NullFormatter())
         ax.grid(True, which="both", alpha=0.3)
-        ax.legend(fontsize=8)
+    lo, hi = ax_t.get_ylim()
+    ax_t.set_ylim(lo, hi * (hi / lo) ** 0.6)  # room above the curves for the legend
+    ax_t.legend(fontsize=6.5, loc="upper left", ncol=2,
+                title="CPU share: wall x the worker's CPU / wall", title_fontsize=6.5)
+    ax_m.legend(fontsize=8, loc="upper left")
     ax_t.yaxis.set_minor_formatter(NullFormatter())
     ax_m.yaxis.set_minor_formatter(FormatStrFormatter("%.0f"))
     fig.tight_layout()
@@ -236,9 +255,11 @@ def main(argv: list[str] | None = None) -> int:
             case, _, ranks = spec.partition(":")
             run_one(case, int(ranks or 1), args.runs, args.t_end)
     data = collect(args.runs, args.t_end)
-    RESULTS.mkdir(exist_ok=True)
-    (RESULTS / "scaling.json").write_text(json.dumps(data, indent=1))
-    plot(data, RESULTS / "scaling.png")
+    # results/ holds the figures of results/scaling_runs; another RUNS keeps its own
+    out = RESULTS if args.runs.resolve() == RUNS.resolve() else args.runs
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "scaling.json").write_text(json.dumps(data, indent=1))
+    plot(data, out / "scaling.png")
     print(table(data))
     print(json.dumps(data["exponents_time_per_newton_iteration"], indent=1))
     return 0

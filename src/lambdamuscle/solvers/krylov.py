@@ -8,9 +8,9 @@ Two paths (``NewtonOptions.linear_solver = "iterative"``, :func:`iterative_solve
 
       P^-1 = [A_uu A_uc; 0 S_c]^-1,   S_c ~ A_cc - A_cu diag(A_uu)^-1 A_uc  ("selfp"),
 
-  A_uu^-1 by one V-cycle of smoothed-aggregation AMG (GAMG, Chebyshev / Jacobi smoothing),
-  S_c^-1 by its 2 x 2 (p, J) blocks (point-block Jacobi). The penalty kappa lives in the
-  (p, J) block (U''(J) in A_JJ), not in A_uu, so GAMG sees the deviatoric + geometric
+  A_uu^-1 by one V-cycle of smoothed-aggregation AMG (GAMG, 4 Chebyshev / Jacobi steps a
+  level), S_c^-1 by its 2 x 2 (p, J) blocks (point-block Jacobi). The penalty kappa lives in
+  the (p, J) block (U''(J) in A_JJ), not in A_uu, so GAMG sees the deviatoric + geometric
   stiffness only; the Krylov iterations hardly change with kappa / mu.
 - :class:`IterativeSolve` (``petsc_options = {"pc_type": "gamg"}``, and a displacement-only
   space): GMRES + GAMG on the condensed displacement system of
@@ -22,6 +22,31 @@ Two paths (``NewtonOptions.linear_solver = "iterative"``, :func:`iterative_solve
   degrades as kappa / mu grows: on the cube-10 tangent after one step (mu = 1000 Pa,
   GMRES to 1e-6), 16, 33, 96, 323 iterations for kappa = 1e4, 1e5, 1e6, 1e7 Pa, where the
   fieldsplit takes 29 (kappa = 1e5) and 33 (1e7); 36 on cube-20 at kappa = 1e7.
+
+**Growth with the resolution** (``benchmarks/krylov_study.py``: one tangent of the cube at
+its exact homogeneous state, GMRES to 1e-6 from 0 on a random right-hand side on the free
+displacement rows; iterations at N = 10 -> 20, t = 0.1 (stretch 1.05) and t = 0.9 (1.45)):
+
+- GAMG on A_uu alone (GMRES, the same V-cycle): 15 -> 18 and 56 -> 70. The displacement
+  block is nearly h-robust; the stretched state is harder (the fibre stiffness, ~1e5 Pa
+  against g1 = 500 Pa, makes it strongly anisotropic).
+- The whole fieldsplit with 2 smoothing steps a level (the earlier default): 81 -> 126 and
+  175 -> 219. With 4: 51 -> 66 and 121 -> 156 (the default); 6: 40 -> 53 and 110 -> 143 at
+  more work a V-cycle. The one V-cycle on A_uu is the weak piece: its error is what the
+  outer GMRES has to make up, and it grows with N when the V-cycle is weak.
+- Not better: the pressure mass as the Schur complement (-|Omega_e| / mu_s on the p-p entry
+  of the cell's (p, J) block, mu_s = 500 Pa: 176 -> 186 and 229 -> 259); GAMG on the whole
+  selfp Schur complement instead of its 2 x 2 blocks (46 -> 66 at t = 0.1, but twice the
+  time); the full Schur factorisation (73 -> 117), the lower one (90 -> 160); the GAMG
+  threshold 0.05 (81 -> 126, as 0.01). Q1/P0 is not inf-sup stable, so no cell-wise
+  (mass-like) Schur approximation is h-uniform; selfp's cell blocks follow the local
+  stiffness, which the constant 1 / mu_s does not.
+- N = 6 -> 12, t = 0.1: 36 -> 52 (4 steps), 47 -> 93 (2 steps); tests/solvers/test_krylov.py
+  bounds the ratio.
+- kappa = 1e5, 1e7, 1e9 Pa (kappa / g1 = 2e2 ... 2e6), N = 10, t = 0.1: 32, 51, 56.
+- Re-using the GAMG hierarchy across Newton iterations would save its set-up, 4 % of the
+  Krylov time on cube-20 (13.5 s of set-up against 309 s in the solves over 11 Newton
+  iterations, 1 rank): not done.
 
 Both keep every displacement dof, the Dirichlet ones included (identity rows and columns,
 as DOLFINx assembles K; dw_D = R_D is set exactly after the Krylov solve), ordered node by
@@ -76,13 +101,17 @@ from lambdamuscle.solvers.linear import ReducedSolve, ksp_reason_name
 LINEAR_SOLVERS = ("direct", "iterative", "auto")
 
 #: with linear_solver = "auto", the number of unknowns of K (all fields) from which the
-#: iterative path is taken. On the cube (benchmarks/README.md, "Scaling") the direct path
-#: is the faster up to cube-20 (43 783 unknowns) at least: there the iterative one costs
-#: about as much per Newton iteration and takes 2-5x the Newton iterations. The direct cost
-#: per iteration grew as n^1.7 from cube-20 to cube-30 and its memory as n^1.15 (1.0 -> 4.0
-#: GiB on one rank), and its factor would pass ~8 GiB near cube-40; the threshold sits
-#: between cube-30 and cube-40 on that extrapolation, not on a measured crossover
-AUTO_MIN_UNKNOWNS = 200_000
+#: iterative path is taken. Measured on the cube to t = 0.1 (benchmarks/scaling.py, 1 rank,
+#: README "Scaling"), CPU per Newton iteration (wall x the worker's CPU share, loaded
+#: machine): direct 2.5 s (cube-20, 43 783 unknowns) and 18.5 s (cube-30, 143 373: n^1.69),
+#: iterative 3.0 s and 8.9 s (n^0.91); Newton iterations for the step: direct 3, iterative
+#: 11 and 20 (a Krylov solve reached max_it and the step was cut). Per step the direct path
+#: is 4.4x (cube-20) and 3.2x (cube-30) the faster; the per-iteration exponents put the
+#: crossover at 0.3-0.6 million unknowns (extrapolated: the direct path was not run past
+#: cube-30; its peak, 2.3 GiB there and growing as n^1.15, would be ~12 GiB at 0.6 M
+#: against the iterative path's 0.75 GiB at cube-30). Hence 500 000: cube-40 (334 763
+#: unknowns) direct, cube-50 (647 953) iterative
+AUTO_MIN_UNKNOWNS = 500_000
 
 #: PETSc options of :class:`IterativeSolve` (GAMG on S); the user's petsc_options override
 #: them (except the direct solver's defaults ksp_type = preonly, pc_type = lu, a factor
@@ -419,7 +448,7 @@ FIELDSPLIT_DEFAULTS = {
     "fieldsplit_u_pc_gamg_coarse_eq_limit": 1000,
     "fieldsplit_u_mg_levels_ksp_type": "chebyshev",
     "fieldsplit_u_mg_levels_pc_type": "jacobi",
-    "fieldsplit_u_mg_levels_ksp_max_it": 2,
+    "fieldsplit_u_mg_levels_ksp_max_it": 4,
     "fieldsplit_c_ksp_type": "preonly",
     "fieldsplit_c_pc_type": "pbjacobi",
 }
