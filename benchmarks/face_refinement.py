@@ -90,7 +90,8 @@ def history(out: Path) -> dict:
 def analyse(work: Path, refine: int) -> dict:
     out = {"what": "fig3 protrusion (bundled badin_face_<law>.toml, 1 s) on the Badin face "
                    f"as read (refine 1) and refined (refine {refine}: every cell edge in "
-                   f"{refine}), 2 MPI ranks", "runs": {}, "change": {}}
+                   f"{refine}); each run's ranks are in runs[...]['ranks']", "runs": {},
+           "change": {}}
     hist = {}
     for law in LAWS:
         for r in (1, refine):
