@@ -124,8 +124,9 @@ def run_case(name: str, warmup: bool = False, t_end: float | None = None, repeat
         res["overhead_ratio"] = res["iteration_s"] / (ref["factor_s"] + ref["solve_s"])
         # the same ratio in CPU time (summed over ranks): far less sensitive to other
         # processes on the machine than the wall-time ratio (MPI waits count as CPU time)
-        res["overhead_ratio_cpu"] = res["iteration_cpu_s_all_ranks"] / \
-            ref["factor_and_solve_cpu_s_all_ranks"]
+        if "factor_and_solve_cpu_s_all_ranks" in ref:  # the iterative reference has none
+            res["overhead_ratio_cpu"] = res["iteration_cpu_s_all_ranks"] / \
+                ref["factor_and_solve_cpu_s_all_ranks"]
         res["overhead_ratio_numeric_factor"] = res["iteration_s"] / (
             ref["factor_numeric_only_s"] + ref["solve_s"])
         if "full_tangent" in ref:  # against the whole K, as a plain direct solve would take it
