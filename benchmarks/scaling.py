@@ -190,8 +190,9 @@ def plot(data: dict, png: Path) -> None:
         ax_t.plot(n, c, color=color, marker=marker, ls=ls, mfc="none", alpha=0.5, lw=0.8,
                   label=label + ", CPU share")
         ax_m.plot(n, m, color=color, marker=marker, ls=ls, label=label)
+    it_ranks = min((r["ranks"] for r in rows if r["solver"] == "iterative"), default=1)
     it = sorted((r["unknowns"], r["iteration_cpu_share_s"]) for r in rows
-                if r["solver"] == "iterative" and r["ranks"] == 1)
+                if r["solver"] == "iterative" and r["ranks"] == it_ranks)
     if it:
         n0, t0 = it[0]
         n_hi = max(r["unknowns"] for r in rows)
