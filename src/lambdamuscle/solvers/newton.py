@@ -171,20 +171,16 @@ class NewtonOptions:
     linear_solver: str = "direct"
 
     def __post_init__(self) -> None:
-        if self.tangent not in TANGENT_POLICIES:
-            raise ValueError(f"NewtonOptions.tangent = {self.tangent!r}: allowed "
-                             f"{', '.join(TANGENT_POLICIES)}")
+        for name, allowed in (("tangent", TANGENT_POLICIES), ("symmetric", SYMMETRIC_MODES),
+                              ("convergence", CONVERGENCE_TESTS),
+                              ("linearised_accept", LINEARISED_ACCEPT),
+                              ("linear_system", LINEAR_SYSTEMS),
+                              ("linear_solver", LINEAR_SOLVERS)):
+            v = getattr(self, name)
+            if v not in allowed:
+                raise ValueError(f"NewtonOptions.{name} = {v!r}: allowed {', '.join(allowed)}")
         if not 0.0 < self.lag_ratio < 1.0:
             raise ValueError(f"NewtonOptions.lag_ratio = {self.lag_ratio} must lie in (0, 1)")
-        if self.symmetric not in SYMMETRIC_MODES:
-            raise ValueError(f"NewtonOptions.symmetric = {self.symmetric!r}: allowed "
-                             f"{', '.join(SYMMETRIC_MODES)}")
-        if self.convergence not in CONVERGENCE_TESTS:
-            raise ValueError(f"NewtonOptions.convergence = {self.convergence!r}: allowed "
-                             f"{', '.join(CONVERGENCE_TESTS)}")
-        if self.linearised_accept not in LINEARISED_ACCEPT:
-            raise ValueError(f"NewtonOptions.linearised_accept = {self.linearised_accept!r}: "
-                             f"allowed {', '.join(LINEARISED_ACCEPT)}")
         for name in ("dtol", "etol", "linearised_rtol"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
@@ -193,12 +189,6 @@ class NewtonOptions:
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"NewtonOptions.{name} = {v} must be finite and >= 0")
-        if self.linear_system not in LINEAR_SYSTEMS:
-            raise ValueError(f"NewtonOptions.linear_system = {self.linear_system!r}: allowed "
-                             f"{', '.join(LINEAR_SYSTEMS)}")
-        if self.linear_solver not in LINEAR_SOLVERS:
-            raise ValueError(f"NewtonOptions.linear_solver = {self.linear_solver!r}: allowed "
-                             f"{', '.join(LINEAR_SOLVERS)}")
         if int(self.max_secant_updates) < 1:
             raise ValueError(f"NewtonOptions.max_secant_updates = {self.max_secant_updates} "
                              "must be >= 1")
