@@ -75,6 +75,15 @@ def test_gesture_file_validates_and_builds(badin, name, law):
     else:
         assert not rigid
         assert any(b.type == "fixed" and b.node_set == "mandible" for b in model.boundary)
+    supports = {b.node_set: b for b in model.boundary if b.type == "support"}
+    if rigid:
+        # the upper teeth stay; the lower teeth ride on the jaw
+        assert supports["upper_teeth_surface"].moves_with is None
+        assert supports["lower_teeth_surface"].moves_with == "mandible"
+        assert set(md.node_sets["lower_teeth_surface"]) & set(md.node_sets["lips"])
+    else:
+        assert supports["teeth_surface"].moves_with is None
+    assert all(b.support["factor"] == 3000.0 for b in supports.values())
     assert [c.name for c in model.spec.contact] == ["lips"]
     # the package's default contact: the augmented Lagrangian at factor 10, 0.05 mm
     (lips,) = model.spec.contact
@@ -108,6 +117,11 @@ def test_short_closure_run_and_resume(badin, tmp_path):
                      ("max_penetration_m", "max_penetration")]:
         assert js[key] == pytest.approx(tab[col].iloc[-1], rel=1e-9, abs=1e-15)
     assert js["wall_s"] > 0 and js["status"] == "finished"
+    # the volumetric lip overlap: the lips are apart but for the slit's ends, where the two
+    # surfaces meet (9.4 um at rest, 21 um after this step, at a node beside the right
+    # commissure); no frames, no run maximum
+    assert 0.0 <= js["lip_overlap_m"] <= 5e-5 and s["lip_overlap_m"] == js["lip_overlap_m"]
+    assert js["max_lip_overlap_over_run_m"] is None
     # a fresh run into the folder is refused; resume continues it
     with pytest.raises(ValueError, match="not empty"):
         run_gesture("closure", badin, "dfm", out, t_end=0.005, progress=False,

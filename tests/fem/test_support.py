@@ -185,3 +185,100 @@ def test_facing_filter_and_errors():
         _solved = _block([Dirichlet("xmax", 0)], support=False)
         _solved.build()
         _solved.add_support(UnilateralSupport("xmin", modulus=E))
+
+
+def _turning_motion(c=(3e-4, -1e-4, 2e-4)):
+    """A rigid motion: 20 deg at t = 1 about an oblique axis through a point off the block,
+    plus a translation c (rows: linear in t)."""
+    from lambdamuscle.fem.rigid_motion import RigidMotion
+
+    return RigidMotion("xmax", point=(-1e-3, 2e-3, 0.5e-3), axis=(0.3, 0.4, 1.0),
+                       angle=[[0.0, 0.0], [1.0, np.radians(20.0)]],
+                       translation=[[0.0, 0.0, 0.0, 0.0], [1.0, *c]])
+
+
+@pytest.mark.parametrize("normal", ["facet", (-1.0, 0.0, 0.0)])
+@pytest.mark.parametrize("delta", [1e-5, -2e-5])
+def test_obstacle_carried_by_a_rigid_motion(normal, delta):
+    # the body follows the obstacle's rigid motion, shifted by delta along the turned
+    # normal R n: the gap is delta at every vertex of the supported face (g > 0: into the
+    # obstacle), whatever the rotation; the force is k delta A (reference area)
+    motion = _turning_motion()
+    sp = UnilateralSupport("xmin", normal=normal, modulus=E, motion=motion)
+    pr = _block([Dirichlet("xmax", 0, 0.0)], support=sp, formulation="displacement")
+    pr.build()
+    t = 0.7
+    pr.set_time(t)
+    R = motion.rotation(t)
+    n = R @ np.array([-1.0, 0.0, 0.0])
+    pr.w.interpolate(lambda x: motion.displacement(x, t) + delta * n[:, None])
+    assert pr.support_penetration(0) == pytest.approx(delta, rel=1e-9)
+    k = pr.support_info[0]["penalty"]
+    assert pr.support_force(0) == pytest.approx(max(delta, 0.0) * k * L * L, rel=1e-9,
+                                                abs=1e-15)
+    # the same state without the motion is far from the static obstacle's gap
+    still = _block([Dirichlet("xmax", 0, 0.0)], support=UnilateralSupport(
+        "xmin", normal=normal, modulus=E), formulation="displacement")
+    still.build()
+    still.w.x.array[:] = pr.w.x.array
+    assert abs(still.support_penetration(0) - delta) > 5e-5
+
+
+def test_moving_obstacle_tangent_matches_finite_differences():
+    motion = _turning_motion()
+    sp = UnilateralSupport("xmin", modulus=E, motion=motion)
+    pr = _block([Dirichlet("xmax", 0, 0.0)], support=sp, formulation="displacement")
+    pr.build()
+    t = 0.5
+    pr.set_time(t)
+    n = motion.rotation(t) @ np.array([-1.0, 0.0, 0.0])
+    rng = np.random.default_rng(2)
+    pr.w.interpolate(lambda x: motion.displacement(x, t) + 0.01 * L * n[:, None]
+                     + 0.005 * L * np.sin(x / L))
+    w0 = pr.w.x.array.copy()
+    A = dolfinx.fem.petsc.assemble_matrix(pr.jacobian_form)
+    A.assemble()
+    d = 1e-6 * L * rng.standard_normal(w0.size)
+    x, y = A.createVecRight(), A.createVecLeft()
+    x.array[:] = d
+    A.mult(x, y)
+
+    def res(w):
+        pr.w.x.array[:] = w
+        b = dolfinx.fem.petsc.assemble_vector(pr.residual_form)
+        out = b.array.copy()
+        b.destroy()
+        return out
+
+    fd = (res(w0 + d) - res(w0 - d)) / 2
+    pr.w.x.array[:] = w0
+    assert pr.support_force(0) > 0
+    assert np.linalg.norm(fd - y.array) <= 1e-6 * np.linalg.norm(y.array)
+
+
+def test_obstacle_moving_into_the_block_pushes_it():
+    # the obstacle at xmin translates +c (into the block) while the far face is held:
+    # the block is pressed by c less the penalty-sized penetration
+    from lambdamuscle.fem.rigid_motion import RigidMotion
+
+    c = 0.05 * L
+    motion = RigidMotion("xmin", point=(0.0, 0.0, 0.0), axis=(0.0, 0.0, 1.0),
+                         translation=[[0.0, 0.0, 0.0, 0.0], [1.0, c, 0.0, 0.0]])
+    sp = UnilateralSupport("xmin", modulus=E, motion=motion)
+    pr = _block([Dirichlet("xmax", 0, 0.0)], support=sp)
+    pr.set_time(1.0)
+    res = pr.solve()
+    assert res.converged
+    pen = pr.support_penetration(0)
+    force = pr.support_force(0)
+    assert 0 < pen < 0.01 * c
+    # the far face holds the push: its reaction balances the support force
+    assert -pr.reaction_force("xmax")[0] == pytest.approx(force, rel=1e-6)
+    x, ux = _ux(pr)
+    back = np.abs(x[:, 0]) < 1e-12
+    np.testing.assert_allclose(ux[back], c - pen, atol=0.2 * pen)
+
+
+def test_motion_must_be_a_rigid_motion():
+    with pytest.raises(BoundaryError, match="RigidMotion"):
+        UnilateralSupport("xmin", modulus=E, motion="jaw")

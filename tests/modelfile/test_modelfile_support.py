@@ -80,3 +80,38 @@ def test_support_lets_a_pulled_block_go(runner):
 ])
 def test_support_errors(runner, old, new, fragment):
     runner.fails(edit(BLOCK.replace("TX", "1.0"), old, new), fragment)
+
+
+# the wall follows a rigid translation of D in x instead of being held
+MOVING = edit(BLOCK, '''[[boundary]]
+type = "fixed"
+node_set = "wall"
+''', '''[[boundary]]
+type = "rigid-motion"
+node_set = "wall"
+point = [0.0, 0.0, 0.0]
+axis = [0.0, 0.0, 1.0]
+translation = [[0.0, 0.0, 0.0, 0.0], [1.0, 2.0e-4, 0.0, 0.0]]
+''')
+
+
+def test_support_carried_by_the_rigid_motion(runner):
+    # the support moves with the wall (moves_with): the block translates with both and the
+    # tip stops 100 Pa / 1e9 Pa/m into the moved support
+    carried = MOVING.replace("TX", "100.0").replace("penalty = 1.0e9",
+                                                   'penalty = 1.0e9\nmoves_with = "wall"')
+    assert _last_tip_ux(runner, carried) == pytest.approx(2.0e-4 + 100.0 / 1e9, rel=1e-4)
+    # a fixed support holds the tip at its rest place while the wall moves 0.2 mm
+    held = _last_tip_ux(runner, MOVING.replace("TX", "100.0"))
+    assert abs(held) < 1e-6
+
+
+@pytest.mark.parametrize("moves_with, fragment", [
+    ('"tip"', "no rigid-motion boundary has node_set 'tip'"),
+    ('"wal"', "did you mean 'wall'"),
+    ('""', "moves_with"),
+])
+def test_support_moves_with_errors(runner, moves_with, fragment):
+    text = MOVING.replace("TX", "1.0").replace("penalty = 1.0e9",
+                                               f"penalty = 1.0e9\nmoves_with = {moves_with}")
+    runner.fails(text, fragment)

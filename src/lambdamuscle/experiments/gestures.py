@@ -39,6 +39,15 @@ full contact; the points past the other lip's edge (the contact's edge ramps) ar
 apart (``max_lip_lip_edge_penetration_over_run_m``). gesture.json has both apart
 (``lip_lip_penetration_m``, ``lip_teeth_penetration_m``, their largest over the run) and
 the contact results of the last step (``contact``: force, penetration, augmentations, ...).
+
+Lip overlap (:mod:`lambdamuscle.mesh.overlap`): independently of the contact model, how deep
+a node of the lips' contact surfaces (``upper_lip_contact``, ``lower_lip_contact``; without
+them the lip nodes) lies inside tissue of cells it does not belong to, in the volume: at the
+final state (``lip_overlap_m``, its node ``lip_overlap_node``, 0-based) and the largest over
+the animation's frames and the final state (``max_lip_overlap_over_run_m``, every
+``frame_every`` steps; ``None`` without frames). Where a contact point projects past the
+other lip's edge, its contact gap is the distance below that edge's plane; the overlap says
+whether tissue is really entered there.
 """
 
 from __future__ import annotations
@@ -58,6 +67,7 @@ import numpy as np
 from lambdamuscle._dolfinx import MPI
 from lambdamuscle.experiments.lip_measures import LipLandmarks, lip_landmarks, measure_lips
 from lambdamuscle.io.csv_table import CsvTable, clean_json
+from lambdamuscle.mesh.overlap import SelfOverlap
 from lambdamuscle.modelfile.model import Model, model_from_dict
 from lambdamuscle.modelfile.runner import run_model
 
@@ -199,6 +209,9 @@ class _Recorder:
     last_contact: dict = field(default_factory=dict)
     #: per row: (lip-lip, lips-teeth) penetration (m)
     split: list = field(default_factory=list)
+    #: the largest volumetric lip overlap (m) over the frames (rank 0; None: no frame)
+    max_overlap: float | None = None
+    overlap_check: SelfOverlap | None = None
 
     def _start(self, sim, t_first: float, dt_first: float) -> None:
         md = sim.mesh
@@ -265,13 +278,45 @@ class _Recorder:
         if self.table is not None:
             self.table.append(row)
         if self.frame_every and rec.step % self.frame_every == 0:
-            self.frames.append((float(rec.time), self.nodal(sim)))
+            u = self.nodal(sim)
+            self.frames.append((float(rec.time), u))
+            if sim.problem.mesh.comm.rank == 0:
+                self.overlap(sim.mesh, u)
+
+    def overlap(self, md, u: np.ndarray):
+        """The volumetric lip overlap at displacements u (all nodes); the largest is kept."""
+        if self.overlap_check is None:
+            self.overlap_check = SelfOverlap(md, lip_nodes(md), min_depth=OVERLAP_TOUCHING)
+        r = lip_overlap(md, u, self.overlap_check)
+        self.max_overlap = max(self.max_overlap or 0.0, r.max_depth)
+        return r
 
     def nodal(self, sim) -> np.ndarray:
         """u at every mesh node (n_nodes, 3)."""
         if self.everywhere is None:
             self.everywhere = NodeDisplacements(sim.problem, sim.mesh.points)
         return self.everywhere.values()
+
+
+def lip_nodes(md) -> np.ndarray:
+    """The nodes whose overlap is measured: the lips' contact surfaces, else the lips."""
+    sets = [md.node_sets[k] for k in ("upper_lip_contact", "lower_lip_contact")
+            if k in md.node_sets]
+    if not sets:
+        sets = [md.node_sets["lips"]] if "lips" in md.node_sets else []
+    return np.unique(np.concatenate(sets)) if sets else np.zeros(0, dtype=np.int64)
+
+
+#: overlaps below this (m) count as touching: the rest mesh itself has 9.4 um (node index
+#: 6038, a lower-lip contact node beside the right commissure, where the lips' surfaces meet)
+OVERLAP_TOUCHING = 1e-5
+
+
+def lip_overlap(md, u: np.ndarray, check: SelfOverlap | None = None):
+    """:class:`~lambdamuscle.mesh.overlap.SelfOverlap` of the lip nodes (``check``: one
+    prepared before) at displacements u (n_nodes, 3)."""
+    check = check or SelfOverlap(md, lip_nodes(md), min_depth=OVERLAP_TOUCHING)
+    return check(md.points + np.asarray(u))
 
 
 def run_gesture(name: str, mesh_dir: str | Path, model: str = "dfm",
@@ -317,6 +362,10 @@ def run_gesture(name: str, mesh_dir: str | Path, model: str = "dfm",
     }
     final_u = rec.nodal(sim)
     if comm.rank == 0:
+        final_overlap = rec.overlap(sim.mesh, final_u)
+        summary |= {"lip_overlap_m": final_overlap.max_depth,
+                    "lip_overlap_node": final_overlap.deepest_node,
+                    "max_lip_overlap_over_run_m": rec.max_overlap if rec.frames else None}
         np.savez_compressed(out / "final_state.npz", points=sim.mesh.points,
                             displacement=final_u)
         if figures:
@@ -330,7 +379,7 @@ def run_gesture(name: str, mesh_dir: str | Path, model: str = "dfm",
                 print(f"gesture pictures not drawn: {exc}", file=sys.stderr)
         summary["figures_wall_s"] = time.perf_counter() - wall0 - run_wall
         (out / "gesture.json").write_text(json.dumps(clean_json(summary), indent=2))
-    comm.Barrier()
+    summary = comm.bcast(summary, root=0)  # every rank returns rank 0's summary
     if res.status == "failed":
         raise GestureFailedError(res.report_text)
     return copy.deepcopy(summary)

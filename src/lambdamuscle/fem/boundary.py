@@ -118,6 +118,17 @@ class UnilateralSupport:
     area) of the supported facets (a penetration about h / factor times the strain of the
     tissue beside the support). ``facing = (d, c)`` keeps only the facets whose reference
     outward normal N has N . d > c (the node set may also hold facets of other surfaces).
+
+    A moving obstacle (``motion``, a :class:`~lambdamuscle.fem.rigid_motion.RigidMotion`:
+    e.g. the lower teeth, which ride on the jaw): the obstacle is carried by the rigid
+    motion y(P, t) = R(t) (P - X0) + X0 + c(t), its normal turned to R n, so
+
+        g = (X + u - y(X)) . R n = (u - u_m(X, t)) . R n     (the reference surface)
+        g = (X + u - y(origin)) . R n                        (the plane)
+
+    with u_m = y(X) - X the motion's displacement field; without a motion R = I, c = 0,
+    X0 = 0 and the two lines above are the static ones. R and c are the motion's at the
+    problem's time; dg/du = R n, so the tangent stays exact.
     """
 
     where: Where
@@ -128,8 +139,14 @@ class UnilateralSupport:
     origin: tuple[float, float, float] | None = None
     facing: tuple[tuple[float, float, float], float] | None = None
     name: str = "support"
+    #: a RigidMotion that carries the obstacle (None: the obstacle is fixed)
+    motion: object | None = None
 
     def __post_init__(self) -> None:
+        if self.motion is not None and not all(
+                callable(getattr(self.motion, a, None)) for a in ("rotation", "displacement")):
+            raise BoundaryError(f"{self.name}: motion must be a RigidMotion (rotation(t), "
+                                f"displacement(x, t)), got {type(self.motion).__name__}")
         if isinstance(self.normal, str):
             if self.normal != "facet":
                 raise BoundaryError(f"{self.name}: normal = {self.normal!r}: 'facet' or a "

@@ -153,6 +153,10 @@ class RigidMotion:
     def rotation(self, t: float) -> np.ndarray:
         return rotation_matrix(self.axis, self.theta(t))
 
+    def shift(self, t: float) -> np.ndarray:
+        """The translation c (m, (3,)) at time t."""
+        return np.array(self._shift(float(t)), dtype=float).reshape(3)
+
     def displacement(self, x: np.ndarray, t: float) -> np.ndarray:
         """u (3, n) at reference points x (3, n): R (X - X0) + X0 + c - X."""
         x = np.asarray(x, dtype=float)

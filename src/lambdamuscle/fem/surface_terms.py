@@ -8,6 +8,7 @@ degenerate hexahedra, Gauss points).
     traction:  - int s(t) t0 . v dA
     pressure:  - int s(t) (-p J F^-T N) . v dA      (follower: p on the current area)
     support:     int k [g]_+ (n . v) dA,  g = u . n (+ (X - origin) . n for a plane)
+                 (a moving obstacle: g = (X + u - y) . R n, UnilateralSupport)
 """
 
 from __future__ import annotations
@@ -45,6 +46,9 @@ class SurfaceTerms:
         self._penalty_forms: dict[int, object] = {}  # j -> int k [g]_+ dA (UFL)
         self._vertices: dict[int, tuple] = {}  # j -> (facet vertices, normals)
         self._force_forms: dict[int, object] = {}
+        #: j -> (R, c constants, the RigidMotion) of a moving obstacle
+        self._motions: dict[int, tuple] = {}
+        self._time = 0.0
 
     def add_support(self, support: UnilateralSupport) -> int:
         self.supports.append(support)
@@ -93,8 +97,16 @@ class SurfaceTerms:
         return form
 
     def set_time(self, t: float) -> None:
+        self._time = float(t)
         for scale, ld in self._scales:
             scale.value = value_at(ld.scale, t)
+        for j in self._motions:
+            self._set_motion(j, t)
+
+    def _set_motion(self, j: int, t: float) -> None:
+        R, c, motion = self._motions[j]
+        R.value[:] = motion.rotation(t)
+        c.value[:] = motion.shift(t)
 
     # ------------------------------------------------------------------ supports
     def _locate_support_facets(self, sp: UnilateralSupport):
@@ -136,9 +148,23 @@ class SurfaceTerms:
         else:
             n = ufl.as_vector(sp.normal)
             unit = np.broadcast_to(np.asarray(sp.normal), unit.shape)
-        g = ufl.dot(u, n)
-        if sp.origin is not None:
-            g = g + ufl.dot(ufl.SpatialCoordinate(mesh) - ufl.as_vector(sp.origin), n)
+        if sp.motion is None:
+            g = ufl.dot(u, n)
+            if sp.origin is not None:
+                g = g + ufl.dot(ufl.SpatialCoordinate(mesh) - ufl.as_vector(sp.origin), n)
+        else:
+            # the obstacle carried by the rigid motion: g = (X + u - y(P)) . R n,
+            # y(P) = R (P - X0) + X0 + c, P = X (the surface) or the plane's origin
+            R = dolfinx.fem.Constant(mesh, np.eye(3, dtype=PETSc.ScalarType))
+            c = dolfinx.fem.Constant(mesh, np.zeros(3, dtype=PETSc.ScalarType))
+            X0 = ufl.as_vector([float(v) for v in sp.motion.point])
+            X = ufl.SpatialCoordinate(mesh)
+            P = X if sp.origin is None else ufl.as_vector(sp.origin)
+            y = ufl.dot(R, P - X0) + X0 + c
+            n = ufl.dot(R, n)
+            g = ufl.dot(X + u - y, n)
+            self._motions[j] = (R, c, sp.motion)
+            self._set_motion(j, self._time)
         # [g]_+; ge: at g = 0 (the reference state) the tangent takes the penalty branch,
         # so a body resting on the support starts with its stiffness
         gp = ufl.conditional(ufl.ge(g, 0), g, 0)
@@ -156,10 +182,18 @@ class SurfaceTerms:
         nothing presses into it; negative: the largest clearance is -value)."""
         geo, unit = self._vertices[j]
         sp = self.supports[j]
-        g = np.einsum("fvi,fi->fv", geometry_displacement()[geo], unit)
-        if sp.origin is not None:
-            g = g + np.einsum("fvi,fi->fv", self.mesh.geometry.x[geo] - np.asarray(sp.origin),
-                              unit)
+        u = geometry_displacement()[geo]
+        X = self.mesh.geometry.x[geo]
+        if sp.motion is None:
+            g = np.einsum("fvi,fi->fv", u, unit)
+            if sp.origin is not None:
+                g = g + np.einsum("fvi,fi->fv", X - np.asarray(sp.origin), unit)
+        else:
+            R = sp.motion.rotation(self._time)
+            X0 = np.asarray(sp.motion.point)
+            P = X if sp.origin is None else np.broadcast_to(np.asarray(sp.origin), X.shape)
+            y = (P - X0) @ R.T + X0 + sp.motion.shift(self._time)
+            g = np.einsum("fvi,fi->fv", X + u - y, unit @ R.T)
         local = float(np.nanmax(g)) if g.size else -np.inf
         return self.mesh.comm.allreduce(local, op=MPI.MAX)
 

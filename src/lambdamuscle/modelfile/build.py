@@ -77,6 +77,11 @@ def build_simulation(model: Model, md: MeshData, comm=MPI.COMM_WORLD) -> Simulat
     fm = create_fe_mesh(md, comm)
     regions = [MaterialRegion(m.cell_set, m.material) for m in model.materials]
     dirichlet, loads, supports = [], [], []
+    motion_of = {b.index: RigidMotion(b.node_set, **b.rigid) for b in model.boundary
+                 if b.type == "rigid-motion"}
+    # a support's moves_with: the node set of exactly one rigid motion (checked on loading)
+    motions = {b.node_set: motion_of[b.index] for b in model.boundary
+               if b.type == "rigid-motion"}
     for b in model.boundary:
         if b.type == "fixed":
             dirichlet += [Dirichlet(b.node_set, c, 0.0) for c in b.components]
@@ -87,9 +92,11 @@ def build_simulation(model: Model, md: MeshData, comm=MPI.COMM_WORLD) -> Simulat
         elif b.type == "traction":
             loads.append(Traction(b.node_set, b.vector, b.scale))
         elif b.type == "rigid-motion":
-            dirichlet.append(RigidMotion(b.node_set, **b.rigid))
+            dirichlet.append(motion_of[b.index])
         elif b.type == "support":
-            supports.append(UnilateralSupport(b.node_set, **b.support))
+            supports.append(UnilateralSupport(
+                b.node_set, **b.support,
+                motion=None if b.moves_with is None else motions[b.moves_with]))
         else:
             loads.append(Pressure(b.node_set, b.pressure, b.scale))
     dynamics = None

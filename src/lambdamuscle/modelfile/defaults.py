@@ -23,7 +23,8 @@ orientation = "repair"      # "repair": reverse inverted cells; "check": inverte
 #      sets muscle (the ring) tissue oop_<ring>, the face muscles DAO BUC DLI MENT OOM OOP
 #      LLSAN LAO RIS ZYG LLS, each as <name>_left (y < 0) <name>_right and <name> (both),
 #      with their fibres (fibres = "mesh"); node sets edge nose zygomatic jaw lips
-#      teeth_surface upper_lip_point lower_lip_point
+#      teeth_surface (upper_teeth_surface lower_teeth_surface: above / below the slit)
+#      upper_lip_point lower_lip_point
 # box: lx, ly, lz (required), nx = 1, ny = 1, nz = 1, cell_type = "hexahedron" (or "tetra",
 #      "tetra10"), origin = [0, 0, 0]; node sets xmin xmax ymin ymax zmin zmax, cell set all
 # fusiform: length, radius_mid, radius_end (required), n_axial = 8, n_radial = 2, n_circ = 8,

@@ -69,6 +69,7 @@ class BoundaryItem:
     scale: Any = None   # signal scaling a load
     support: dict | None = None  # UnilateralSupport keyword arguments
     rigid: dict | None = None    # RigidMotion keyword arguments (angle in rad)
+    moves_with: str | None = None  # a support: the rigid-motion node set carrying it
 
 
 @dataclass
@@ -193,6 +194,7 @@ def _resolve(raw: dict, spec: ModelSpec, file: Path) -> Model:
                 warn.add("applies to dynamic analyses only; ignored (analysis.type = "
                          "\"quasi-static\")", path=("analysis", key))
     boundary = [_boundary(i, b, folder) for i, b in enumerate(spec.boundary)]
+    _check_moves_with(boundary)
     _petsc_options(spec)
     model = Model(file, raw, spec, folder, materials, muscles, boundary, warn)
     check_plausible(model)
@@ -209,6 +211,23 @@ def _petsc_options(spec: ModelSpec) -> None:
         raise ModelFileError(f"not allowed{hint}: {exc.problem}",
                              path=("analysis", "newton", "petsc_options", exc.key),
                              value=exc.value) from None
+
+
+def _check_moves_with(boundary: list[BoundaryItem]) -> None:
+    """A support's ``moves_with`` names the node set of a rigid-motion entry (exactly one)."""
+    motions = [b.node_set for b in boundary if b.type == "rigid-motion"]
+    for b in boundary:
+        if b.type != "support" or b.moves_with is None:
+            continue
+        n = motions.count(b.moves_with)
+        if n != 1:
+            what = (f"no rigid-motion boundary has node_set {b.moves_with!r}"
+                    f"{suggest(b.moves_with, motions)}" if n == 0 else
+                    f"{n} rigid-motion boundaries have node_set {b.moves_with!r}")
+            allowed = ", ".join(repr(m) for m in motions) or "none in this file"
+            raise ModelFileError(f"{what}; moves_with names the node set of one "
+                                 f"[[boundary]] of type \"rigid-motion\" ({allowed})",
+                                 path=("boundary", b.index, "moves_with"), value=b.moves_with)
 
 
 def _boundary(i: int, b, folder: Path) -> BoundaryItem:
@@ -234,7 +253,7 @@ def _boundary(i: int, b, folder: Path) -> BoundaryItem:
               "facing": None if b.facing is None else (tuple(b.facing.direction),
                                                        b.facing.min_cos),
               "name": f"boundary[{i}] support"}
-        return BoundaryItem(i, "support", b.node_set, support=kw)
+        return BoundaryItem(i, "support", b.node_set, support=kw, moves_with=b.moves_with)
     scale = parse_signal(b.scale, (*path, "scale"), folder, name=f"boundary[{i}].scale")
     if b.type == "nodal-force":
         return BoundaryItem(i, b.type, b.node_set, vector=tuple(b.force), scale=scale)

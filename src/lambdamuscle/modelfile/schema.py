@@ -200,6 +200,9 @@ class SupportBC(_BC):
     factor: Q("dimensionless", gt=0) = 100.0
     origin: Annotated[list[Q("length")], Field(min_length=3, max_length=3)] | None = None
     facing: FacingSpec | None = None
+    #: the node set of a rigid-motion boundary of this file that carries the obstacle
+    #: (e.g. the lower teeth on the jaw); None: the obstacle is fixed
+    moves_with: Annotated[str, Field(min_length=1)] | None = None
 
     @model_validator(mode="after")
     def _stiffness(self):

@@ -34,7 +34,10 @@ Models), loaded from a folder laid out like ``../shared/data/badin-face/``.
 - teeth side (``teeth_surface``): the nodes of the exterior faces whose nodes are all free
   lip nodes and whose reference outward normal points backwards (n_x > 0.5): the mucosal lip
   surface that rests on the teeth and gums, which the model itself does not contain
-  (``TEETH_FACING`` is the filter, for the FE facets of the same surface).
+  (``TEETH_FACING`` is the filter, for the FE facets of the same surface);
+  ``upper_teeth_surface`` / ``lower_teeth_surface``: its faces above / below the slit (the
+  upper teeth stay with the skull; the lower teeth ride on the jaw, so a moving jaw carries
+  their support: ``moves_with`` in a model file).
 """
 
 from __future__ import annotations
@@ -149,11 +152,21 @@ def commissure_nodes(md: MeshData, z_slit: float, window: float = 3e-3,
     return int(left[np.argmin(p[left, 1])]), int(right[np.argmax(p[right, 1])])
 
 
-def teeth_surface_nodes(md: MeshData) -> np.ndarray:
-    """Nodes of the teeth-side lip surface (see the module notes)."""
+def teeth_surface_nodes(md: MeshData, z_slit: float | None = None, side: str = "both"
+                        ) -> np.ndarray:
+    """Nodes of the teeth-side lip surface (see the module notes); ``side`` "upper" /
+    "lower": only the faces whose centroid lies above / below the slit height ``z_slit``
+    (the upper lip on the upper teeth, which stay with the skull; the lower lip on the lower
+    teeth, which ride on the jaw)."""
     fn, n = boundary_face_normals(md)
     d, c = TEETH_FACING
     keep = (n @ np.asarray(d) > c) & np.all(np.isin(fn, md.node_sets["lips"]), axis=1)
+    if side != "both":
+        if side not in ("upper", "lower") or z_slit is None:
+            raise ValueError(f"teeth_surface_nodes: side = {side!r} needs z_slit and one of "
+                             "'upper', 'lower', 'both'")
+        zc = md.points[fn, 2].mean(axis=1)
+        keep &= (zc > z_slit) if side == "upper" else (zc < z_slit)
     return np.unique(fn[keep])
 
 
@@ -202,6 +215,8 @@ def load_badin_face(folder: str | Path, ring: str = "7M",
     md.node_sets["upper_lip_point"] = np.array([up])
     md.node_sets["lower_lip_point"] = np.array([lo])
     md.node_sets["teeth_surface"] = teeth_surface_nodes(md)
+    md.node_sets["upper_teeth_surface"] = teeth_surface_nodes(md, z_slit, "upper")
+    md.node_sets["lower_teeth_surface"] = teeth_surface_nodes(md, z_slit, "lower")
     left, right = commissure_nodes(md, z_slit)
     md.node_sets["commissure_left"] = np.array([left])
     md.node_sets["commissure_right"] = np.array([right])
