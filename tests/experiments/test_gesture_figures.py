@@ -41,3 +41,21 @@ def test_histories_png_with_and_without_the_split(tmp_path):
                    tolerance=5e-5)
     c = np.asarray(Image.open(same).convert("RGB"), dtype=float)
     assert np.abs(a - c).max() == 0.0
+
+
+def test_histories_png_marks_the_volumetric_overlap(tmp_path):
+    rows, split = _rows()
+    tc = np.linspace(0.0, 0.4, 400)
+    without, marked = tmp_path / "without.png", tmp_path / "marked.png"
+    plot_histories(rows, _curves(tc), "closure /p/", without, "dfm", split=split,
+                   tolerance=5e-5)
+    plot_histories(rows, _curves(tc), "closure /p/", marked, "dfm", split=split,
+                   tolerance=5e-5, overlaps=[(0.1, 2e-5), (0.2, 6e-5), (0.4, 3e-5)])
+    a = np.asarray(Image.open(without).convert("RGB"), dtype=float)
+    b = np.asarray(Image.open(marked).convert("RGB"), dtype=float)
+    assert a.shape == b.shape
+    diff = np.argwhere(np.abs(a - b).sum(axis=2) > 30)
+    # only panel d) (the right column, middle row) changes
+    h, w = a.shape[:2]
+    assert len(diff) > 20
+    assert diff[:, 1].min() > w // 2 and h // 3 < np.median(diff[:, 0]) < 2 * h // 3

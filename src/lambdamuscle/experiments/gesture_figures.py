@@ -61,10 +61,13 @@ def _ramp_ends(curves, t: np.ndarray) -> list[float]:
 
 def plot_histories(rows: list[list[float]], curves, title: str, path: Path,
                    law: str = "", split: list[tuple[float, float]] | None = None,
-                   tolerance: float | None = None) -> None:
+                   tolerance: float | None = None,
+                   overlaps: list[tuple[float, float]] | None = None) -> None:
     """Measures (rows of gesture.csv) and commands against time, in mm and ms. ``split``:
     per row (lip-lip, lips-teeth) penetration (m), drawn apart in panel d) instead of their
-    maximum, with the contact's ``tolerance`` (m) and the 0.1 mm target marked."""
+    maximum, with the contact's ``tolerance`` (m) and the 0.1 mm target marked;
+    ``overlaps``: (t, the volumetric lip overlap (m)) at the animation's frames, as markers
+    in panel d)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -89,12 +92,21 @@ def plot_histories(rows: list[list[float]], curves, title: str, path: Path,
             axes[1, 1].axhline(1e3 * tolerance, color="0.5", lw=0.8, ls="-.",
                                label="lip-lip tolerance")
         axes[1, 1].axhline(0.1, color="0.3", lw=0.8, ls=":", label="0.1 mm")
+    if overlaps:
+        ov = np.asarray(overlaps, dtype=float).reshape(-1, 2)
+        axes[1, 1].plot(1e3 * ov[:, 0], 1e3 * ov[:, 1], "o", ms=3.5, mfc="none",
+                        color="0.25", label="lip overlap (volume)")
     for k, (ax, ylabel, series) in enumerate(panels):
         for j, (col, label, ls) in enumerate(series):
             ax.plot(1e3 * t, 1e3 * a[:, col], ls, color=SHAPE_COLOURS[j], lw=1.8, label=label)
         ax.set_ylabel(ylabel)
         ax.grid(color="0.9", lw=0.5)
-        ax.legend(fontsize=8, loc="best")
+        if k == 3:  # penetration: up to five entries, two columns above the curves
+            lo, hi = ax.get_ylim()
+            ax.set_ylim(lo, lo + 1.35 * (hi - lo))
+            ax.legend(fontsize=7, loc="upper left", ncol=2)
+        else:
+            ax.legend(fontsize=8, loc="best")
         ax.set_title("abcd"[k] + ") " + ylabel.split(" (")[0], fontsize=10, loc="left")
     # commands: muscles on the left axis, the jaw angle on the right one
     for ax in axes[2]:
@@ -156,7 +168,8 @@ def _gif(md, frames, path: Path, title: str) -> None:
 
 
 def gesture_figures(out: Path, md, landmarks, name: str, law: str, model, rows, final_u,
-                    frames, split: list[tuple[float, float]] | None = None) -> None:
+                    frames, split: list[tuple[float, float]] | None = None,
+                    overlaps: list[tuple[float, float]] | None = None) -> None:
     """views.png, profile.png, histories.png and gesture.gif of a run (module docstring)."""
     from lambdamuscle.experiments.gestures import GESTURES
 
@@ -172,7 +185,7 @@ def gesture_figures(out: Path, md, landmarks, name: str, law: str, model, rows, 
     tols = [float(c.penetration_tol) for c in getattr(model.spec, "contact", [])
             if c.method == "augmented-lagrangian"]
     plot_histories(rows, command_curves(model, tc), title, out / "histories.png", law,
-                   split=split, tolerance=min(tols) if tols else None)
+                   split=split, tolerance=min(tols) if tols else None, overlaps=overlaps)
     if frames:
         _gif(md, [(0.0, np.zeros_like(final_u)), *frames], out / "gesture.gif",
              f"{title}, {label}")

@@ -212,6 +212,8 @@ class _Recorder:
     #: the largest volumetric lip overlap (m) over the frames (rank 0; None: no frame)
     max_overlap: float | None = None
     overlap_check: SelfOverlap | None = None
+    #: (t, volumetric lip overlap (m)) at the frames (rank 0)
+    overlaps: list = field(default_factory=list)
 
     def _start(self, sim, t_first: float, dt_first: float) -> None:
         md = sim.mesh
@@ -281,7 +283,7 @@ class _Recorder:
             u = self.nodal(sim)
             self.frames.append((float(rec.time), u))
             if sim.problem.mesh.comm.rank == 0:
-                self.overlap(sim.mesh, u)
+                self.overlaps.append((float(rec.time), self.overlap(sim.mesh, u).max_depth))
 
     def overlap(self, md, u: np.ndarray):
         """The volumetric lip overlap at displacements u (all nodes); the largest is kept."""
@@ -374,7 +376,9 @@ def run_gesture(name: str, mesh_dir: str | Path, model: str = "dfm",
 
                 gesture_figures(out, sim.mesh, rec.landmarks, name, model, m, rec.rows,
                                 final_u, rec.frames,
-                                rec.split if len(rec.split) == len(rec.rows) else None)
+                                rec.split if len(rec.split) == len(rec.rows) else None,
+                                [*rec.overlaps, (float(rec.rows[-1][0]),
+                                                 final_overlap.max_depth)])
             except Exception as exc:  # pictures are a convenience: report, keep the run
                 print(f"gesture pictures not drawn: {exc}", file=sys.stderr)
         summary["figures_wall_s"] = time.perf_counter() - wall0 - run_wall
