@@ -175,6 +175,9 @@ linear_solver = "direct"    # "iterative": GMRES + fieldsplit Schur (GAMG) | "au
 continuation = "none"       # "pseudo-transient": a step Newton fails at dt <= dt / 8 is redone
                             # by pseudo-transient continuation (past limit points of the path)
 petsc_options = { ksp_type = "preonly", pc_type = "lu", pc_factor_mat_solver_type = "mumps" }
+                            # a table given here ADDS to these: its keys override them, KEY = ""
+                            # removes one; a pc_type other than lu/cholesky drops the preonly
+                            # and factor-package defaults (then PETSc's GMRES, unless given)
 
 [output]
 # folder = "out/MODEL"      # default out/<model file name>, relative to the current folder

@@ -25,7 +25,7 @@ from lambdamuscle.modelfile.signals import (
     parse_rc,
     parse_signal,
 )
-from lambdamuscle.solvers.petsc_options import ALLOWED_KEYS, PetscOptionError, check_petsc_options
+from lambdamuscle.solvers.petsc_options import ALLOWED_KEYS, PetscOptionError, merge_petsc_options
 
 __all__ = ["BoundaryItem", "MaterialItem", "Model", "MuscleItem", "load_model",
            "model_from_dict"]
@@ -200,10 +200,11 @@ def _resolve(raw: dict, spec: ModelSpec, file: Path) -> Model:
 
 
 def _petsc_options(spec: ModelSpec) -> None:
-    """analysis.newton.petsc_options through the allow-list (solvers/petsc_options.py)."""
+    """analysis.newton.petsc_options through the allow-list, added to the default direct
+    solve (solvers/petsc_options.py: ``merge_petsc_options``; ``KEY = ""`` removes a key)."""
     opts = spec.analysis.newton.petsc_options
     try:
-        spec.analysis.newton.petsc_options = check_petsc_options(opts)
+        spec.analysis.newton.petsc_options = merge_petsc_options(opts)
     except PetscOptionError as exc:
         hint = suggest(exc.key, ALLOWED_KEYS) if exc.key not in ALLOWED_KEYS else ""
         raise ModelFileError(f"not allowed{hint}: {exc.problem}",

@@ -20,6 +20,7 @@ from lambdamuscle.modelfile.units import UnitError, parse_quantity
 from lambdamuscle.solvers.krylov import LINEAR_SOLVERS
 from lambdamuscle.solvers.linear import LINEAR_SYSTEMS
 from lambdamuscle.solvers.newton import TANGENT_POLICIES
+from lambdamuscle.solvers.petsc_options import DIRECT_DEFAULTS
 from lambdamuscle.solvers.stepping import StepControl
 
 __all__ = [
@@ -286,8 +287,8 @@ class NewtonSpec(Strict):
     linear_solver: Annotated[str, _choice(LINEAR_SOLVERS, "Newton linear solver")] = "direct"
     #: a failed Newton step at or below dt / 8 is redone by pseudo-transient continuation
     continuation: Literal["none", "pseudo-transient"] = "none"
-    petsc_options: dict[str, PetscValue] = {
-        "ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
+    #: added to DIRECT_DEFAULTS when the model is read (``merge_petsc_options``)
+    petsc_options: dict[str, PetscValue] = dict(DIRECT_DEFAULTS)  # pydantic copies it
 
 
 def _density(value):

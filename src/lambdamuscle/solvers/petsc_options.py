@@ -9,6 +9,14 @@ reads more options, and MUMPS's ``icntl_1..4`` send its output to Fortran units 
 the keys below. A key outside the list, or a value outside the key's choices or range, is a
 :class:`PetscOptionError` naming the key. The Python API (``NewtonOptions.petsc_options``) is
 not filtered: code that builds a solver can run code anyway.
+
+A model file's table ADDS to the default direct solve (:data:`DIRECT_DEFAULTS`, MUMPS LU)
+rather than replacing it (:func:`merge_petsc_options`): its keys override the defaults', and
+a key given the empty string ``""`` (:data:`REMOVE`) removes that key. When the merged
+``pc_type`` is not a factorisation (``lu``, ``cholesky``), the defaults that belong to the
+direct solve only (``ksp_type = "preonly"``, ``pc_factor_mat_solver_type``) are dropped
+unless the file gives them, so ``{ pc_type = "gamg" }`` is PETSc's GMRES with GAMG, as it
+was when a table replaced the defaults.
 """
 
 from __future__ import annotations
@@ -19,8 +27,17 @@ import weakref
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-__all__ = ["ALLOWED_KEYS", "KSP_TYPES", "PC_TYPES", "PetscOptionError", "check_petsc_options",
-           "clear_prefix", "clear_prefix_on_release"]
+__all__ = ["ALLOWED_KEYS", "DIRECT_DEFAULTS", "KSP_TYPES", "PC_TYPES", "REMOVE",
+           "PetscOptionError", "check_petsc_options", "clear_prefix", "clear_prefix_on_release",
+           "merge_petsc_options"]
+
+#: a model file's default linear solve (``NewtonOptions``' default too): MUMPS LU, one
+#: application (no Krylov iterations)
+DIRECT_DEFAULTS = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_type": "mumps"}
+#: a model file's value that removes a default key (no allowed option takes "")
+REMOVE = ""
+#: preconditioners that are a factorisation: the direct defaults apply with them
+FACTOR_PCS = ("lu", "cholesky")
 
 #: Krylov methods (all in PETSc 3.25 without extra packages)
 KSP_TYPES = ("preonly", "gmres", "fgmres", "lgmres", "cg", "minres", "bcgs", "bicg", "cgs",
@@ -162,9 +179,12 @@ def _value(key: str, value, rule: _Rule):
     return int(value) if rule.kind == "int" else float(value)
 
 
-def check_petsc_options(options: Mapping) -> dict:
+def check_petsc_options(options: Mapping, *, allow_remove: bool = False) -> dict:
     """The options, checked against the allow-list (keys without a leading '-' or a
-    prefix); a PetscOptionError names the first key or value that is not allowed."""
+    prefix); a PetscOptionError names the first key or value that is not allowed.
+    ``allow_remove``: an allowed key may also take :data:`REMOVE` (``""``)."""
+    if not isinstance(options, Mapping):
+        raise PetscOptionError("", options, "allowed: a table of KEY = VALUE")
     out = {}
     for key, value in options.items():
         if not isinstance(key, str) or not re.fullmatch(r"[a-z][a-z0-9_]*", key):
@@ -175,7 +195,42 @@ def check_petsc_options(options: Mapping) -> dict:
         if rule is None:
             raise PetscOptionError(key, value, f"{_why_refused(key)}; allowed keys: "
                                    f"{', '.join(_FIXED)}, mat_mumps_icntl_N, mat_mumps_cntl_N")
-        out[key] = _value(key, value, rule)
+        if allow_remove and isinstance(value, str) and value == REMOVE:
+            out[key] = REMOVE
+            continue
+        try:
+            out[key] = _value(key, value, rule)
+        except PetscOptionError as exc:
+            if not allow_remove:
+                raise
+            raise PetscOptionError(key, value, f"{exc.problem}; or \"\" to remove a "
+                                   "default key") from None
+    return out
+
+
+def merge_petsc_options(user: Mapping, defaults: Mapping | None = None) -> dict:
+    """A model file's ``petsc_options`` on top of ``defaults`` (:data:`DIRECT_DEFAULTS`):
+
+    - each key of ``user`` overrides the default's value; ``KEY = ""`` removes KEY;
+    - when the merged ``pc_type`` is not a factorisation (:data:`FACTOR_PCS`, or it was
+      removed), ``ksp_type = "preonly"`` and ``pc_factor_mat_solver_type`` coming from the
+      defaults are dropped (they belong to the direct solve), unless ``user`` gives them.
+
+    Keys and values are checked first (:func:`check_petsc_options` with ``""`` allowed); a
+    :class:`PetscOptionError` names the first one that is not allowed."""
+    base = dict(DIRECT_DEFAULTS if defaults is None else defaults)
+    given = check_petsc_options(user, allow_remove=True)
+    out = dict(base)
+    for key, value in given.items():
+        if value == REMOVE:
+            out.pop(key, None)
+        else:
+            out[key] = value
+    if out.get("pc_type") not in FACTOR_PCS:
+        if "ksp_type" not in given and base.get("ksp_type") == "preonly":
+            out.pop("ksp_type", None)
+        if "pc_factor_mat_solver_type" not in given:
+            out.pop("pc_factor_mat_solver_type", None)
     return out
 
 
