@@ -1,21 +1,25 @@
-"""Speed-up of ``lambdamuscle sweep`` on 2 Dask workers against a sequential loop.
+"""Speed-up of ``lambdamuscle sweep`` on 2 Dask workers against a sequential loop, counted
+from the cluster's start.
 
-Run: .venv/bin/python benchmarks/sweep_speedup.py [--workers 2] [--nx 48] [--out FILE.json]
-Eight runs of the agonist-antagonist pair (examples/antagonist.toml, nx x 2 x 2 cells;
-grid: the antagonist's sigma_max x the agonist's c) are done three times in one process:
-a sequential loop (the sweep's own task function, one run after another), the sweep on a
-LocalCluster of ``--workers`` single-threaded processes, and the sequential loop again (the
-two loops bracket the sweep, so a change in the machine's load shows). One warm-up run
-first fills the form cache. Printed and written to benchmarks/results/sweep_speedup.json:
-each phase's wall time, the speed-up (mean sequential / sweep; the sweep with and without
-starting the cluster), the load average through each phase, and the CPU time other
+Run: .venv/bin/python benchmarks/sweep_speedup.py [--workers 2] [--nx 48] [--dt 0.1]
+     [--out FILE.json]
+Eight runs of the agonist-antagonist pair (examples/antagonist.toml, nx x 2 x 2 cells, steps
+of ``--dt`` over its pseudo-time [0, 1]: a smaller dt is a longer run; grid: the
+antagonist's sigma_max x the agonist's c) are done in one process: a sequential loop (the
+sweep's own task function, one run after another), ``run_sweep`` on its own LocalCluster of
+``--workers`` single-threaded processes (timed from the call, so the scheduler's and the
+workers' start and their warm-up are counted), a plain process pool, and the sequential loop
+again (the two loops bracket the rest, so a change in the machine's load shows). One run
+first fills the form cache. Written to benchmarks/results/sweep_speedup.json: each phase's
+wall time; the speed-up (mean sequential / sweep) to the last row and to the call's return
+(the cluster closed), and after the first worker is ready; when each worker process
+started and was ready; the load average through each phase and the CPU time other
 processes took meanwhile (all busy CPU time, psutil, minus this process tree's), since the
 machine is shared. The sweep's final probe values must equal the loop's.
 
 Per run, the wall AND the CPU seconds of the thread that ran it are recorded in the loop
 and in the workers (the CPU time does not grow when other processes take the cores; the
-wall time does), with the workers first made ready (``warm_workers``: imports, the model's
-problem built once; timed apart). Two checks say where a gap comes from:
+wall time does). Two checks say where a gap comes from:
 
 - ``pool``: the same runs on a plain ``concurrent.futures`` pool of ``--workers`` spawned
   processes (warmed by the same function), no Dask: Dask's own share of the gap;
@@ -44,8 +48,7 @@ import psutil  # noqa: E402
 
 from lambdamuscle.bench.machine import describe  # noqa: E402
 from lambdamuscle.sweep import expand_grid, parse_grid, run_sweep  # noqa: E402
-from lambdamuscle.sweep.engine import LOCAL_CONFIG, warm_workers  # noqa: E402
-from lambdamuscle.sweep.task import THREAD_ENV, run_point, warm_up  # noqa: E402
+from lambdamuscle.sweep.task import run_point, warm_up  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 MODEL = REPO / "examples" / "antagonist.toml"
@@ -171,13 +174,55 @@ def _per_run(rows) -> dict:
             "mean_cpu_s": round(sum(cpu) / len(cpu), 3)}
 
 
+def thread_loop(points, over, root: Path) -> list[dict]:
+    """The loop in a second thread of this process (as a worker runs its tasks, no Dask):
+    whether a run costs more CPU off the main thread."""
+    box: list = []
+    th = threading.Thread(target=lambda: box.append(loop(points, over, root)))
+    th.start()
+    th.join()
+    return box[0]
+
+
+def sweep_phase(axes, over, root: Path, workers: int) -> tuple:
+    """``run_sweep`` on its own local cluster, timed from the call (cluster start included)
+    to the last row, and to the return (cluster closed); per worker, when it was ready."""
+    stamps = []
+    main_cpu0 = time.process_time()
+    t_call, unix_call = time.perf_counter(), time.time()
+    res = run_sweep(MODEL, axes, root, overrides=over, workers=workers, progress=False,
+                    on_row=lambda row: stamps.append(time.perf_counter()))
+    t_return = time.perf_counter()
+    ready = sorted(w["ready"] - unix_call for w in res.warm_up if "ready" in w)
+    started = sorted(w["process_started"] - unix_call for w in res.warm_up
+                     if "process_started" in w)
+    last_row = max(stamps) - t_call
+    timing = {"to_last_row_s": round(last_row, 3), "call_s": round(t_return - t_call, 3),
+              # the scheduler, the nannies and the client: CPU the workers do not get
+              "main_process_cpu_s": round(time.process_time() - main_cpu0, 3),
+              "close_s": round(t_return - max(stamps), 3),
+              "worker_process_started_s": [round(x, 3) for x in started],
+              "worker_ready_s": [round(x, 3) for x in ready],
+              "runs_after_first_ready_s": round(last_row - ready[0], 3) if ready else None,
+              "warm_up_per_worker": [{k: (round(v, 3) if isinstance(v, float) else v)
+                                      for k, v in w.items()} for w in res.warm_up]}
+    return res, timing
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--nx", type=int, default=48)
+    ap.add_argument("--dt", type=float, default=0.1,
+                    help="the step of the antagonist's pseudo-time [0, 1]: the run length "
+                         "(default 0.1: 10 steps)")
     ap.add_argument("--out", type=Path, default=RESULTS, help="the JSON written")
+    ap.add_argument("--no-pool", action="store_true", help="skip the plain-pool phase")
+    ap.add_argument("--no-thread", action="store_true",
+                    help="skip the loop in a second thread")
     args = ap.parse_args()
-    over = [f"mesh.parameters.nx={args.nx}", "mesh.parameters.ny=2", "mesh.parameters.nz=2"]
+    over = [f"mesh.parameters.nx={args.nx}", "mesh.parameters.ny=2", "mesh.parameters.nz=2",
+            f"analysis.dt={args.dt!r}"]
     axes = parse_grid(GRID)
     points = expand_grid(axes)
     tmp = Path(tempfile.mkdtemp(prefix="sweep_speedup_"))
@@ -189,61 +234,58 @@ def main() -> None:
     with Meter() as m:
         seq = loop(points, over, tmp / "seq1")
     phases["sequential_1"] = m.stop()
-    import dask
-    from distributed import Client, LocalCluster
-
     with Meter() as m:
-        t = time.perf_counter()
-        with dask.config.set({**LOCAL_CONFIG,
-                              "distributed.nanny.pre-spawn-environ": dict(THREAD_ENV)}):
-            cluster = LocalCluster(n_workers=args.workers, threads_per_worker=1,
-                                   processes=True, dashboard_address=None,
-                                   env=dict(THREAD_ENV))
-        client = Client(cluster)
-        start_s = time.perf_counter() - t
-        t = time.perf_counter()
-        warmed = warm_workers(client, MODEL, [*over, *points[0].overrides])
-        warm_s = time.perf_counter() - t
-        t = time.perf_counter()
-        res = run_sweep(MODEL, axes, tmp / "sweep", overrides=over, client=client,
-                        progress=False, warm=False)
-        sweep_s = time.perf_counter() - t
+        res, timing = sweep_phase(axes, over, tmp / "sweep", args.workers)
         phases["sweep"] = m.stop()
-    client.close()
-    cluster.close()
-    phases["sweep"].update(cluster_start_s=round(start_s, 3), warm_up_s=round(warm_s, 3),
-                           runs_s=round(sweep_s, 3),
-                           warm_up_per_worker=[{k: (round(v, 3) if isinstance(v, float)
-                                                    else v) for k, v in w.items()}
-                                               for w in warmed])
+    phases["sweep"].update(timing)
     assert res.failed == 0, res.rows
-    with Meter() as m:
-        prow, pool_start, pool_s = pool(points, over, tmp / "pool", args.workers)
-        phases["pool"] = m.stop()
-    phases["pool"].update(start_and_warm_up_s=round(pool_start, 3), runs_s=round(pool_s, 3))
-    assert all(r["status"] == "ok" for r in prow), prow
+    prow, pool_start, pool_s = [], float("nan"), float("nan")
+    if not args.no_pool:
+        with Meter() as m:
+            prow, pool_start, pool_s = pool(points, over, tmp / "pool", args.workers)
+            phases["pool"] = m.stop()
+        phases["pool"].update(start_and_warm_up_s=round(pool_start, 3),
+                              runs_s=round(pool_s, 3))
+        assert all(r["status"] == "ok" for r in prow), prow
+    trow = []
+    if not args.no_thread:
+        with Meter() as m:
+            trow = thread_loop(points, over, tmp / "thread")
+        phases["thread_loop"] = m.stop()
     with Meter() as m:
         seq2 = loop(points, over, tmp / "seq2")
     phases["sequential_2"] = m.stop()
     kernel = parallel_kernel(args.workers)
-    for a, b, c in zip(seq, res.rows, prow, strict=True):
-        for other in (b, c):
+    for i, a in enumerate(seq):
+        for other in (res.rows[i], *(rows[i] for rows in (prow, trow) if rows)):
             assert abs(a["junction_ux_m"] - other["junction_ux_m"]) <= \
                 1e-12 * abs(a["junction_ux_m"])
     seq_mean = (phases["sequential_1"]["wall_s"] + phases["sequential_2"]["wall_s"]) / 2
+    seq_cpu = sum(r["cpu_s"] for r in seq + seq2) / 2
+    sw = phases["sweep"]
     out = {
-        "what": f"8 antagonist runs (nx={args.nx}, 2x2 cross-section), sequential loop vs "
-                f"lambdamuscle sweep on a LocalCluster of {args.workers} workers",
+        "what": f"8 antagonist runs (nx={args.nx}, 2x2 cross-section, dt={args.dt}), "
+                f"sequential loop vs lambdamuscle sweep on its own LocalCluster of "
+                f"{args.workers} workers, timed from the cluster's start",
         "date_utc": time.strftime("%Y-%m-%d %H:%M:%S", time.gmtime()),
         "warmup_s": round(warm, 3), "load_average_at_start": load_start, "phases": phases,
-        "speedup_runs": round(seq_mean / phases["sweep"]["runs_s"], 3),
-        "speedup_with_warm_up": round(seq_mean / (phases["sweep"]["runs_s"] + warm_s), 3),
-        "speedup_with_cluster_start": round(seq_mean / phases["sweep"]["wall_s"], 3),
-        "speedup_pool_runs": round(seq_mean / pool_s, 3),
+        "sequential_mean_wall_s": round(seq_mean, 3),
+        "sequential_mean_run_s": round(seq_mean / len(points), 3),
+        "sequential_cpu_s": round(seq_cpu, 3),
+        "speedup_from_cluster_start": round(seq_mean / sw["to_last_row_s"], 3),
+        "speedup_whole_call": round(seq_mean / sw["call_s"], 3),
+        "speedup_runs_after_first_worker_ready": (
+            round(seq_mean / sw["runs_after_first_ready_s"], 3)
+            if sw["runs_after_first_ready_s"] else None),
+        "speedup_pool_with_start": (round(seq_mean / (pool_start + pool_s), 3)
+                                    if prow else None),
+        "speedup_pool_runs": round(seq_mean / pool_s, 3) if prow else None,
         "per_run": {"sequential_1": _per_run(seq), "sweep": _per_run(res.rows),
-                    "pool": _per_run(prow), "sequential_2": _per_run(seq2)},
+                    **({"pool": _per_run(prow)} if prow else {}),
+                    **({"thread_loop": _per_run(trow)} if trow else {}),
+                    "sequential_2": _per_run(seq2)},
         "parallel_kernel": kernel,
-        "target": ">= 1.7 on 2 workers", "machine": describe(),
+        "target": ">= 1.7 on 2 workers, from the cluster's start", "machine": describe(),
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(out, indent=1))
@@ -251,16 +293,20 @@ def main() -> None:
         print(f"{k:13s} wall {v['wall_s']:7.2f} s  load(1 min) mean {v['loadavg_1min_mean']:5.2f}"
               f" max {v['loadavg_1min_max']:5.2f}  others used {v['others_cores_mean']:4.2f} "
               "cores")
-    print(f"sweep: cluster start {start_s:.2f} s, warm-up {warm_s:.2f} s, runs {sweep_s:.2f} s;"
-          f" plain pool: start + warm-up {pool_start:.2f} s, runs {pool_s:.2f} s")
+    print(f"sweep: workers started at {sw['worker_process_started_s']} s, ready at "
+          f"{sw['worker_ready_s']} s, last row at {sw['to_last_row_s']:.2f} s, returned at "
+          f"{sw['call_s']:.2f} s (main process CPU {sw['main_process_cpu_s']:.2f} s); plain "
+          f"pool: start + warm-up {pool_start:.2f} s, runs {pool_s:.2f} s")
     for k, v in out["per_run"].items():
         print(f"  per run {k:13s} wall {v['mean_wall_s']:6.3f} s  CPU {v['mean_cpu_s']:6.3f} s")
     print(f"parallel kernel: {args.workers} at once give {kernel['scaling']:.2f}x one "
           f"(alone {kernel['alone_wall_s']:.2f} s, together {kernel['together_wall_s']} s; "
           f"CPU per kernel x{kernel['cpu_inflation']:.2f} together)")
-    print(f"speed-up (mean sequential / sweep runs) = {out['speedup_runs']:.2f}x; with the "
-          f"warm-up {out['speedup_with_warm_up']:.2f}x; with the cluster start "
-          f"{out['speedup_with_cluster_start']:.2f}x; plain pool {out['speedup_pool_runs']:.2f}x"
+    print(f"run length {seq_mean / len(points):.2f} s: speed-up from the cluster's start "
+          f"{out['speedup_from_cluster_start']:.2f}x (whole call, cluster closed: "
+          f"{out['speedup_whole_call']:.2f}x; runs after the first worker is ready "
+          f"{out['speedup_runs_after_first_worker_ready']:.2f}x); plain pool with its start "
+          f"{out['speedup_pool_with_start']}x, runs only {out['speedup_pool_runs']}x"
           " (target >= 1.7)")
     print(f"written {args.out}")
 

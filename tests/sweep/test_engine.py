@@ -122,3 +122,42 @@ def test_warm_up_reports_a_model_that_cannot_be_built(tmp_path):
     assert ok["error"] == "" and ok["wall_s"] >= ok["cpu_s"] * 0.99 > 0
     bad = warm_up(str(MODEL), [*TINY, "analysis.newton.max_iterations='many'"])
     assert "max_iterations" in bad["error"]  # never raises: the runs report it too
+
+
+def test_the_local_cluster_returns_before_its_workers_and_they_warm_while_starting():
+    import dask
+    import distributed  # noqa: F401  (its defaults in dask.config before the set below)
+
+    from lambdamuscle.sweep import preload
+    from lambdamuscle.sweep.engine import local_cluster, local_config
+
+    with dask.config.set(local_config()):
+        client, cluster = local_cluster(2, (str(MODEL), TINY))
+        try:
+            joined_at_return = len(client.scheduler_info()["workers"])
+            client.wait_for_workers(2, timeout=240)
+            recs = list(client.run(preload.record).values())
+        finally:
+            client.close()
+            cluster.close()
+    # the workers import DOLFINx (>= 1 s of CPU) after the call returned
+    assert joined_at_return < 2
+    assert len(recs) == 2 and len({r["pid"] for r in recs}) == 2
+    for r in recs:
+        assert r["error"] == "" and r["model"] is True
+        assert r["cpu_s"] > 0 and r["cpu_before_s"] > 0
+        assert r["process_cpu_s"] >= r["cpu_before_s"] + 0.9 * r["cpu_s"]
+        assert r["ready"] >= r["process_started"]
+
+
+def test_the_preload_records_a_bad_warm_up_spec(monkeypatch):
+    from lambdamuscle.sweep import preload
+
+    monkeypatch.setenv(preload.ENV, "[not json")
+    preload.dask_setup(None)
+    rec = preload.record()
+    assert preload.ENV in rec["error"] and "allowed: JSON" in rec["error"]
+    monkeypatch.setenv(preload.ENV, json.dumps([str(MODEL), TINY]))
+    preload.dask_setup(None)
+    rec = preload.record()
+    assert rec["error"] == "" and rec["model"] is True and rec["pid"] == __import__("os").getpid()

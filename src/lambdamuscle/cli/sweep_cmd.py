@@ -45,8 +45,9 @@ def configure(p: argparse.ArgumentParser) -> None:
                    help="run on the workers of this Dask scheduler instead of a local "
                         "cluster (default: none)")
     p.add_argument("--no-warm-up", action="store_true",
-                   help="do not first make each worker ready (imports, the model's problem "
-                        "built once) before the runs (default: warm up)")
+                   help="do not build the model's problem once in each local worker as it "
+                        "starts (it still imports DOLFINx then; with --scheduler: no warm-up "
+                        "task on each worker before the runs) (default: warm up)")
     p.add_argument("--no-progress", action="store_true",
                    help="no progress bar (default: a bar when stderr is a terminal)")
     p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,

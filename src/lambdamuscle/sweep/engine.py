@@ -7,6 +7,14 @@ cores. With ``scheduler`` (an address such as ``tcp://10.0.0.5:8786``) the runs 
 workers of an existing cluster, e.g. SLURM or PBS jobs started by ``dask-jobqueue`` (README:
 "Sweeps"); the model file and ``out`` must then be on a file system the workers share.
 
+The local cluster is not waited for: :func:`local_cluster` returns once the scheduler is up,
+every run is submitted at once, and the scheduler hands each worker one run at a time as it
+joins or frees up. Each local worker makes itself ready while it starts, before it joins
+(:mod:`~lambdamuscle.sweep.preload`: imports and the model's problem built once), so the
+start of one worker overlaps the other's first runs and no worker waits on a warm-up
+barrier. Workers of an existing cluster get a warm-up task each first
+(:func:`warm_workers`).
+
 ``DIR/sweep.csv`` holds one row per point (run number, folder, status ``ok``/``failed``,
 the error's first line, wall time, steps, the swept values and the final probe values),
 rewritten atomically after each run that finishes, so a killed sweep keeps what it did.
@@ -16,6 +24,7 @@ Points whose folder holds a finished run of the same overrides are not run again
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -31,14 +40,17 @@ from lambdamuscle.io.run_folder import FolderError, RunFolder
 from lambdamuscle.sweep.grid import GridAxis, SweepError, SweepPoint, expand_grid
 from lambdamuscle.sweep.task import THREAD_ENV, completed_row, run_point, warm_up
 
-__all__ = ["SweepResult", "SweepTable", "run_sweep", "warm_workers"]
+__all__ = ["SweepResult", "SweepTable", "local_cluster", "local_config", "run_sweep",
+           "warm_workers"]
 
 HEAD = ["run", "folder", "status", "error", "wall_s", "cpu_s", "steps", "time_s",
         "newton_iterations"]
-#: Dask settings of the local cluster: one failure retried, and no statistical profiler
-#: (it samples each worker's task thread every 10 ms, taking the GIL from the run)
+#: Dask settings of the local cluster: one failure retried, no statistical profiler (it
+#: samples each worker's task thread every 10 ms, taking the GIL from the run), and one run
+#: sent to a worker at a time (a worker never holds a run queued while another is idle)
 LOCAL_CONFIG = {"distributed.scheduler.allowed-failures": 1,
-                "distributed.worker.profile.enabled": False}
+                "distributed.worker.profile.enabled": False,
+                "distributed.scheduler.worker-saturation": 1.0}
 
 
 def _cell(v):
@@ -94,10 +106,37 @@ class SweepResult:
     warm_up: list[dict] = field(default_factory=list)
 
 
-def _client(scheduler: str | None, workers: int | None):
-    """A Dask client: to ``scheduler``, else a LocalCluster of single-threaded processes."""
-    import dask
+def local_config() -> dict:
+    """The Dask settings of the sweep's local cluster (:data:`LOCAL_CONFIG` and the BLAS
+    thread counts set before each worker process is spawned). They must hold while the
+    cluster's workers are created, i.e. for the cluster's life (:func:`local_cluster`)."""
+    return {**LOCAL_CONFIG, "distributed.nanny.pre-spawn-environ": dict(THREAD_ENV)}
+
+
+def local_cluster(n: int, warm: tuple[str, list[str]] | None = None):
+    """A client of a LocalCluster of ``n`` single-threaded worker processes, and the
+    cluster, returned once the scheduler is up while the workers still start (each runs
+    :mod:`~lambdamuscle.sweep.preload` first: imports and, with ``warm = (model_file,
+    overrides)``, the model's problem built once, before it joins). Runs submitted at once
+    go to each worker as it joins. Call it inside ``dask.config.set(local_config())``."""
     from distributed import Client, LocalCluster
+
+    from lambdamuscle.sweep import preload
+
+    env = dict(THREAD_ENV)
+    if warm is not None:
+        env[preload.ENV] = json.dumps([str(warm[0]), list(warm[1])])
+    cluster = LocalCluster(n_workers=0, threads_per_worker=1, processes=True,
+                           dashboard_address=None, silence_logs=logging.ERROR, env=env,
+                           preload=[preload.__name__])
+    client = Client(cluster)  # before scale(): a client made after it waits for the workers
+    cluster.scale(n)
+    return client, cluster
+
+
+def _client(scheduler: str | None, workers: int | None, warm=None):
+    """A Dask client: to ``scheduler``, else to a :func:`local_cluster` of ``workers``."""
+    from distributed import Client
 
     if scheduler is not None:
         try:
@@ -109,12 +148,7 @@ def _client(scheduler: str | None, workers: int | None):
     n = workers if workers is not None else (os.cpu_count() or 1)
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise SweepError(f"--workers = {workers!r}: allowed: a whole number >= 1")
-    with dask.config.set({**LOCAL_CONFIG,
-                          "distributed.nanny.pre-spawn-environ": dict(THREAD_ENV)}):
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR,
-                               env=dict(THREAD_ENV))
-    return Client(cluster), cluster
+    return local_cluster(n, warm)
 
 
 def warm_workers(client, model_file: Path, overrides: list[str]) -> list[dict]:
@@ -204,14 +238,60 @@ def run_sweep(model_file: str | Path, axes: Sequence[GridAxis], out: str | Path,
 def _run(model_file: Path, todo: list[SweepPoint], out: Path, overrides: list[str],
          table: SweepTable, result: SweepResult, scheduler, workers, progress, client,
          on_row, warm: bool = True) -> None:
+    import dask
+    import distributed  # noqa: F401  (its defaults join dask.config before the set below)
+
+    with contextlib.ExitStack() as stack:
+        cluster = None
+        if client is None:
+            if scheduler is None:  # the local cluster's settings hold while it lives
+                stack.enter_context(dask.config.set(local_config()))
+            spec = (str(model_file), [*overrides, *todo[0].overrides]) if warm else None
+            client, cluster = _client(scheduler, workers, spec)
+            if cluster is not None:
+                stack.callback(cluster.close)
+            stack.callback(client.close)  # (callbacks run last first: the client first)
+        if cluster is not None:
+            _first_worker(client, cluster)
+        if warm and cluster is None:  # existing workers: a warm-up task on each, first
+            result.warm_up = warm_workers(client, model_file,
+                                          [*overrides, *todo[0].overrides])
+        _submit_and_collect(model_file, todo, out, overrides, table, result, progress,
+                            client, on_row)
+        if cluster is not None:  # what each worker's start-up warm-up took
+            from lambdamuscle.sweep import preload
+
+            try:
+                result.warm_up = [r for r in client.run(preload.record).values() if r]
+            except Exception as exc:  # a lost worker: the table has the runs
+                result.warm_up = [{"error": f"{type(exc).__name__}: {exc}"}]
+
+
+def _first_worker(client, cluster, poll_s: float = 1.0) -> None:
+    """Wait until one local worker has joined (the runs cannot start before), or raise a
+    SweepError when every worker failed to start (no run would ever be taken)."""
+    from distributed.core import Status
+
+    dead = (Status.failed, Status.closed, Status.closing, Status.closing_gracefully)
+    while True:
+        try:
+            client.wait_for_workers(1, timeout=poll_s)
+            return
+        except TimeoutError:
+            pass
+        nannies = list(cluster.workers.values())
+        if nannies and all(getattr(w, "status", None) in dead for w in nannies):
+            raise SweepError("no local Dask worker could start (see the log above); check "
+                             "that `python -c 'import lambdamuscle.sweep.preload'` works")
+
+
+def _submit_and_collect(model_file: Path, todo: list[SweepPoint], out: Path,
+                        overrides: list[str], table: SweepTable, result: SweepResult,
+                        progress, client, on_row) -> None:
+    """Submit every run at once (the scheduler hands each to a worker as one is free or
+    joins) and write each row as it comes back."""
     from distributed import as_completed
 
-    own = client is None
-    cluster = None
-    if own:
-        client, cluster = _client(scheduler, workers)
-    if warm:
-        result.warm_up = warm_workers(client, model_file, [*overrides, *todo[0].overrides])
     show = (sys.stderr.isatty() if progress is None else progress)
     bar = _progress(show)
     try:
@@ -245,7 +325,3 @@ def _run(model_file: Path, todo: list[SweepPoint], out: Path, overrides: list[st
     finally:
         if bar is not None:
             bar.stop()
-        if own:
-            client.close()
-            if cluster is not None:
-                cluster.close()
