@@ -174,6 +174,40 @@ def _per_run(rows) -> dict:
             "mean_cpu_s": round(sum(cpu) / len(cpu), 3)}
 
 
+def idle_overhead(workers: int, seconds: float) -> dict:
+    """CPU seconds the main process (scheduler, nannies, client) and each worker take while a
+    local cluster of ``workers`` idles ``seconds``: with Dask's defaults and with the sweep's
+    settings (LOCAL_CONFIG); what the event loops' periodic work takes from the runs."""
+    import dask
+    from distributed import Client, LocalCluster
+
+    from lambdamuscle.sweep.engine import LOCAL_CONFIG
+
+    def used(a, b):
+        return (b.user + b.system) - (a.user + a.system)
+
+    out = {"idle_s": seconds}
+    for name, cfg in (("dask_defaults", {"distributed.worker.profile.enabled": False}),
+                      ("sweep_settings", LOCAL_CONFIG)):
+        with dask.config.set(cfg):
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None)
+            client = Client(cluster)
+            client.wait_for_workers(workers)
+            me = psutil.Process()
+            kids = [k for k in me.children(recursive=True)
+                    if k.pid in set(client.run(os.getpid).values())]
+            k0, m0 = [k.cpu_times() for k in kids], me.cpu_times()
+            time.sleep(seconds)
+            k1, m1 = [k.cpu_times() for k in kids], me.cpu_times()
+            client.close()
+            cluster.close()
+        out[name] = {"main_process_cpu_s": round(used(m0, m1), 3),
+                     "worker_cpu_s": [round(used(a, b), 3) for a, b in zip(k0, k1,
+                                                                            strict=True)]}
+    return out
+
+
 def thread_loop(points, over, root: Path) -> list[dict]:
     """The loop in a second thread of this process (as a worker runs its tasks, no Dask):
     whether a run costs more CPU off the main thread."""
@@ -218,6 +252,8 @@ def main() -> None:
                          "(default 0.1: 10 steps)")
     ap.add_argument("--out", type=Path, default=RESULTS, help="the JSON written")
     ap.add_argument("--no-pool", action="store_true", help="skip the plain-pool phase")
+    ap.add_argument("--idle", type=float, default=10.0,
+                    help="seconds of the idle-cluster overhead check (0: skip; default 10)")
     ap.add_argument("--no-thread", action="store_true",
                     help="skip the loop in a second thread")
     args = ap.parse_args()
@@ -256,6 +292,7 @@ def main() -> None:
         seq2 = loop(points, over, tmp / "seq2")
     phases["sequential_2"] = m.stop()
     kernel = parallel_kernel(args.workers)
+    idle = idle_overhead(args.workers, args.idle) if args.idle > 0 else None
     for i, a in enumerate(seq):
         for other in (res.rows[i], *(rows[i] for rows in (prow, trow) if rows)):
             assert abs(a["junction_ux_m"] - other["junction_ux_m"]) <= \
@@ -263,6 +300,13 @@ def main() -> None:
     seq_mean = (phases["sequential_1"]["wall_s"] + phases["sequential_2"]["wall_s"]) / 2
     seq_cpu = sum(r["cpu_s"] for r in seq + seq2) / 2
     sw = phases["sweep"]
+    # CPU-bound estimate (each worker a core of its own, the main process's CPU shared out):
+    # what the speed-up from the cluster's start would be on a quiet machine; a model, not
+    # a measurement, for runs measured under load
+    ready_cpu = [w["process_cpu_s"] for w in res.warm_up if "process_cpu_s" in w]
+    runs_cpu = sum(r["cpu_s"] for r in res.rows)
+    est = (seq_cpu / (sum(ready_cpu) / len(ready_cpu) + (runs_cpu + sw["main_process_cpu_s"])
+                      / args.workers)) if ready_cpu else None
     out = {
         "what": f"8 antagonist runs (nx={args.nx}, 2x2 cross-section, dt={args.dt}), "
                 f"sequential loop vs lambdamuscle sweep on its own LocalCluster of "
@@ -277,6 +321,12 @@ def main() -> None:
         "speedup_runs_after_first_worker_ready": (
             round(seq_mean / sw["runs_after_first_ready_s"], 3)
             if sw["runs_after_first_ready_s"] else None),
+        "cpu_bound_estimate": {
+            "what": "loop CPU / (a worker's CPU to be ready + (the runs' CPU in the workers + "
+                    "the main process's CPU) / workers)",
+            "worker_ready_cpu_s": [round(c, 3) for c in ready_cpu],
+            "sweep_runs_cpu_s": round(runs_cpu, 3),
+            "speedup_from_cluster_start": round(est, 3) if est else None},
         "speedup_pool_with_start": (round(seq_mean / (pool_start + pool_s), 3)
                                     if prow else None),
         "speedup_pool_runs": round(seq_mean / pool_s, 3) if prow else None,
@@ -284,7 +334,7 @@ def main() -> None:
                     **({"pool": _per_run(prow)} if prow else {}),
                     **({"thread_loop": _per_run(trow)} if trow else {}),
                     "sequential_2": _per_run(seq2)},
-        "parallel_kernel": kernel,
+        "parallel_kernel": kernel, "idle_overhead": idle,
         "target": ">= 1.7 on 2 workers, from the cluster's start", "machine": describe(),
     }
     args.out.parent.mkdir(parents=True, exist_ok=True)
@@ -308,6 +358,15 @@ def main() -> None:
           f"{out['speedup_runs_after_first_worker_ready']:.2f}x); plain pool with its start "
           f"{out['speedup_pool_with_start']}x, runs only {out['speedup_pool_runs']}x"
           " (target >= 1.7)")
+    if idle:
+        print(f"idle cluster, {args.idle:g} s: CPU of the main process / workers with Dask's "
+              f"defaults {idle['dask_defaults']['main_process_cpu_s']} / "
+              f"{idle['dask_defaults']['worker_cpu_s']} s, with the sweep's settings "
+              f"{idle['sweep_settings']['main_process_cpu_s']} / "
+              f"{idle['sweep_settings']['worker_cpu_s']} s")
+    print(f"CPU-bound estimate of the speed-up from the cluster's start: "
+          f"{out['cpu_bound_estimate']['speedup_from_cluster_start']}x (workers ready after "
+          f"{out['cpu_bound_estimate']['worker_ready_cpu_s']} s CPU)")
     print(f"written {args.out}")
 
 

@@ -45,12 +45,20 @@ __all__ = ["SweepResult", "SweepTable", "local_cluster", "local_config", "run_sw
 
 HEAD = ["run", "folder", "status", "error", "wall_s", "cpu_s", "steps", "time_s",
         "newton_iterations"]
-#: Dask settings of the local cluster: one failure retried, no statistical profiler (it
-#: samples each worker's task thread every 10 ms, taking the GIL from the run), and one run
-#: sent to a worker at a time (a worker never holds a run queued while another is idle)
+#: Dask settings of the local cluster: one failure retried; no statistical profiler (it
+#: samples each worker's task thread every 10 ms, taking the GIL from the run); one run sent
+#: to a worker at a time (a worker never holds a run queued while another is idle), so work
+#: stealing has nothing to move; and fewer periodic wake-ups of the event loops (the tick
+#: 200 ms instead of 20 ms, the nannies' memory check 1 s instead of 0.1 s, the system
+#: monitor 2 s instead of 0.5 s), which otherwise take CPU from the runs on a machine whose
+#: cores the workers fill (benchmarks/sweep_speedup.py, ``idle_overhead``)
 LOCAL_CONFIG = {"distributed.scheduler.allowed-failures": 1,
                 "distributed.worker.profile.enabled": False,
-                "distributed.scheduler.worker-saturation": 1.0}
+                "distributed.scheduler.worker-saturation": 1.0,
+                "distributed.scheduler.work-stealing": False,
+                "distributed.admin.tick.interval": "200ms",
+                "distributed.worker.memory.monitor-interval": "1s",
+                "distributed.admin.system-monitor.interval": "2s"}
 
 
 def _cell(v):
