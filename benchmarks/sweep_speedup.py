@@ -34,6 +34,7 @@ from __future__ import annotations
 import argparse
 import concurrent.futures as cf
 import json
+import logging
 import multiprocessing as mp
 import os
 import tempfile
@@ -191,7 +192,7 @@ def idle_overhead(workers: int, seconds: float) -> dict:
                       ("sweep_settings", LOCAL_CONFIG)):
         with dask.config.set(cfg):
             cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                   dashboard_address=None)
+                                   dashboard_address=None, silence_logs=logging.CRITICAL)
             client = Client(cluster)
             client.wait_for_workers(workers)
             me = psutil.Process()
