@@ -233,3 +233,28 @@ def test_model_file_newton_table_carries_the_linearised_options():
 
     o = newton_options(_Model)
     assert (o.linearised_accept, o.linearised_refresh) == ("any", True)
+
+
+def test_resumed_solve_keeps_the_steps_increment_references():
+    """solve(resume=True) (a re-solve of the same step after a contact augmentation): the
+    increment tests stay relative to the step's start u_n and its first work, so a small
+    correction of a converged step is accepted after it is small against the step's
+    increment; a fresh solve from the same state asks the correction to be converged
+    against itself and takes more updates. Both reach the same state to within dtol."""
+    opts = dict(convergence="increment", dtol=1e-3, etol=1e-2, atol=1e-20)
+    runs = {}
+    for resume in (True, False):
+        pr, _ = _solve_block(NewtonOptions(**opts))
+        solver = pr.solver
+        u_n = solver._step_start[0].copy()
+        pr.set_time(0.5001)  # a small change of the same step's load
+        res = solver.solve(resume=resume)
+        assert res.converged, res.reason
+        u = pr.w.x.array[solver._fields[0]]
+        runs[resume] = (res, u.copy(), u_n)
+        if resume:
+            np.testing.assert_array_equal(solver._step_start[0], u_n)
+    (res_r, u_r, u_n), (res_f, u_f, _) = runs[True], runs[False]
+    assert res_r.iterations < res_f.iterations, (res_r.iterations, res_f.iterations)
+    step = np.linalg.norm(u_f - u_n)
+    assert np.linalg.norm(u_r - u_f) <= 1e-3 * step, (np.linalg.norm(u_r - u_f), step)

@@ -411,12 +411,13 @@ class SolidProblem:
 
     def _newton_solve(self, first: bool = True) -> NewtonResult:
         """One Newton solve; ``first = False`` (a re-solve after a contact augmentation)
-        starts from the current w, without the predictor."""
+        starts from the current w, without the predictor, its increment tests relative to
+        the step's start (``NewtonSolver.solve(resume=True)``)."""
         if first:
             return self._solver.solve()
         predictor, self._solver.predictor = self._solver.predictor, None
         try:
-            return self._solver.solve()
+            return self._solver.solve(resume=True)
         finally:
             self._solver.predictor = predictor
 

@@ -274,6 +274,8 @@ class NewtonSolver:
         self.factorisations = 0
         self._factor_solves = 0  # solves the kept factorisation has served (tangent age)
         self._linear_error = ""  # what PETSc raised in the last factorisation or solve
+        #: (u_n, |du_1 . R(w_0)|) of the last solve's step, for a resumed solve
+        self._step_start: tuple[np.ndarray, float] | None = None
         self._update_bc_mask()
         pairs = self._condensable_pairs() if self.options.linear_system == "condensed" else None
         n_fixed = len(self._bc_dofs)
@@ -550,7 +552,11 @@ class NewtonSolver:
         return math.sqrt(self.comm.allreduce(local, op=MPI.SUM) if self.comm.size > 1
                          else local)
 
-    def solve(self) -> NewtonResult:
+    def solve(self, resume: bool = False) -> NewtonResult:
+        """One Newton solve from the current w. ``resume``: a re-solve of the same step
+        (after a contact augmentation): the increment tests keep the step's start u_n and
+        its first work |du_1 . R(w_0)| as references, instead of this solve's start, which
+        would ask the small correction to be converged relative to itself."""
         o = self.options
         for key in self.timings:
             self.timings[key] = 0.0
@@ -568,10 +574,16 @@ class NewtonSolver:
         updates: list[float] = []
         energies: list[float] = []
         u_dofs = self._fields[0]
-        u_start = self.w.x.array[u_dofs].copy() if increment else None  # u_n, unpredicted
+        resumed = resume and increment and self._step_start is not None
+        if resumed:  # u_n and |du_1 . R(w_0)| of the step's first solve
+            u_start, energy0 = self._step_start
+        else:
+            u_start = self.w.x.array[u_dofs].copy() if increment else None  # u_n, unpredicted
+            energy0 = 0.0
         # the increment test's figures after the last update: ||du||, ||u - u_n||,
         # |du . R(w_k)| and the first update's work |du_1 . R(w_0)|
-        inc = {"du": math.inf, "total": 0.0, "energy": math.inf, "energy0": 0.0}
+        inc = {"du": math.inf, "total": 0.0, "energy": math.inf, "energy0": energy0}
+        self._step_start = (u_start, energy0) if increment else None
 
         def result(converged: bool, it: int, reason: str,
                    linearised: bool = False) -> NewtonResult:
@@ -668,8 +680,9 @@ class NewtonSolver:
                 inc["du"] = alpha * self._displacement_norm(self.dw.array_r[u_dofs])
                 inc["total"] = self._displacement_norm(self.w.x.array[u_dofs] - u_start)
                 inc["energy"] = abs(alpha * self.dw.dot(self.b))
-                if it == 1:
+                if it == 1 and not resumed:
                     inc["energy0"] = abs(alpha * work)
+                    self._step_start = (u_start, inc["energy0"])
             step_norm = alpha * self.dw.norm()
             at_roundoff = step_norm <= o.stol * x.norm() and self._dirichlet_ok(fixed)
             self._log(f"  newton {it}: |R| = {free:.3e}  |R_dirichlet| = {fixed:.3e}"
