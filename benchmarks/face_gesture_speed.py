@@ -86,9 +86,9 @@ class _Clock:
         self.solver = solver
         orig_solve = solver.solve
 
-        def solve():
+        def solve(*args, **kwargs):
             f0 = solver.factorisations
-            res = orig_solve()
+            res = orig_solve(*args, **kwargs)
             for k in PIECES:
                 self.step[k] += res.timings.get(k, 0.0)
             self.step["solves"] += 1

@@ -219,3 +219,29 @@ def test_edge_ramp_points_act_as_a_penalty(pressed):
     cs._key = None  # the state above was edited by hand: evaluate again
     cs.update()
     assert cs.results()["blocks"]["max_penetration_edge_m"] == 0.0
+
+
+def test_re_solves_after_augmentations_keep_the_steps_increment_references():
+    """With the increment tests, the re-solves after the multiplier updates resume the
+    step (NewtonSolver.solve(resume=True)): their references stay the step's start and
+    first work, so the augmented step takes fewer Newton iterations than re-solves that
+    start their own references (the small correction measured against itself), and the
+    force is the same to within the increment tolerance."""
+    from lambdamuscle.solvers.newton import NewtonOptions
+
+    opts = NewtonOptions(convergence="increment", dtol=1e-6, etol=1e-10, atol=1e-30)
+    out = {}
+    for resume in (True, False):
+        pr = blocks_problem(2, 2, PUSH, newton=opts, method="augmented-lagrangian",
+                            factor=10.0, penetration_tol=1e-9, max_augmentations=30)
+        pr.build()
+        if not resume:  # each re-solve a fresh solve
+            plain = pr.solver.solve
+            pr.solver.solve = lambda resume=False, plain=plain: plain()
+        res = pr.solve()
+        assert res.converged, res.reason
+        r = pr.contact_results()["blocks"]
+        assert r["augmentations"] >= 2
+        out[resume] = (res.iterations, r["force_N"])
+    assert out[True][0] < out[False][0], out
+    assert abs(out[True][1] - out[False][1]) <= 1e-4 * abs(out[False][1]), out
