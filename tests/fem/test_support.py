@@ -282,3 +282,65 @@ def test_obstacle_moving_into_the_block_pushes_it():
 def test_motion_must_be_a_rigid_motion():
     with pytest.raises(BoundaryError, match="RigidMotion"):
         UnilateralSupport("xmin", modulus=E, motion="jaw")
+
+
+@pytest.mark.parametrize("g_over_delta", [0.4, 2.5])
+def test_smoothed_penalty_force_on_and_past_the_ramp(g_over_delta):
+    # a uniform penetration g of the whole face: the force is k g^2 / (2 delta) A on the
+    # ramp, k (g - delta / 2) A past it
+    delta = 4e-6
+    g = g_over_delta * delta
+    sp = UnilateralSupport("xmin", modulus=E, smoothing=delta)
+    pr = _block([Dirichlet("xmax", 0, 0.0)], support=sp, formulation="displacement")
+    pr.build()
+    pr.w.interpolate(lambda x: np.vstack([-g + 0 * x[0], 0 * x[0], 0 * x[0]]))
+    k = pr.support_info[0]["penalty"]
+    want = k * (g * g / (2 * delta) if g < delta else g - delta / 2) * L * L
+    assert pr.support_force(0) == pytest.approx(want, rel=1e-9)
+    assert pr.support_penetration(0) == pytest.approx(g, rel=1e-9)
+
+
+@pytest.mark.parametrize("shift", [0.3, 3.0])  # g in (0.3, 0.6) delta, (3, 6) delta
+def test_smoothed_penalty_tangent_matches_finite_differences(shift):
+    delta = 4e-6
+    sp = UnilateralSupport("xmin", modulus=E, smoothing=delta)
+    pr = _block([Dirichlet("xmax", 0, 0.0)], support=sp, formulation="displacement")
+    pr.build()
+    # vertices of the face at penetrations spread over the ramp and past it
+    pr.w.interpolate(lambda x: np.vstack([-shift * delta * (1 + x[1] / L) + 0.01 * x[0],
+                                          0.01 * x[2], 0 * x[0]]))
+    w0 = pr.w.x.array.copy()
+    A = dolfinx.fem.petsc.assemble_matrix(pr.jacobian_form)
+    A.assemble()
+    d = 1e-3 * delta * np.random.default_rng(4).standard_normal(w0.size)
+    x, y = A.createVecRight(), A.createVecLeft()
+    x.array[:] = d
+    A.mult(x, y)
+
+    def res(w):
+        pr.w.x.array[:] = w
+        b = dolfinx.fem.petsc.assemble_vector(pr.residual_form)
+        out = b.array.copy()
+        b.destroy()
+        return out
+
+    fd = (res(w0 + d) - res(w0 - d)) / 2
+    assert np.linalg.norm(fd - y.array) <= 1e-6 * np.linalg.norm(y.array)
+
+
+def test_smoothed_support_still_stops_a_pushed_block():
+    delta = 5e-6
+    plain = _block([Dirichlet("xmax", 0, -0.1 * L)])
+    smooth = _block([Dirichlet("xmax", 0, -0.1 * L)],
+                    support=UnilateralSupport("xmin", modulus=E, factor=100.0,
+                                              smoothing=delta))
+    assert plain.solve().converged and smooth.solve().converged
+    # past the ramp the smoothed support needs delta / 2 more penetration for the same force
+    # (at most: the face's least pressed vertices lie on the ramp)
+    assert smooth.support_penetration(0) - plain.support_penetration(0) == pytest.approx(
+        delta / 2, rel=0.2)
+    # the push is prescribed (0.2 mm): the extra 2.5 um of penetration relieves ~1.2 % of it
+    assert smooth.support_force(0) == pytest.approx(plain.support_force(0), rel=0.02)
+    assert smooth.support_force(0) < plain.support_force(0)
+    with pytest.raises(BoundaryError, match="smoothing"):
+        UnilateralSupport("xmin", modulus=E, smoothing=-1e-6)

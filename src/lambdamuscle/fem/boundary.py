@@ -129,6 +129,16 @@ class UnilateralSupport:
     with u_m = y(X) - X the motion's displacement field; without a motion R = I, c = 0,
     X0 = 0 and the two lines above are the static ones. R and c are the motion's at the
     problem's time; dg/du = R n, so the tangent stays exact.
+
+    ``smoothing`` = delta (m, default 0: the plain kink): the traction k [g]_+, whose
+    tangent jumps from 0 to k at g = 0 (a stiff support can make Newton cycle as vertices
+    switch), becomes the C1 ramp
+
+        p(g) = 0 (g <= 0),   k g^2 / (2 delta) (0 < g < delta),   k (g - delta / 2) (g >= delta)
+
+    (the energy's derivative: Pi = int pi(g) dA with pi' = p), so the tangent k g / delta
+    grows continuously; the force is still zero off the obstacle, and a pressure p needs
+    delta / 2 more penetration than the plain penalty's p / k.
     """
 
     where: Where
@@ -141,8 +151,13 @@ class UnilateralSupport:
     name: str = "support"
     #: a RigidMotion that carries the obstacle (None: the obstacle is fixed)
     motion: object | None = None
+    #: width (m) of the C1 ramp of the penalty traction at g = 0 (0: the plain kink)
+    smoothing: float = 0.0
 
     def __post_init__(self) -> None:
+        if not (np.isfinite(self.smoothing) and self.smoothing >= 0.0):
+            raise BoundaryError(f"{self.name}: smoothing = {self.smoothing} m must be finite "
+                                "and >= 0")
         if self.motion is not None and not all(
                 callable(getattr(self.motion, a, None)) for a in ("rotation", "displacement")):
             raise BoundaryError(f"{self.name}: motion must be a RigidMotion (rotation(t), "

@@ -168,6 +168,11 @@ class SurfaceTerms:
         # [g]_+; ge: at g = 0 (the reference state) the tangent takes the penalty branch,
         # so a body resting on the support starts with its stiffness
         gp = ufl.conditional(ufl.ge(g, 0), g, 0)
+        if sp.smoothing > 0.0:
+            # the C1 ramp (UnilateralSupport): k g^2 / (2 delta) below delta
+            d = float(sp.smoothing)
+            gp = ufl.conditional(ufl.le(g, 0), 0,
+                                 ufl.conditional(ufl.lt(g, d), g * g / (2 * d), g - d / 2))
         self._penalty_forms[j] = kc * gp * (ds_v + ds_g)
         self.info.append({"name": sp.name, "penalty": k, "h": h, "facets": nf,
                           "area": float(area),

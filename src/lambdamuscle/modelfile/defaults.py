@@ -105,7 +105,8 @@ components = "xyz"          # fixed: "xyz", "x", [0, 2], ["x", "z"]
 #   origin = [x, y, z] (m: a plane obstacle instead), facing = { direction = [1, 0, 0],
 #   min_cos = 0.5 } (only faces whose outward normal points that way), moves_with =
 #   "SET" (the obstacle is carried by the rigid-motion entry on node set SET: the lower
-#   teeth on the jaw)
+#   teeth on the jaw), smoothing = 0 (m: the width of a C1 ramp of the penalty at contact,
+#   against Newton cycling at a stiff support)
 # type = "rigid-motion": the set's nodes rotate by angle (degrees: number | [[t, deg], ...]
 #   | file, piecewise linear) about axis = [0, -1, 0] (right-hand rule; the default makes a
 #   positive angle open the jaw with x backwards, z up) through point = [x, y, z] (m) or

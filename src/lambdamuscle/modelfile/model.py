@@ -253,7 +253,7 @@ def _boundary(i: int, b, folder: Path) -> BoundaryItem:
               "origin": None if b.origin is None else tuple(b.origin),
               "facing": None if b.facing is None else (tuple(b.facing.direction),
                                                        b.facing.min_cos),
-              "name": f"boundary[{i}] support"}
+              "smoothing": float(b.smoothing), "name": f"boundary[{i}] support"}
         return BoundaryItem(i, "support", b.node_set, support=kw, moves_with=b.moves_with)
     scale = parse_signal(b.scale, (*path, "scale"), folder, name=f"boundary[{i}].scale")
     if b.type == "nodal-force":

@@ -204,6 +204,8 @@ class SupportBC(_BC):
     #: the node set of a rigid-motion boundary of this file that carries the obstacle
     #: (e.g. the lower teeth on the jaw); None: the obstacle is fixed
     moves_with: Annotated[str, Field(min_length=1)] | None = None
+    #: the width of the C1 ramp of the penalty at contact (m; 0: the plain kink)
+    smoothing: Q("length", ge=0) = 0.0
 
     @model_validator(mode="after")
     def _stiffness(self):
