@@ -1,6 +1,8 @@
 """The tangent filled through DOLFINx's CSR matrix and PETSc's COO interface equals
 dolfinx.fem.petsc.assemble_matrix's, on 1 and 2 ranks, for the mixed space (block size 1)
-and the displacement space (block size 3), with Dirichlet dofs on ghosts too.
+and the displacement space (block size 3), with Dirichlet dofs on ghosts too; the compiled
+cell loop is the one used there (and equals DOLFINx's assembly on two material regions, with
+other Dirichlet conditions, and gives way to DOLFINx's on forms it does not take).
 
 Run as a script (``mpiexec -n 2 python test_matrix_assembly.py OUT.json``), it writes the
 comparison for the ranks it runs on."""
@@ -55,6 +57,7 @@ def compare(formulation: str) -> dict:
     asm = CSRMatrixAssembler(pr.jacobian_form)
     out = {"ghost_bc_dofs": int(pr.mesh.comm.allreduce(_ghost_bc_dofs(pr))),
            "block_size": int(asm.A.getBlockSize()), "differences": []}
+    out["cell_loop_built"] = asm.cell_loop is not None
     for scale in (1.0, 0.5):
         pr.w.x.array[:] *= scale
         ref = dolfinx.fem.petsc.assemble_matrix(pr.jacobian_form, bcs=pr.bcs, diag=1.0)
@@ -68,6 +71,7 @@ def compare(formulation: str) -> dict:
         out["nonzeros"] = [A.getInfo()["nz_used"], ref.getInfo()["nz_used"]]
         for m in (D, ref):
             m.destroy()
+    out["cell_loop_kept"] = asm.cell_loop is not None  # it passed its first-use check
     asm.destroy()
     return out
 
@@ -75,6 +79,7 @@ def compare(formulation: str) -> dict:
 @pytest.mark.parametrize("formulation", ["mixed", "displacement"])
 def test_matches_petsc_assembly_on_one_rank(formulation):
     res = compare(formulation)
+    assert res["cell_loop_built"] and res["cell_loop_kept"]
     assert res["block_size"] == (1 if formulation == "mixed" else 3)
     assert max(res["differences"]) < 1e-15
     assert res["nonzeros"][0] == res["nonzeros"][1]
@@ -126,6 +131,91 @@ def test_matches_petsc_assembly_on_two_ranks(tmp_path):
         # shared entries are summed in another order: round-off, not a missing or doubled term
         assert max(r["differences"]) < 1e-13, formulation
         assert r["nonzeros"][0] == r["nonzeros"][1], formulation
+        assert r["cell_loop_built"] and r["cell_loop_kept"], formulation
+
+
+def _reference(pr, bcs):
+    ref = dolfinx.fem.petsc.assemble_matrix(pr.jacobian_form, bcs=bcs, diag=1.0)
+    ref.assemble()
+    return ref
+
+
+def _difference(A, ref) -> float:
+    D = ref.copy()
+    D.axpy(-1.0, A, structure=PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
+    out = D.norm() / ref.norm()
+    D.destroy()
+    return out
+
+
+def test_cell_loop_on_two_regions_and_changed_conditions():
+    """Two regions of different laws (two cell integrals, two kernels): the loop's matrix is
+    DOLFINx's; with another set of Dirichlet conditions too (its offsets found anew)."""
+    from lambdamuscle.mesh.sets import cell_set_where
+
+    md = box_mesh(2e-3, 1e-3, 1e-3, 4, 2, 2)
+    cell_set_where(md, lambda c: c[:, 0] < 1e-3, "left")
+    cell_set_where(md, lambda c: c[:, 0] > 1e-3, "right")
+    fm = create_fe_mesh(md)
+    regions = [MaterialRegion("left", Blemker(g1=500.0, g2=700.0, kappa=1e6)),
+               MaterialRegion("right", Blemker(g1=5000.0, g2=300.0, kappa=1e7,
+                                               activation=0.3))]
+    pr = SolidProblem(fm, regions, fibres=(1.0, 0.3, 0.0),
+                      dirichlet=[Dirichlet("xmin", i) for i in range(3)])
+    pr.build()
+    pr.interpolate_displacement(lambda x: np.vstack([0.1 * x[0] + 0.05 * x[1] * x[2] / 1e-3,
+                                                     -0.04 * x[1], 0.03 * x[0]]))
+    asm = CSRMatrixAssembler(pr.jacobian_form)
+    assert asm.cell_loop is not None and len(asm.cell_loop.integrals) == 2
+    assert _difference(asm.assemble(pr.bcs), ref := _reference(pr, pr.bcs)) < 1e-15
+    ref.destroy()
+    other = pr.bcs[:1]  # only x held at xmin: other rows and columns zeroed
+    assert _difference(asm.assemble(other), ref := _reference(pr, other)) < 1e-15
+    assert asm.cell_loop is not None
+    ref.destroy()
+    asm.destroy()
+
+
+def test_cell_loop_checked_at_first_use(monkeypatch):
+    """A loop that gets an entry wrong is dropped at its first assembly (DOLFINx's matrix
+    is kept), and ``LAMBDAMUSCLE_CELL_LOOP=0`` does without it."""
+    from lambdamuscle.fem import matrix_assembly
+
+    pr = _problem("mixed")
+    real = matrix_assembly.CellLoop.add
+
+    def wrong(self, bcs=()):
+        real(self, bcs)
+        self.csr.data[7] += 1.0
+
+    monkeypatch.setattr(matrix_assembly.CellLoop, "add", wrong)
+    asm = CSRMatrixAssembler(pr.jacobian_form)
+    assert asm.cell_loop is not None
+    A = asm.assemble(pr.bcs)
+    assert asm.cell_loop is None
+    assert _difference(A, ref := _reference(pr, pr.bcs)) < 1e-15
+    ref.destroy()
+    asm.destroy()
+    monkeypatch.setattr(matrix_assembly.CellLoop, "add", real)
+    monkeypatch.setenv("LAMBDAMUSCLE_CELL_LOOP", "0")
+    asm = CSRMatrixAssembler(pr.jacobian_form)
+    assert asm.cell_loop is None
+    asm.destroy()
+
+
+def test_cell_loop_leaves_facet_integrals_to_dolfinx():
+    import ufl
+
+    mesh = create_fe_mesh(box_mesh(1e-3, 1e-3, 1e-3, 2, 2, 2)).mesh
+    V = dolfinx.fem.functionspace(mesh, ("Lagrange", 1))
+    u, v = ufl.TrialFunction(V), ufl.TestFunction(V)
+    with_facets = CSRMatrixAssembler(dolfinx.fem.form(u * v * ufl.dx + u * v * ufl.ds))
+    assert with_facets.cell_loop is None
+    cells_only = CSRMatrixAssembler(dolfinx.fem.form(ufl.inner(ufl.grad(u), ufl.grad(v))
+                                                     * ufl.dx))
+    assert cells_only.cell_loop is not None
+    for a in (with_facets, cells_only):
+        a.destroy()
 
 
 if __name__ == "__main__":

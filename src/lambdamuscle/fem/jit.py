@@ -88,3 +88,106 @@ def compile_expression(expr, points, **kwargs):
     from lambdamuscle._dolfinx import dolfinx
 
     return dolfinx.fem.Expression(expr, points, jit_options=jit_options(), **kwargs)
+
+
+#: the C loop over cells of :mod:`lambdamuscle.fem.matrix_assembly` (see there): each cell's
+#: element matrix from the form's generated kernel, added into the CSR value array at
+#: ``indptr[row] + offset`` (offsets kept per cell as bytes, 255: not added)
+CELL_LOOP_SOURCE = r"""
+#include <stdint.h>
+#include <string.h>
+typedef void (*lm_kernel_t)(double*, const double*, const double*, const double*,
+                            const int*, const uint8_t*, void*);
+
+int lm_add_cells(uintptr_t kernel, int32_t ncells, const int32_t* cells,
+                 const double* coeffs, int32_t cstride, const double* consts,
+                 const double* x, const int32_t* xdofs, int32_t nx,
+                 const int32_t* dofmap, int32_t nnodes, int32_t bs,
+                 const int64_t* indptr, const uint8_t* offsets, double* data)
+{
+  lm_kernel_t k = (lm_kernel_t)kernel;
+  const int32_t nd = nnodes * bs;
+  const int32_t nn = nd * nd;
+  double Ae[4096];
+  double cd[3 * 64];
+  if (nd > 64 || nx > 64)
+    return -1;
+  for (int32_t i = 0; i < ncells; ++i)
+  {
+    const int64_t c = cells[i];
+    for (int32_t a = 0; a < nx; ++a)
+    {
+      const double* xa = x + 3 * (int64_t)xdofs[c * nx + a];
+      cd[3 * a] = xa[0];
+      cd[3 * a + 1] = xa[1];
+      cd[3 * a + 2] = xa[2];
+    }
+    memset(Ae, 0, sizeof(double) * nn);
+    k(Ae, coeffs + (int64_t)i * cstride, consts, cd, NULL, NULL, NULL);
+    const uint8_t* off = offsets + (int64_t)i * nn;
+    const int32_t* cdofs = dofmap + c * nnodes;
+    for (int32_t a = 0; a < nd; ++a)
+    {
+      const int64_t row = (int64_t)bs * cdofs[a / bs] + a % bs;
+      double* rdata = data + indptr[row];
+      const uint8_t* roff = off + (int64_t)a * nd;
+      const double* ra = Ae + (int64_t)a * nd;
+      for (int32_t b = 0; b < nd; ++b)
+        if (roff[b] != 255)
+          rdata[roff[b]] += ra[b];
+    }
+  }
+  return 0;
+}
+"""
+
+CELL_LOOP_CDEF = """
+int lm_add_cells(uintptr_t kernel, int32_t ncells, const int32_t* cells,
+                 const double* coeffs, int32_t cstride, const double* consts,
+                 const double* x, const int32_t* xdofs, int32_t nx,
+                 const int32_t* dofmap, int32_t nnodes, int32_t bs,
+                 const int64_t* indptr, const uint8_t* offsets, double* data);
+"""
+
+
+def cache_dir():
+    """Where this package's compiled helpers go (``$XDG_CACHE_HOME/lambdamuscle`` or
+    ``~/.cache/lambdamuscle``)."""
+    from pathlib import Path
+
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "lambdamuscle"
+
+
+@functools.cache
+def cell_loop():
+    """The compiled cell loop (a cffi module: ``.lib.lm_add_cells``, ``.ffi``), built once
+    per source and compiler arguments into :func:`cache_dir` and loaded from there. Several
+    processes may build it at once: each builds in a folder of its own and moves the shared
+    library into place (an atomic rename)."""
+    import importlib.util
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    import cffi
+
+    args = [a for a in compile_args() if not a.startswith("-g")]
+    key = hashlib.sha1((CELL_LOOP_SOURCE + CELL_LOOP_CDEF + " ".join(args)).encode()
+                       ).hexdigest()[:16]
+    name = f"_lm_cell_loop_{key}"
+    folder = cache_dir()
+    folder.mkdir(parents=True, exist_ok=True)
+    target = folder / f"{name}.so"
+    if not target.exists():
+        ffi = cffi.FFI()
+        ffi.cdef(CELL_LOOP_CDEF)
+        ffi.set_source(name, CELL_LOOP_SOURCE, extra_compile_args=args)
+        with tempfile.TemporaryDirectory(dir=folder) as tmp:
+            built = Path(ffi.compile(tmpdir=tmp))
+            os.replace(built, target)
+    spec = importlib.util.spec_from_file_location(name, target)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    return module

@@ -22,15 +22,190 @@ the diagonal of the owned constrained dofs, as there.
 common cell): an object with ``coo_pattern()`` -> (rows, cols), global indices, called once,
 and ``coo_values()`` -> their values at each assembly (summed into the matrix; it zeroes its
 own Dirichlet rows and columns). The whole pattern is then given in global indices.
+
+**The cell loop** (:class:`CellLoop`, used where it applies): the cells go through a small
+compiled C loop (``fem.jit.cell_loop``) instead of ``dolfinx.fem.assemble_matrix``. For each
+cell it calls the form's generated kernel (the same function DOLFINx calls) and adds the
+element matrix to the CSR values at ``indptr[row] + offset``, with the offset of each of the
+cell's (row, column) pairs in its row found once (a byte a pair; 255 for a pair with a
+Dirichlet row or column, which is not added, as DOLFINx zeroes those rows and columns); the
+diagonal of the Dirichlet dofs is then set by DOLFINx's own ``insert_diagonal``. DOLFINx
+instead looks up each entry's column in its row (a binary search per entry) at every
+assembly. It applies to forms with cell integrals only, of one cell type, on spaces without
+dof transformations and rows of at most 254 entries; other forms take DOLFINx's assembly.
+Its first assembly is compared with DOLFINx's: on any difference beyond round-off
+(1e-12 of the largest entry) the loop is dropped for DOLFINx's, on every rank.
+``LAMBDAMUSCLE_CELL_LOOP=0`` turns it off (to compare).
 """
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
 
 import numpy as np
 
-from lambdamuscle._dolfinx import PETSc, dolfinx
+from lambdamuscle._dolfinx import MPI, PETSc, dolfinx
+
+#: the offset byte of a pair that is not added (a Dirichlet row or column)
+SKIP = 255
+#: cells a chunk when the offsets are computed (bounds the temporary arrays)
+_CHUNK = 2048
+
+
+class CellLoop:
+    """The cells of a bilinear form's cell integrals added into a DOLFINx CSR matrix by the
+    compiled loop (module docstring). ``CellLoop.applies(form, csr)`` says whether it can;
+    ``add(bcs)`` adds every cell's element matrix into ``csr.data`` (not zeroed here)."""
+
+    def __init__(self, form: dolfinx.fem.Form, csr):
+        from lambdamuscle.fem.jit import cell_loop
+
+        self.form = form
+        self.csr = csr
+        self.module = cell_loop()
+        cp = form._cpp_object
+        V = form.function_spaces[0]  # DOLFINx's C++ space
+        self.space = V
+        self.bs = int(V.dofmap.bs)
+        self.dofmap = np.ascontiguousarray(V.dofmap.map(), dtype=np.int32)
+        geometry = form.mesh.geometry
+        self.x = geometry.x  # (n, 3), read at each assembly (a moved mesh is seen)
+        xdofs = geometry.dofmaps[0] if hasattr(geometry, "dofmaps") else geometry.dofmap
+        self.xdofs = np.ascontiguousarray(xdofs, dtype=np.int32)
+        self.indptr = np.ascontiguousarray(csr.indptr, dtype=np.int64)
+        ufcx = form.ufcx_form
+        first = ufcx.form_integral_offsets[0]  # cell integrals come first (ufcx order)
+        ffi = form.module.ffi
+        self.integrals = []
+        for i in range(cp.num_integrals(_cell(), 0)):
+            kernel = ufcx.form_integrals[first + i].tabulate_tensor_float64
+            self.integrals.append((i, int(ffi.cast("uintptr_t", kernel)),
+                                   np.ascontiguousarray(cp.domains(_cell(), i),
+                                                        dtype=np.int32)))
+        self._offsets: list[np.ndarray] | None = None
+        self._bc_key: tuple | None = None
+
+    @staticmethod
+    def applies(form: dolfinx.fem.Form, csr) -> bool:
+        """Whether the loop can assemble ``form`` into ``csr`` (module docstring)."""
+        if os.environ.get("LAMBDAMUSCLE_CELL_LOOP", "1").strip() in ("0", "off", "no"):
+            return False
+        try:
+            cp = form._cpp_object
+            V = form.function_spaces[0]
+            if set(cp.integral_types) != {_cell()} or form.dtype != np.float64:
+                return False
+            if V.element.needs_dof_transformations:
+                return False
+            if len(form.mesh.topology.entity_types[-1]) != 1:
+                return False
+            nd = V.dofmap.map().shape[1] * V.dofmap.bs
+            geometry = form.mesh.geometry
+            xdofs = geometry.dofmaps[0] if hasattr(geometry, "dofmaps") else geometry.dofmap
+            if nd > 64 or xdofs.shape[1] > 64:
+                return False
+            lengths = np.diff(np.asarray(csr.indptr))
+            if len(lengths) and lengths.max() >= SKIP:
+                return False
+            ufcx = form.ufcx_form
+            n = cp.num_integrals(_cell(), 0)
+            if ufcx.form_integral_offsets[1] - ufcx.form_integral_offsets[0] != n:
+                return False
+        except (AttributeError, TypeError, IndexError):
+            return False
+        return True
+
+    def _unrolled(self, cells: np.ndarray) -> np.ndarray:
+        d = self.dofmap[cells].astype(np.int64)
+        if self.bs == 1:
+            return d
+        return (self.bs * d[:, :, None] + np.arange(self.bs)).reshape(len(cells), -1)
+
+    def _compute_offsets(self, marked: np.ndarray) -> list[np.ndarray]:
+        """Per integral, (cells, nd * nd) bytes: the column offset of each pair in its row,
+        SKIP where the row or the column is a Dirichlet dof; KeyError when a pair is not in
+        the sparsity pattern (then the loop is not used)."""
+        indptr = self.indptr
+        indices = np.asarray(self.csr.indices, dtype=np.int64)
+        ncols = int(indices.max()) + 1 if len(indices) else 1
+        rows = np.repeat(np.arange(len(indptr) - 1, dtype=np.int64), np.diff(indptr))
+        keys = rows * ncols + indices
+        del rows
+        if len(keys) > 1 and not np.all(keys[1:] > keys[:-1]):
+            raise KeyError("the CSR's columns are not sorted in each row")
+        out = []
+        for _, _, cells in self.integrals:
+            nd = self._unrolled(cells[:1]).shape[1] if len(cells) else 0
+            offsets = np.empty((len(cells), nd * nd), dtype=np.uint8)
+            for s in range(0, len(cells), _CHUNK):
+                d = self._unrolled(cells[s:s + _CHUNK])
+                q = (d[:, :, None] * ncols + d[:, None, :]).reshape(len(d), -1)
+                pos = np.searchsorted(keys, q)
+                pos = np.minimum(pos, len(keys) - 1)
+                if not np.array_equal(keys[pos], q):
+                    raise KeyError("an element matrix entry outside the sparsity pattern")
+                off = pos - np.repeat(indptr[d], nd, axis=1)
+                m = marked[d]
+                skip = (m[:, :, None] | m[:, None, :]).reshape(len(d), -1)
+                off[skip] = SKIP
+                offsets[s:s + _CHUNK] = off
+            out.append(offsets)
+        return out
+
+    def _bc_dofs(self, bcs, mark: bool = True) -> tuple[tuple, np.ndarray | None]:
+        """(the conditions' identities, the marked Dirichlet dofs or None)."""
+        key = []
+        marked = np.zeros(len(self.indptr) - 1, dtype=bool) if mark else None
+        for bc in bcs:
+            V = getattr(bc, "_cpp_object", bc).function_space
+            if not (V is self.space or self.space.contains(V)):
+                continue
+            key.append(id(bc))
+            if mark:
+                marked[bc.dof_indices()[0]] = True
+        return tuple(key), marked
+
+    def needs_offsets(self, bcs: Sequence[dolfinx.fem.DirichletBC] = ()) -> bool:
+        """Whether ``add(bcs)`` finds the offsets anew (first call, other conditions)."""
+        return self._offsets is None or self._bc_key != self._bc_dofs(bcs, False)[0]
+
+    def add(self, bcs: Sequence[dolfinx.fem.DirichletBC] = ()) -> None:
+        key, marked = self._bc_dofs(bcs)
+        if self._offsets is None or key != self._bc_key:
+            self._offsets = None
+            self._offsets = self._compute_offsets(marked)
+            self._bc_key = key
+        cp = self.form._cpp_object
+        coeffs = dolfinx.cpp.fem.pack_coefficients(cp)
+        consts = np.ascontiguousarray(dolfinx.cpp.fem.pack_constants(cp), dtype=np.float64)
+        x = np.ascontiguousarray(self.x, dtype=np.float64)
+        data = self.csr.data
+        lib, ffi = self.module.lib, self.module.ffi
+
+        def ptr(a, kind):
+            return ffi.cast(kind, a.ctypes.data)
+
+        for (i, kernel, cells), offsets in zip(self.integrals, self._offsets, strict=True):
+            if not len(cells):
+                continue
+            c = np.ascontiguousarray(coeffs[(_cell(), i)], dtype=np.float64)
+            stride = c.shape[1] if c.ndim == 2 else 0
+            if c.size == 0:
+                c = np.zeros(1)
+            rc = lib.lm_add_cells(kernel, len(cells), ptr(cells, "int32_t*"),
+                                  ptr(c, "double*"), stride, ptr(consts, "double*")
+                                  if consts.size else ffi.NULL,
+                                  ptr(x, "double*"), ptr(self.xdofs, "int32_t*"),
+                                  self.xdofs.shape[1], ptr(self.dofmap, "int32_t*"),
+                                  self.dofmap.shape[1], self.bs, ptr(self.indptr, "int64_t*"),
+                                  ptr(offsets, "uint8_t*"), ptr(data, "double*"))
+            if rc != 0:
+                raise RuntimeError("the cell loop refused the element size")
+
+
+def _cell():
+    return dolfinx.fem.IntegralType.cell
 
 
 class CSRMatrixAssembler:
@@ -49,6 +224,12 @@ class CSRMatrixAssembler:
         self.csr = dolfinx.fem.create_matrix(form, dolfinx.la.BlockMode.expanded)
         imap = self.csr.index_map(0)
         self.extra = extra
+        #: the compiled cell loop, or None for DOLFINx's assembly (module docstring); the
+        #: same on every rank
+        loop = CellLoop(form, self.csr) if CellLoop.applies(form, self.csr) else None
+        if imap.comm.allreduce(loop is None, op=MPI.LOR):
+            loop = None
+        self.cell_loop = loop
         #: on one rank K is a PETSc matrix on the CSR's own column and value arrays: one copy
         #: of the entries, no COO maps (a second copy and 16 bytes an entry otherwise)
         self.shared = imap.comm.size == 1 and imap.num_ghosts == 0 and extra is None
@@ -81,11 +262,39 @@ class CSRMatrixAssembler:
             self.A.setPreallocationCOO(np.concatenate([gr, xr]).astype(PETSc.IntType),
                                        np.concatenate([gc, xc]).astype(PETSc.IntType))
 
+    def _assemble_csr(self, bcs, diag: float) -> None:
+        """The form's values into the CSR (zeroed first): the cell loop where it applies,
+        else DOLFINx's assembly (module docstring)."""
+        values = self.csr.data
+        values[:] = 0.0
+        loop = self.cell_loop
+        if loop is None:
+            dolfinx.fem.assemble_matrix(self.csr, self.form, bcs=list(bcs), diag=diag)
+            return
+        new_offsets = loop.needs_offsets(bcs)  # the same on every rank (the same bcs)
+        ok = True
+        try:
+            loop.add(bcs)
+            dolfinx.cpp.fem.insert_diagonal(self.csr._cpp_object, self.form.function_spaces[0],
+                                            [bc._cpp_object for bc in bcs], diag)
+        except (KeyError, RuntimeError):
+            ok = False
+        if not new_offsets:
+            return
+        # offsets found anew (the first assembly, or other Dirichlet conditions): this
+        # assembly is compared with DOLFINx's, and the loop dropped on any difference
+        mine = values.copy() if ok else None
+        values[:] = 0.0
+        dolfinx.fem.assemble_matrix(self.csr, self.form, bcs=list(bcs), diag=diag)
+        scale = float(np.abs(values).max()) if values.size else 0.0
+        bad = mine is None or bool(np.any(np.abs(mine - values) > 1e-12 * scale))
+        if self.csr.index_map(0).comm.allreduce(bad, op=MPI.LOR):
+            self.cell_loop = None
+
     def assemble(self, bcs: Sequence[dolfinx.fem.DirichletBC] = (), diag: float = 1.0
                  ) -> PETSc.Mat:
         values = self.csr.data
-        values[:] = 0.0
-        dolfinx.fem.assemble_matrix(self.csr, self.form, bcs=list(bcs), diag=diag)
+        self._assemble_csr(bcs, diag)
         if self.shared:  # the values are K's already: mark K changed (a KSP refactorises)
             self.A.stateIncrease()
             return self.A
