@@ -86,6 +86,42 @@ def test_split_within_wall_and_ratio_positive(tiny):
     assert run["peak_rss_mib"] > 0
 
 
+def test_factor_split_into_forming_s_and_the_factorisation(tiny):
+    """The factor share per iteration = forming S + the factorisation; one forming of S a
+    factorisation (each Newton iteration refactorises, full Newton)."""
+    run = tiny["cases"]["cube-3"]["runs"]["1"]
+    detail = run["per_iteration_factor_detail_s"]
+    assert detail["forming_S"] > 0 and detail["factorisation"] > 0
+    assert detail["forming_S"] + detail["factorisation"] == pytest.approx(
+        run["per_iteration_s"]["factor"], rel=1e-12)
+    assert run["factorisations"] == run["tangent_assemblies"]
+
+
+def test_febio_per_iteration_comparison():
+    """Per Newton iteration against FEBio's quiet Pardiso figures: 1 rank against 1 thread,
+    2 ranks against 2 threads; cube-30 has no whole-run figure but a per-iteration one."""
+    from lambdamuscle.bench.cube import FEBIO_QUIET, febio_per_iteration_s
+    from lambdamuscle.bench.runner import evaluate_targets, febio_comparison
+
+    assert febio_per_iteration_s(20, 1) == pytest.approx(0.5 * (85.6 + 82.7) / 65)
+    assert febio_per_iteration_s(30, 2) == pytest.approx(0.5 * (379.0 + 343.0) / 70)
+    assert febio_per_iteration_s(40, 1) is None and set(FEBIO_QUIET) == {10, 20, 30}
+    one = {"status": "ok", "ranks": 1, "iteration_s": 4.68, "wall_s": 140.0,
+           "newton_iterations": 30}
+    two = dict(one, ranks=2, iteration_s=2.58)
+    fb = febio_comparison("cube-30", one, two)
+    assert "wall_ratio" not in fb  # no whole-run FEBio figure for N = 30
+    per = fb["per_iteration"]
+    assert per["1_rank_vs_1_thread"]["ratio"] == pytest.approx(4.68 / (655.0 / 70))
+    assert per["2_rank_vs_2_thread"]["ratio"] == pytest.approx(2.58 / (361.0 / 70))
+    assert febio_comparison("antagonist", one) is None
+    assert febio_comparison("cube-20", one)["wall_ratio"] == pytest.approx(140.0 / 183.0)
+    targets = evaluate_targets({"cube-30": {"runs": {"1": dict(one, overhead_ratio=1.0)},
+                                            "febio": fb}})
+    per_it = [t for t in targets if t["target"].startswith("time per Newton iteration")]
+    assert [t["met"] for t in per_it] == [True, True]
+
+
 def test_memory_report_fields_exist_and_are_positive(tiny):
     """The breakdown of where the memory goes: the kept matrices (K, its CSR copy, S and the
     blocks that form it), MUMPS's factor (estimated and allocated, LDL^T on the symmetric

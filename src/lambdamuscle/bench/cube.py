@@ -23,6 +23,22 @@ FEBIO = {
     20: {"equations": 27339, "wall_s": 183.0, "cpu_s": 90.0, "newton_iterations": 65},
 }
 
+#: FEBio 4.11 (MKL 2024.2 Pardiso, full Newton, its auto stepper) measured again on a quiet
+#: machine (febio-cube.md, second table): N -> threads -> (wall s, the mean of two runs;
+#: Newton iterations). Its time per Newton iteration is wall / iterations.
+FEBIO_QUIET = {
+    10: {1: (0.5 * (5.45 + 5.59), 67), 2: (0.5 * (3.35 + 3.54), 67)},
+    20: {1: (0.5 * (85.6 + 82.7), 65), 2: (0.5 * (53.8 + 52.2), 65)},
+    30: {1: (0.5 * (640.0 + 670.0), 70), 2: (0.5 * (379.0 + 343.0), 70)},
+}
+
+
+def febio_per_iteration_s(n: int, threads: int) -> float | None:
+    """FEBio's quiet wall time per Newton iteration on cube-n with 1 or 2 threads (s), or
+    None where it was not measured."""
+    ref = FEBIO_QUIET.get(int(n), {}).get(int(threads))
+    return None if ref is None else ref[0] / ref[1]
+
 
 def cube_problem(n: int, comm=None, linear_solver: str = "direct",
                  petsc_options: dict | None = None, params: dict | None = None):

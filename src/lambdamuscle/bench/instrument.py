@@ -31,6 +31,9 @@ class RunTimer:
         self.totals = dict.fromkeys(SPLIT_KEYS, 0.0)
         self.state_detail = dict.fromkeys(
             ("set_time", "commit_step", "save_restore", "time_hooks", "commit_hooks"), 0.0)
+        #: inside "factor": forming the condensed S (ReducedSolve.last_reduction_s summed
+        #: over its factorisations), s; and how many factorisations there were
+        self.factor_detail = {"forming_S": 0.0, "factorisations": 0}
         self.newton_iterations_all = 0
         self.solves = 0
         self.failed_solves = 0
@@ -93,6 +96,19 @@ class RunTimer:
         # sub-split of the hooks (already inside set_time / commit_step above)
         pr._time_hooks[:] = [self._timed(h, "", "time_hooks") for h in pr._time_hooks]
         pr._commit_hooks[:] = [self._timed(h, "", "commit_hooks") for h in pr._commit_hooks]
+        lin = solver.linear
+        if hasattr(lin, "last_reduction_s"):
+            orig_factorise = lin.factorise
+
+            def factorise():
+                lin.last_reduction_s = 0.0
+                try:
+                    return orig_factorise()
+                finally:
+                    self.factor_detail["forming_S"] += lin.last_reduction_s
+                    self.factor_detail["factorisations"] += 1
+
+            lin.factorise = factorise
         solver.assemble_residual = self._counted(solver.assemble_residual,
                                                  "residual_assemblies")
         solver.assemble_tangent = self._counted(solver.assemble_tangent, "tangent_assemblies")

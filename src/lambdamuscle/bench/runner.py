@@ -27,7 +27,7 @@ from lambdamuscle.bench.cases import (
     badin_missing_message,
     check_case_names,
 )
-from lambdamuscle.bench.cube import FEBIO
+from lambdamuscle.bench.cube import FEBIO, febio_per_iteration_s
 
 SCHEMA = "lambdamuscle-bench/1"
 ANSWER_RTOL = 1e-6
@@ -121,17 +121,35 @@ def speedup(one: dict, many: dict) -> dict:
             "answers_max_relative_difference": diff, "answers_agree": diff <= ANSWER_RTOL}
 
 
-def febio_comparison(case: str, res: dict) -> dict | None:
-    if not case.startswith("cube-"):
+def febio_comparison(case: str, res: dict, many: dict | None = None) -> dict | None:
+    """The cube against FEBio: the whole run (FEBIO) and, per Newton iteration, against its
+    quiet Pardiso figures: 1 rank against 1 thread and, with ``many`` (a 2-rank run), 2
+    ranks against 2 threads (``per_iteration``: s, and the ratio: < 1 is faster)."""
+    if not case.startswith("cube-") or res.get("status") != "ok":
         return None
-    n = int(case.split("-")[1])
+    size = case.split("-")[1]
+    if not size.isdigit():
+        return None
+    n = int(size)
+    out: dict = {}
     ref = FEBIO.get(n)
-    if ref is None or res.get("status") != "ok":
-        return None
-    return {"febio": ref, "wall_ratio": res["wall_s"] / ref["wall_s"],
-            "newton_iteration_ratio": res["newton_iterations"] / ref["newton_iterations"],
-            "time_per_iteration_ratio": res["iteration_s"]
-            / (ref["wall_s"] / ref["newton_iterations"])}
+    if ref is not None:
+        out |= {"febio": ref, "wall_ratio": res["wall_s"] / ref["wall_s"],
+                "newton_iteration_ratio": res["newton_iterations"] / ref["newton_iterations"],
+                "time_per_iteration_ratio": res["iteration_s"]
+                / (ref["wall_s"] / ref["newton_iterations"])}
+    per = {}
+    for run in (res, many):
+        if run is None or run.get("status") != "ok" or run["ranks"] not in (1, 2):
+            continue
+        febio = febio_per_iteration_s(n, run["ranks"])
+        if febio is not None:
+            per[f"{run['ranks']}_rank_vs_{run['ranks']}_thread"] = {
+                "lambdamuscle_s": run["iteration_s"], "febio_pardiso_s": febio,
+                "ratio": run["iteration_s"] / febio}
+    if per:
+        out["per_iteration"] = per
+    return out or None
 
 
 def evaluate_targets(cases: dict) -> list[dict]:
@@ -144,10 +162,14 @@ def evaluate_targets(cases: dict) -> list[dict]:
         out.append({"target": "overhead_ratio <= 1.3", "case": name,
                     "value": one["overhead_ratio"],
                     "met": one["overhead_ratio"] <= TARGETS["overhead_ratio_max"]})
-        if c.get("febio"):
+        if (c.get("febio") or {}).get("wall_ratio") is not None:
             r = c["febio"]["wall_ratio"]
             out.append({"target": "cube wall time <= FEBio's (ratio <= 1)", "case": name,
                         "value": r, "met": r <= TARGETS["cube_wall_ratio_to_febio_max"]})
+        for key, per in ((c.get("febio") or {}).get("per_iteration") or {}).items():
+            out.append({"target": "time per Newton iteration < FEBio Pardiso's (ratio < 1)",
+                        "case": name, "value": per["ratio"], "against": key,
+                        "met": per["ratio"] < 1.0})
         if name in CASES and CASES[name].kind == "face":  # the dynamic face cases
             best = min((r for r in c["runs"].values() if r.get("status") == "ok"),
                        key=lambda r: r["wall_s"] / r["info"]["simulated_s"])
@@ -222,7 +244,7 @@ def run_bench(names: Sequence[str] | None = None, ranks: int = 1,
         if "1" in ok and len(result["ranks"]) > 1 and str(ranks) in ok:
             entry["speedup"] = speedup(ok["1"], ok[str(ranks)])
         if "1" in ok:
-            entry["febio"] = febio_comparison(case.name, ok["1"])
+            entry["febio"] = febio_comparison(case.name, ok["1"], ok.get("2"))
         if json_out is not None:  # keep what is measured so far
             _write(result, json_out)
     first = next((r for c in result["cases"].values() for r in (c.get("runs") or {}).values()
@@ -265,8 +287,8 @@ def format_table(result: dict) -> str:
         split = " / ".join(f"{p[k]:.4f}" for k in ("residual", "tangent", "factor", "solve",
                                                     "state", "output", "other"))
         fb = c.get("febio")
-        ratios = (f"{fb['wall_ratio']:.2f} | {fb['newton_iteration_ratio']:.2f}" if fb
-                  else "- | -")
+        ratios = (f"{fb['wall_ratio']:.2f} | {fb['newton_iteration_ratio']:.2f}"
+                  if fb and "wall_ratio" in fb else "- | -")
         lines.append(
             f"| {name} | {one['elements']} | {one['dofs']} | {one['steps']} | "
             f"{one['newton_iterations']} | {one['wall_s']:.2f} | {split} | "

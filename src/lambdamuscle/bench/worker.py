@@ -89,6 +89,13 @@ def run_case(name: str, warmup: bool = False, t_end: float | None = None, repeat
                     "build_s": mx(timer.build_s)},
         "split_total_s": split,
         "per_iteration_s": {k: split[k] / max(its_all, 1) for k in SPLIT_KEYS},
+        #: "factor" split in two: forming S (the condensed matrix) and the rest (the
+        #: factorisation itself with its symmetry check), per Newton iteration
+        "per_iteration_factor_detail_s": {
+            "forming_S": mx(timer.factor_detail["forming_S"]) / max(its_all, 1),
+            "factorisation": (split["factor"] - mx(timer.factor_detail["forming_S"]))
+            / max(its_all, 1)},
+        "factorisations": int(mx(timer.factor_detail["factorisations"])),
         "state_detail_s": {k: mx(v) for k, v in timer.state_detail.items()},
         "iteration_s": wall / max(its_all, 1),
         #: CPU time per Newton iteration, summed over ranks (the stepping loop only)
