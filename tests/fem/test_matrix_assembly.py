@@ -222,3 +222,79 @@ if __name__ == "__main__":
     result = {f: compare(f) for f in ("mixed", "displacement")}
     if MPI.COMM_WORLD.rank == 0:
         Path(sys.argv[1]).write_text(json.dumps(result))
+
+
+def _cube_run(n: int = 4, t_end: float = 0.3):
+    from lambdamuscle.bench.cube import cube_answers, cube_problem
+    from lambdamuscle.solvers.stepping import StepControl, run_steps
+
+    pr = cube_problem(n)
+    summary = run_steps(pr, StepControl(t_end=t_end, dt=0.1, dt_max=0.1))
+    return pr, summary, cube_answers(pr)
+
+
+def _s_from_blocks(lin) -> PETSc.Mat:
+    """K_rr - K_rc D^-1 K_cr by PETSc's products from the present K (the blocks' route)."""
+    A = lin.A
+    Krr = A.createSubMatrix(lin.is_r, lin.is_r)
+    Krc = A.createSubMatrix(lin.is_r, lin.is_c)
+    Kcr = A.createSubMatrix(lin.is_c, lin.is_r)
+    T = Krc.matMatMult(lin.Dinv, Kcr)
+    Krr.axpy(-1.0, T, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+    for m in (Krc, Kcr, T):
+        m.destroy()
+    return Krr
+
+
+def test_condensed_s_formed_in_the_assembly(monkeypatch):
+    """On one rank S comes formed by the tangent's cell loop (no triple product kept): it is
+    the blocks' K_rr - K_rc D^-1 K_cr at the same K, and the cube's answers, Newton
+    iterations and residual histories are those of DOLFINx's assembly with the blocks'
+    S (LAMBDAMUSCLE_CELL_LOOP=0)."""
+    if MPI.COMM_WORLD.size > 1:
+        pytest.skip("one rank only")
+    pr, summary, answers = _cube_run()
+    lin = pr.solver.linear
+    assert lin._direct and lin.T is None and lin.S is lin._direct.S
+    pr.solver.assemble_tangent()
+    lin.factorise()
+    assert lin._direct.current(lin.A)
+    ref = _s_from_blocks(lin)
+    D = ref.copy()
+    D.axpy(-1.0, lin.S, structure=PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
+    assert D.norm() <= 1e-13 * ref.norm()
+    for m in (D, ref):
+        m.destroy()
+    monkeypatch.setenv("LAMBDAMUSCLE_CELL_LOOP", "0")
+    pr0, summary0, answers0 = _cube_run()
+    lin0 = pr0.solver.linear
+    assert not lin0._direct and lin0.T is not None
+    assert [s.iterations for s in summary.steps] == [s.iterations for s in summary0.steps]
+    for k, v in answers.items():
+        assert v == pytest.approx(answers0[k], rel=1e-12, abs=1e-300), k
+
+
+def test_condensed_s_dropped_when_its_check_fails(monkeypatch):
+    """An S formed wrong in the assembly is caught by its first comparison with the
+    blocks' S: from there S comes from the blocks, and the answers are right."""
+    if MPI.COMM_WORLD.size > 1:
+        pytest.skip("one rank only")
+    from lambdamuscle.fem import matrix_assembly
+
+    real = matrix_assembly.CellLoop.add
+
+    def wrong(self, bcs=()):
+        real(self, bcs)
+        if self.condensed is not None:
+            self.condensed.values[3] += 1.0
+
+    monkeypatch.setattr(matrix_assembly.CellLoop, "add", wrong)
+    pr, _, answers = _cube_run(3, 0.2)
+    lin = pr.solver.linear
+    assert lin._direct is False and lin.T is not None
+    assert pr.solver._tangent.cell_loop.condensed is None
+    monkeypatch.setattr(matrix_assembly.CellLoop, "add", real)
+    monkeypatch.setenv("LAMBDAMUSCLE_CELL_LOOP", "0")
+    _, _, answers0 = _cube_run(3, 0.2)
+    for k, v in answers.items():
+        assert v == pytest.approx(answers0[k], rel=1e-12, abs=1e-300), k

@@ -94,6 +94,7 @@ def compile_expression(expr, points, **kwargs):
 #: element matrix from the form's generated kernel, added into the CSR value array at
 #: ``indptr[row] + offset`` (offsets kept per cell as bytes, 255: not added)
 CELL_LOOP_SOURCE = r"""
+#include <math.h>
 #include <stdint.h>
 #include <string.h>
 typedef void (*lm_kernel_t)(double*, const double*, const double*, const double*,
@@ -139,6 +140,84 @@ int lm_add_cells(uintptr_t kernel, int32_t ncells, const int32_t* cells,
   }
   return 0;
 }
+
+/* The same, and each cell's condensed element matrix A_uu - A_uc D^-1 A_cu (c: the two
+   cell-wise dofs at element positions ep, eq; D = A_cc) added into S's CSR values at
+   sindptr[srows[a]] + soffsets[a][b] (srows -1 / offset 255: not in S). *status = 1 when a
+   cell's D is singular (then S is not usable; K is still complete). */
+int lm_add_cells_condensed(uintptr_t kernel, int32_t ncells, const int32_t* cells,
+                 const double* coeffs, int32_t cstride, const double* consts,
+                 const double* x, const int32_t* xdofs, int32_t nx,
+                 const int32_t* dofmap, int32_t nnodes, int32_t bs,
+                 const int64_t* indptr, const uint8_t* offsets, double* data,
+                 int32_t ep, int32_t eq, const int32_t* srows, const int64_t* sindptr,
+                 const uint8_t* soffsets, double* sdata, int32_t* status)
+{
+  lm_kernel_t k = (lm_kernel_t)kernel;
+  const int32_t nd = nnodes * bs;
+  const int32_t nn = nd * nd;
+  double Ae[4096];
+  double cd[3 * 64];
+  double y0[64], y1[64];
+  if (nd > 64 || nx > 64)
+    return -1;
+  for (int32_t i = 0; i < ncells; ++i)
+  {
+    const int64_t c = cells[i];
+    for (int32_t a = 0; a < nx; ++a)
+    {
+      const double* xa = x + 3 * (int64_t)xdofs[c * nx + a];
+      cd[3 * a] = xa[0];
+      cd[3 * a + 1] = xa[1];
+      cd[3 * a + 2] = xa[2];
+    }
+    memset(Ae, 0, sizeof(double) * nn);
+    k(Ae, coeffs + (int64_t)i * cstride, consts, cd, NULL, NULL, NULL);
+    const uint8_t* off = offsets + (int64_t)i * nn;
+    const int32_t* cdofs = dofmap + c * nnodes;
+    for (int32_t a = 0; a < nd; ++a)
+    {
+      const int64_t row = (int64_t)bs * cdofs[a / bs] + a % bs;
+      double* rdata = data + indptr[row];
+      const uint8_t* roff = off + (int64_t)a * nd;
+      const double* ra = Ae + (int64_t)a * nd;
+      for (int32_t b = 0; b < nd; ++b)
+        if (roff[b] != 255)
+          rdata[roff[b]] += ra[b];
+    }
+    /* D^-1 of the cell's 2 x 2 block, tested as ReducedSolve tests it */
+    const double d00 = Ae[ep * nd + ep], d01 = Ae[ep * nd + eq];
+    const double d10 = Ae[eq * nd + ep], d11 = Ae[eq * nd + eq];
+    const double dg = d00 * d11, od = d01 * d10, det = dg - od;
+    if (!(fabs(det) > 1e-13 * (fabs(dg) + fabs(od))))
+    {
+      *status = 1;
+      continue;
+    }
+    const double i00 = d11 / det, i11 = d00 / det, i01 = -d01 / det, i10 = -d10 / det;
+    for (int32_t b = 0; b < nd; ++b)
+    {
+      const double ab = Ae[ep * nd + b], qb = Ae[eq * nd + b];
+      y0[b] = i00 * ab + i01 * qb;
+      y1[b] = i10 * ab + i11 * qb;
+    }
+    const int32_t* sr = srows + (int64_t)i * nd;
+    const uint8_t* soff = soffsets + (int64_t)i * nn;
+    for (int32_t a = 0; a < nd; ++a)
+    {
+      if (sr[a] < 0)
+        continue;
+      double* rdata = sdata + sindptr[sr[a]];
+      const uint8_t* roff = soff + (int64_t)a * nd;
+      const double* ra = Ae + (int64_t)a * nd;
+      const double ap = ra[ep], aq = ra[eq];
+      for (int32_t b = 0; b < nd; ++b)
+        if (roff[b] != 255)
+          rdata[roff[b]] += ra[b] - ap * y0[b] - aq * y1[b];
+    }
+  }
+  return 0;
+}
 """
 
 CELL_LOOP_CDEF = """
@@ -147,6 +226,13 @@ int lm_add_cells(uintptr_t kernel, int32_t ncells, const int32_t* cells,
                  const double* x, const int32_t* xdofs, int32_t nx,
                  const int32_t* dofmap, int32_t nnodes, int32_t bs,
                  const int64_t* indptr, const uint8_t* offsets, double* data);
+int lm_add_cells_condensed(uintptr_t kernel, int32_t ncells, const int32_t* cells,
+                 const double* coeffs, int32_t cstride, const double* consts,
+                 const double* x, const int32_t* xdofs, int32_t nx,
+                 const int32_t* dofmap, int32_t nnodes, int32_t bs,
+                 const int64_t* indptr, const uint8_t* offsets, double* data,
+                 int32_t ep, int32_t eq, const int32_t* srows, const int64_t* sindptr,
+                 const uint8_t* soffsets, double* sdata, int32_t* status);
 """
 
 

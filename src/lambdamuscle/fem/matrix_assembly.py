@@ -41,12 +41,15 @@ Its first assembly is compared with DOLFINx's: on any difference beyond round-of
 from __future__ import annotations
 
 import os
+import weakref
 from collections.abc import Sequence
 
 import numpy as np
 
 from lambdamuscle._dolfinx import MPI, PETSc, dolfinx
 
+#: the attribute of K (a weak reference to its CSRMatrixAssembler, one rank)
+ASSEMBLER_ATTRIBUTE = "lambdamuscle_assembler"
 #: the offset byte of a pair that is not added (a Dirichlet row or column)
 SKIP = 255
 #: cells a chunk when the offsets are computed (bounds the temporary arrays)
@@ -85,6 +88,8 @@ class CellLoop:
                                                         dtype=np.int32)))
         self._offsets: list[np.ndarray] | None = None
         self._bc_key: tuple | None = None
+        #: a CondensedS filled by each assembly, or None
+        self.condensed: CondensedS | None = None
 
     @staticmethod
     def applies(form: dolfinx.fem.Form, csr) -> bool:
@@ -193,15 +198,94 @@ class CellLoop:
             stride = c.shape[1] if c.ndim == 2 else 0
             if c.size == 0:
                 c = np.zeros(1)
-            rc = lib.lm_add_cells(kernel, len(cells), ptr(cells, "int32_t*"),
-                                  ptr(c, "double*"), stride, ptr(consts, "double*")
-                                  if consts.size else ffi.NULL,
-                                  ptr(x, "double*"), ptr(self.xdofs, "int32_t*"),
-                                  self.xdofs.shape[1], ptr(self.dofmap, "int32_t*"),
-                                  self.dofmap.shape[1], self.bs, ptr(self.indptr, "int64_t*"),
-                                  ptr(offsets, "uint8_t*"), ptr(data, "double*"))
+            args = (kernel, len(cells), ptr(cells, "int32_t*"), ptr(c, "double*"), stride,
+                    ptr(consts, "double*") if consts.size else ffi.NULL,
+                    ptr(x, "double*"), ptr(self.xdofs, "int32_t*"), self.xdofs.shape[1],
+                    ptr(self.dofmap, "int32_t*"), self.dofmap.shape[1], self.bs,
+                    ptr(self.indptr, "int64_t*"), ptr(offsets, "uint8_t*"),
+                    ptr(data, "double*"))
+            target = self.condensed
+            if target is None:
+                rc = lib.lm_add_cells(*args)
+            else:  # one integral (CondensedS): S formed in the same pass
+                target.values[:] = 0.0
+                status = np.zeros(1, dtype=np.int32)
+                rc = lib.lm_add_cells_condensed(
+                    *args, target.ep, target.eq, ptr(target.srows, "int32_t*"),
+                    ptr(target.indptr, "int64_t*"), ptr(target.offsets, "uint8_t*"),
+                    ptr(target.values, "double*"), ptr(status, "int32_t*"))
+                target.usable = rc == 0 and status[0] == 0
             if rc != 0:
                 raise RuntimeError("the cell loop refused the element size")
+
+
+class CondensedS:
+    """The condensed matrix S = K_rr - K_rc D^-1 K_cr (``solvers.linear.ReducedSolve``)
+    formed by the cell loop in the pass that assembles K, on one rank: each cell's element
+    matrix A_e, less A_uc D_e^-1 A_cu (c: the cell's two cell-wise dofs, D_e = A_cc: K_cc is
+    block diagonal and K_rc's column of a cell-wise dof is that cell's alone), added into S at
+    its rows and columns r (neither cell-wise nor Dirichlet). S is a PETSc matrix on this
+    object's arrays, with K_rr's pattern. ``usable``: the last assembly formed it (no singular
+    D_e); ``state``: K's state it belongs to."""
+
+    def __init__(self, loop: CellLoop, r: np.ndarray, pairs: np.ndarray):
+        csr = loop.csr
+        n = len(loop.indptr) - 1
+        rmap = np.full(n, -1, dtype=np.int64)
+        rmap[np.asarray(r, dtype=np.int64)] = np.arange(len(r))
+        indptr = loop.indptr
+        cols = np.asarray(csr.indices, dtype=np.int64)
+        rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr))
+        keep = (rmap[rows] >= 0) & (rmap[cols] >= 0)
+        srow, scol = rmap[rows[keep]], rmap[cols[keep]]
+        del rows, keep
+        m = len(r)
+        self.indptr = np.zeros(m + 1, dtype=np.int64)
+        np.cumsum(np.bincount(srow, minlength=m), out=self.indptr[1:])
+        self.indices = scol.astype(PETSc.IntType)
+        self.values = np.zeros(len(scol))
+        lengths = np.diff(self.indptr)
+        if len(lengths) and lengths.max() >= SKIP:
+            raise KeyError("rows of S too long for byte offsets")
+        # the element positions of each cell's two cell-wise dofs: the same in every cell
+        _, _, cells = loop.integrals[0]
+        d = loop._unrolled(cells)
+        owner = np.full(n, -1, dtype=np.int64)
+        owner[pairs[:, 0]], owner[pairs[:, 1]] = 0, 1
+        first = np.flatnonzero(owner[d[0]] == 0) if len(d) else []
+        second = np.flatnonzero(owner[d[0]] == 1) if len(d) else []
+        if len(first) != 1 or len(second) != 1:
+            raise KeyError("no cell-wise pair in the element")
+        self.ep, self.eq = int(first[0]), int(second[0])
+        if not (np.all(owner[d[:, self.ep]] == 0) and np.all(owner[d[:, self.eq]] == 1)):
+            raise KeyError("the cell-wise dofs sit at other element positions")
+        self.srows = np.ascontiguousarray(rmap[d].astype(np.int32))
+        nd = d.shape[1]
+        keys = srow * max(m, 1) + scol
+        self.offsets = np.empty((len(cells), nd * nd), dtype=np.uint8)
+        for s in range(0, len(cells), _CHUNK):
+            sr = self.srows[s:s + _CHUNK].astype(np.int64)
+            inside = (sr[:, :, None] >= 0) & (sr[:, None, :] >= 0)
+            q = (sr[:, :, None] * max(m, 1) + sr[:, None, :])
+            pos = np.searchsorted(keys, np.where(inside, q, 0))
+            pos = np.minimum(pos, max(len(keys) - 1, 0))
+            if not np.all(~inside | (keys[pos] == q)):
+                raise KeyError("an element entry outside S's pattern")
+            start = self.indptr[np.maximum(sr, 0)][:, :, None]
+            off = np.where(inside, pos - start, SKIP).reshape(len(sr), -1)
+            self.offsets[s:s + _CHUNK] = off
+        self.S = PETSc.Mat().createAIJWithArrays(
+            (m, m), (self.indptr.astype(PETSc.IntType), self.indices, self.values),
+            comm=PETSc.COMM_SELF)
+        self.usable = False
+        self.state: int | None = None
+
+    def current(self, A: PETSc.Mat) -> bool:
+        """Whether S belongs to K's present values (formed by K's last assembly)."""
+        return self.usable and self.state == A.stateGet()
+
+    def destroy(self) -> None:
+        self.S.destroy()
 
 
 def _cell():
@@ -246,6 +330,8 @@ class CSRMatrixAssembler:
                                                      comm=PETSc.COMM_SELF)
             self.A.setBlockSize(bs)
             self.A.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
+            # a ReducedSolve on K may ask for S formed in the assembly (condense())
+            self.A.setAttr(ASSEMBLER_ATTRIBUTE, weakref.ref(self))
             return
         self.A = dolfinx.fem.petsc.create_matrix(form)
         indptr = np.asarray(self.csr.indptr)
@@ -297,11 +383,36 @@ class CSRMatrixAssembler:
         self._assemble_csr(bcs, diag)
         if self.shared:  # the values are K's already: mark K changed (a KSP refactorises)
             self.A.stateIncrease()
+            target = self.cell_loop.condensed if self.cell_loop is not None else None
+            if target is not None:  # S's values changed too (in place: tell PETSc)
+                target.S.stateIncrease()
+                target.state = self.A.stateGet()
             return self.A
         if self.extra is not None:
             values = np.concatenate([values, self.extra.coo_values()])
         self.A.setValuesCOO(values, addv=PETSc.InsertMode.INSERT_VALUES)
         return self.A
 
+    def condense(self, r: np.ndarray, pairs: np.ndarray) -> CondensedS | None:
+        """From the next assembly on, also form S = K_rr - K_rc D^-1 K_cr (CondensedS; r:
+        the local dofs of S in its order, pairs: the cell-wise (p, J) dofs, one row a cell);
+        None where the cell loop cannot (several ranks or integrals, other elements)."""
+        loop = self.cell_loop
+        if not self.shared or loop is None or len(loop.integrals) != 1:
+            return None
+        try:
+            target = CondensedS(loop, r, np.asarray(pairs, dtype=np.int64).reshape(-1, 2))
+        except KeyError:
+            return None
+        loop.condensed = target
+        return target
+
+    def drop_condensed(self) -> None:
+        """Stop forming S in the assembly (it did not pass its check)."""
+        if self.cell_loop is not None and self.cell_loop.condensed is not None:
+            self.cell_loop.condensed.destroy()
+            self.cell_loop.condensed = None
+
     def destroy(self) -> None:
+        self.drop_condensed()
         self.A.destroy()

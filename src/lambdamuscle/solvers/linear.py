@@ -300,16 +300,65 @@ class ReducedSolve:
         return self.S
 
     def _take_blocks(self) -> None:
+        """The blocks out of K: K_rr (made S by _subtract_product), K_rc, K_cr, K_cc; all
+        but K_rr while ``_s_formed`` (S formed in the assembly, _direct_s)."""
         A = self.A
 
         def take(rows, cols, old):
             return A.createSubMatrix(rows, cols, submat=old)
 
-        self.S = take(self.is_r, self.is_r, self.S)  # K_rr, made S below
+        if not getattr(self, "_s_formed", False):
+            copy = getattr(self, "_S_copy", None)
+            self._S_copy = take(self.is_r, self.is_r, copy if copy is not None else self.S)
+            self.S = self._S_copy  # K_rr, made S below
         if self.condensed:
             self.Krc = take(self.is_r, self.is_c, self.Krc)
             self.Kcr = take(self.is_c, self.is_r, self.Kcr)
             self.Kcc = take(self.is_c, self.is_c, self.Kcc)
+
+    def _direct_s(self):
+        """S formed cell by cell in the pass that assembled K (one rank, the tangent's cell
+        loop: ``fem.matrix_assembly.CondensedS``) when it belongs to K's present values, else
+        None (then S is formed from K's blocks). The first factorisation asks the tangent's
+        assembler for it; the first S so formed is compared with the blocks' (the direct
+        form is dropped on a difference beyond 1e-10 of the largest entry)."""
+        target = getattr(self, "_direct", None)
+        if target is None:  # first call: ask; S is formed from the blocks this time
+            self._direct = False
+            if self.condensed and self.A.getComm().getSize() == 1:
+                from lambdamuscle.fem.matrix_assembly import ASSEMBLER_ATTRIBUTE
+
+                ref = self.A.getAttr(ASSEMBLER_ATTRIBUTE)
+                asm = ref() if ref is not None else None
+                if asm is not None:
+                    r0 = self.A.getOwnershipRange()[0]
+                    self._direct = asm.condense(self.is_r.getIndices() - r0,
+                                                self.is_c.getIndices() - r0) or False
+                    self._direct_asm = ref
+            return None
+        if target is False or not target.current(self.A):
+            return None
+        if not getattr(self, "_direct_checked", False):
+            self._direct_checked = True
+            self._s_formed = False
+            self._take_blocks()
+            self._invert_cell_blocks()
+            self.T = self.Krc.matMatMult(self.Dinv, self.Kcr, result=self.T)
+            self._subtract_product()
+            pi, pj, pv = self.S.getValuesCSR()
+            scale = float(np.abs(pv).max()) if len(pv) else 0.0
+            same = (np.array_equal(pi, target.indptr) and np.array_equal(pj, target.indices)
+                    and bool(np.all(np.abs(pv - target.values) <= 1e-10 * scale)))
+            if not same:
+                asm = self._direct_asm()
+                if asm is not None:
+                    asm.drop_condensed()
+                self._direct = False
+                return None
+            for obj in (self.T, self._S_copy):  # not needed while S comes formed
+                obj.destroy()
+            self.T = self._S_copy = self._axpy_structure = None
+        return target
 
     def _pattern_relation(self):
         """SAME_NONZERO_PATTERN on one rank when T's (row, column) pattern equals K_rr's (the
@@ -373,8 +422,13 @@ class ReducedSolve:
         every rank when forming S failed on one)."""
         t0 = time.perf_counter()
         self.failure_stage = ""
+        direct = self._direct_s()
+        self._s_formed = direct is not None
         self._take_blocks()
-        if self.condensed:
+        if direct is not None:  # S formed in the assembly; D^-1 for the solves
+            self.S = direct.S
+            self._invert_cell_blocks()
+        elif self.condensed:
             self._invert_cell_blocks()
             self.T = self.Krc.matMatMult(self.Dinv, self.Kcr, result=self.T)
             if self._axpy_structure is None:
@@ -389,8 +443,8 @@ class ReducedSolve:
                 self.failure_stage = f"forming S = K_rr - K_rc D^-1 K_cr (PETSc error {code})"
                 raise PETSc.Error(code)
         self.last_reduction_s = time.perf_counter() - t0
-        if not self._operator_set:
-            self.ksp.setOperators(self.S)
+        if not self._operator_set or self.ksp.getOperators()[0].handle != self.S.handle:
+            self.ksp.setOperators(self.S)  # (again when S changed from K_rr's copy)
             self._operator_set = True
         self.factor_choice.choose(self.S)
         self.ksp.setUp()
@@ -447,7 +501,8 @@ class ReducedSolve:
         return [obj for p in parts for obj in p] + self._work
 
     def destroy(self) -> None:
-        for obj in (self.ksp, self.S, self.Krc, self.Kcr, self.Kcc, self.Dinv,
+        copy = getattr(self, "_S_copy", None)  # (S itself may be the assembler's)
+        for obj in (self.ksp, copy, self.Krc, self.Kcr, self.Kcc, self.Dinv,
                     self.T, self.is_r, self.is_c, self.is_d,
                     *self._vectors()):
             if obj is not None:
