@@ -2,10 +2,22 @@
 (its kernel alone, the Dirichlet check, the whole assembly), the tangent assembly, the
 factorisation (forming the condensed S: the sub-matrix copies, D^-1, the triple product;
 the symmetry check; the whole of it with MUMPS), the linear solve (and the KSP
-back-substitution alone), per rank, in wall and CPU time.
+back-substitution alone), per rank, in wall and CPU time. Where S is formed in the tangent's
+cell loop (one rank, ``fem.matrix_assembly.CondensedS``), the copies are K_rc, K_cr, K_cc
+alone and there is no triple product.
 
     .venv/bin/mpiexec -n 2 .venv/bin/python benchmarks/newton_pieces.py --case face-dfm
     .venv/bin/python benchmarks/newton_pieces.py --case cube-10 --json out/pieces.json
+
+``--ab`` (a cube case): instead, the whole cube run with the compiled cell loop
+(``fem.matrix_assembly``; on one rank with S formed in it) and without
+(``LAMBDAMUSCLE_CELL_LOOP=0``: DOLFINx's assembly, S from K's blocks), alternately in this
+process (``--rounds`` of each, the best kept): the stepping loop's CPU time per Newton
+iteration (summed over ranks), the split of its wall time, and the CPU overhead ratio
+against a fresh factorisation + solve of the final S (``bench.instrument``), so that both
+see the same load:
+
+    .venv/bin/python benchmarks/newton_pieces.py --case cube-10 --ab --json out/ab.json
 
 ``face-dfm`` / ``face-hill``: the Badin face (``--t-end`` of protrusion first, default 0.1 s,
 with ``linearised_step = true, linearised_rtol = 0.05, convergence = "increment"``);
@@ -49,6 +61,51 @@ def build(case: str, t_end: float, comm):
     return sim.problem
 
 
+def ab_compare(case: str, rounds: int, comm) -> dict:
+    """The cube run with and without the cell loop, alternately (module docstring)."""
+    import os
+
+    from lambdamuscle.bench.cube import cube_answers, cube_control, cube_problem
+    from lambdamuscle.bench.instrument import factor_solve_reference
+
+    n = int(case.split("-")[1])
+    best: dict = {}
+    for r in range(max(rounds, 1)):
+        for name, env in (("cell_loop", "1"), ("dolfinx", "0")):
+            os.environ["LAMBDAMUSCLE_CELL_LOOP"] = env
+            pr = cube_problem(n, comm)
+            timer = RunTimer()
+            timer.run(pr, cube_control())
+            its = comm.allreduce(timer.newton_iterations_all, op=MPI.MAX)
+            cpu = comm.allreduce(timer.cpu_s, op=MPI.SUM) / its
+            ref = factor_solve_reference(pr, 3)
+            split = {k: comm.allreduce(v, op=MPI.MAX) / its for k, v in timer.split().items()}
+            lin = pr._solver.linear
+            row = {"iteration_cpu_s_all_ranks": cpu, "newton_iterations": its,
+                   "iteration_wall_s": comm.allreduce(timer.wall_s, op=MPI.MAX) / its,
+                   "per_iteration_wall_s": split,
+                   "forming_S_wall_s": comm.allreduce(timer.factor_detail["forming_S"],
+                                                      op=MPI.MAX) / its,
+                   "reference_factor_and_solve_cpu_s_all_ranks":
+                       ref["factor_and_solve_cpu_s_all_ranks"],
+                   "overhead_ratio_cpu": cpu / ref["factor_and_solve_cpu_s_all_ranks"],
+                   "cell_loop": pr._solver._tangent.cell_loop is not None,
+                   "s_formed_in_assembly": bool(getattr(lin, "_direct", False)),
+                   "answers": cube_answers(pr), "round": r}
+            if comm.rank == 0:
+                print(f"{name:10s} round {r}: {1e3 * cpu:7.2f} ms CPU per iteration, "
+                      f"reference {1e3 * row['reference_factor_and_solve_cpu_s_all_ranks']:.2f}"
+                      f" ms, ratio {row['overhead_ratio_cpu']:.3f}, "
+                      f"{its} iterations", flush=True)
+            if name not in best or cpu < best[name]["iteration_cpu_s_all_ranks"]:
+                best[name] = row
+    os.environ.pop("LAMBDAMUSCLE_CELL_LOOP", None)
+    a, b = best["cell_loop"]["answers"], best["dolfinx"]["answers"]
+    best["answers_max_relative_difference"] = max(
+        abs(a[k] - b[k]) / max(abs(a[k]), abs(b[k]), 1e-300) for k in a)
+    return best
+
+
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--case", default="face-dfm",
@@ -56,8 +113,20 @@ def main() -> None:
     p.add_argument("--t-end", type=float, default=0.1)
     p.add_argument("--repeats", type=int, default=20)
     p.add_argument("--json", default=None)
+    p.add_argument("--ab", action="store_true",
+                   help="cube: the run with and without the cell loop, alternately")
+    p.add_argument("--rounds", type=int, default=2)
     args = p.parse_args()
     comm = MPI.COMM_WORLD
+    if args.ab:
+        load0 = machine.load_average()
+        out = {"case": args.case, "ranks": comm.size, "load_average_start": load0,
+               "rounds": args.rounds, **ab_compare(args.case, args.rounds, comm),
+               "load_average_end": machine.load_average()}
+        if comm.rank == 0 and args.json:
+            Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+            Path(args.json).write_text(json.dumps(out, indent=1))
+        return
     pr = build(args.case, args.t_end, comm)
     ns = pr._solver
     lin = ns.linear
@@ -91,12 +160,17 @@ def main() -> None:
     timeit("Dirichlet check", ns.dirichlet_values_hold, n)
     timeit("residual assembly (whole)", ns.assemble_residual, n)
     timeit("tangent assembly", ns.assemble_tangent, m)
+    formed = bool(getattr(lin, "_s_formed", False))  # S formed in the tangent's cell loop
+    out["s_formed_in_assembly"] = formed
+    out["cell_loop"] = ns._tangent.cell_loop is not None
     if isinstance(lin, ReducedSolve):
-        timeit("S: sub-matrix copies", lin._take_blocks, m)
+        timeit("S: sub-matrix copies" + (" (K_rc, K_cr, K_cc)" if formed else ""),
+               lin._take_blocks, m)
         if lin.condensed:
             timeit("S: D^-1 of the cell blocks", lin._invert_cell_blocks, m)
-            timeit("S: triple product", lambda: lin.Krc.matMatMult(lin.Dinv, lin.Kcr,
-                                                                    result=lin.T), m)
+            if not formed:
+                timeit("S: triple product", lambda: lin.Krc.matMatMult(lin.Dinv, lin.Kcr,
+                                                                        result=lin.T), m)
         ns.assemble_tangent()
         timeit("symmetry check", lambda: asymmetry(lin.S), m)
     timeit("factorisation (whole)", lin.factorise, m)
