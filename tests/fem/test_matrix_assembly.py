@@ -5,7 +5,8 @@ cell loop is the one used there (and equals DOLFINx's assembly on two material r
 other Dirichlet conditions, and gives way to DOLFINx's on forms it does not take).
 
 Run as a script (``mpiexec -n 2 python test_matrix_assembly.py OUT.json``), it writes the
-comparison for the ranks it runs on."""
+comparison for the ranks it runs on (for an OUT named ``condensed.json``: the cube with S
+formed in the assembly against the blocks' S)."""
 
 from __future__ import annotations
 
@@ -218,10 +219,36 @@ def test_cell_loop_leaves_facet_integrals_to_dolfinx():
         a.destroy()
 
 
-if __name__ == "__main__":
-    result = {f: compare(f) for f in ("mixed", "displacement")}
-    if MPI.COMM_WORLD.rank == 0:
-        Path(sys.argv[1]).write_text(json.dumps(result))
+def condensed_on_ranks() -> dict:
+    """The cube with S formed in the assembly and with the blocks' S (loop off): whether
+    the first was used on each rank, and the largest relative difference of the answers."""
+    import os
+
+    pr, summary, answers = _cube_run()
+    lin = pr.solver.linear
+    used = bool(lin._direct) and lin.T is None and lin.S is lin._direct.S
+    os.environ["LAMBDAMUSCLE_CELL_LOOP"] = "0"
+    try:
+        pr0, summary0, answers0 = _cube_run()
+    finally:
+        os.environ.pop("LAMBDAMUSCLE_CELL_LOOP")
+    diff = max(abs(answers[k] - answers0[k]) / max(abs(answers0[k]), 1e-300) for k in answers)
+    comm = pr.mesh.comm
+    return {"used_on_all_ranks": bool(comm.allreduce(used, op=MPI.LAND)),
+            "blocks_when_off": not pr0.solver.linear._direct,
+            "same_iterations": [s.iterations for s in summary.steps]
+            == [s.iterations for s in summary0.steps], "answers_difference": diff}
+
+
+@pytest.mark.mpi
+def test_condensed_s_on_two_ranks(tmp_path):
+    """On 2 ranks S is formed in the assembly too (ghost rows summed into their owners'
+    through the COO interface): the cube's answers and iterations are the blocks' ones."""
+    from mpi_script import run_on_ranks
+
+    res = run_on_ranks(__file__, 2, tmp_path / "condensed.json")  # (the name picks the run)
+    assert res["used_on_all_ranks"] and res["blocks_when_off"] and res["same_iterations"]
+    assert res["answers_difference"] < 1e-12
 
 
 def _cube_run(n: int = 4, t_end: float = 0.3):
@@ -298,3 +325,14 @@ def test_condensed_s_dropped_when_its_check_fails(monkeypatch):
     _, _, answers0 = _cube_run(3, 0.2)
     for k, v in answers.items():
         assert v == pytest.approx(answers0[k], rel=1e-12, abs=1e-300), k
+
+
+if __name__ == "__main__":
+    if Path(sys.argv[1]).name == "condensed.json":
+        result = condensed_on_ranks()
+        if MPI.COMM_WORLD.rank == 0:
+            Path(sys.argv[1]).write_text(json.dumps(result))
+        sys.exit(0)
+    result = {f: compare(f) for f in ("mixed", "displacement")}
+    if MPI.COMM_WORLD.rank == 0:
+        Path(sys.argv[1]).write_text(json.dumps(result))

@@ -221,28 +221,76 @@ class CellLoop:
 
 class CondensedS:
     """The condensed matrix S = K_rr - K_rc D^-1 K_cr (``solvers.linear.ReducedSolve``)
-    formed by the cell loop in the pass that assembles K, on one rank: each cell's element
-    matrix A_e, less A_uc D_e^-1 A_cu (c: the cell's two cell-wise dofs, D_e = A_cc: K_cc is
-    block diagonal and K_rc's column of a cell-wise dof is that cell's alone), added into S at
-    its rows and columns r (neither cell-wise nor Dirichlet). S is a PETSc matrix on this
-    object's arrays, with K_rr's pattern. ``usable``: the last assembly formed it (no singular
-    D_e); ``state``: K's state it belongs to."""
+    formed by the cell loop in the pass that assembles K: each cell's element matrix A_e,
+    less A_uc D_e^-1 A_cu (c: the cell's two cell-wise dofs, D_e = A_cc: K_cc is block
+    diagonal and K_rc's column of a cell-wise dof is that cell's alone), added into S's values
+    at its rows and columns r (neither cell-wise nor Dirichlet), ghost rows included. On one
+    rank S is a PETSc matrix on this object's arrays (K_rr's pattern); on several, the values
+    go to S through the COO interface (ghost rows summed into their owners' rows), S's rows
+    being the owned r dofs of each rank in order, as ``MatCreateSubMatrix`` numbers them.
+    ``usable``: the last assembly formed it (no singular D_e on any rank); ``state``: K's
+    state it belongs to. Collective."""
 
     def __init__(self, loop: CellLoop, r: np.ndarray, pairs: np.ndarray):
         csr = loop.csr
-        n = len(loop.indptr) - 1
+        imap = csr.index_map(0)
+        comm = imap.comm
+        n = len(loop.indptr) - 1  # local rows, ghosts included
+        n_owned = imap.size_local
+        # S's global index of every local dof (-1: not in S), ghosts from their owners
+        m = len(r)
+        first = comm.exscan(m) if comm.size > 1 else 0
+        first = 0 if first is None else int(first)
+        sidx = np.full(n, -1, dtype=np.int64)
+        sidx[np.asarray(r, dtype=np.int64)] = first + np.arange(m)
+        if comm.size > 1:
+            v = dolfinx.la.vector(imap, 1, dtype=np.float64)
+            v.array[:n_owned] = sidx[:n_owned]
+            v.scatter_forward()
+            sidx[n_owned:] = np.rint(v.array[n_owned:n]).astype(np.int64)
+        try:
+            self._patterns(loop, sidx, pairs)
+            error = ""
+        except KeyError as exc:  # decided on all ranks before S is made (collective)
+            error = str(exc)
+        if comm.allreduce(bool(error), op=MPI.LOR):
+            raise KeyError(error or "S cannot be formed in the assembly on another rank")
+        self.comm = comm
+        self.coo = comm.size > 1
+        local, scol = self._local, self._scol
+        if not self.coo:
+            self.indices = sidx[scol].astype(PETSc.IntType)  # S's columns (sorted: r is)
+            self.S = PETSc.Mat().createAIJWithArrays(
+                (m, m), (self.indptr.astype(PETSc.IntType), self.indices, self.values),
+                comm=PETSc.COMM_SELF)
+        else:
+            grow = np.repeat(sidx[local], np.diff(self.indptr))
+            self.S = PETSc.Mat().create(comm)
+            self.S.setSizes(((m, PETSc.DECIDE), (m, PETSc.DECIDE)))
+            self.S.setType(PETSc.Mat.Type.AIJ)
+            self.S.setPreallocationCOO(grow.astype(PETSc.IntType),
+                                       sidx[scol].astype(PETSc.IntType))
+        del self._local, self._scol
+        self.usable = False
+        self.state: int | None = None
+
+    def _patterns(self, loop: CellLoop, sidx: np.ndarray, pairs: np.ndarray) -> None:
+        """S's local CSR pattern, each cell's S rows and byte offsets; KeyError where the
+        element does not fit (module docstring)."""
+        csr = loop.csr
+        n = len(sidx)
+        local = np.flatnonzero(sidx >= 0)  # S's local rows (owned first, then ghosts)
         rmap = np.full(n, -1, dtype=np.int64)
-        rmap[np.asarray(r, dtype=np.int64)] = np.arange(len(r))
+        rmap[local] = np.arange(len(local))
         indptr = loop.indptr
         cols = np.asarray(csr.indices, dtype=np.int64)
         rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr))
-        keep = (rmap[rows] >= 0) & (rmap[cols] >= 0)
-        srow, scol = rmap[rows[keep]], rmap[cols[keep]]
+        keep = (rmap[rows] >= 0) & (sidx[cols] >= 0)
+        srow, scol = rmap[rows[keep]], cols[keep]  # S's local row, K's local column
         del rows, keep
-        m = len(r)
-        self.indptr = np.zeros(m + 1, dtype=np.int64)
-        np.cumsum(np.bincount(srow, minlength=m), out=self.indptr[1:])
-        self.indices = scol.astype(PETSc.IntType)
+        ml = len(local)
+        self.indptr = np.zeros(ml + 1, dtype=np.int64)
+        np.cumsum(np.bincount(srow, minlength=ml), out=self.indptr[1:])
         self.values = np.zeros(len(scol))
         lengths = np.diff(self.indptr)
         if len(lengths) and lengths.max() >= SKIP:
@@ -252,33 +300,41 @@ class CondensedS:
         d = loop._unrolled(cells)
         owner = np.full(n, -1, dtype=np.int64)
         owner[pairs[:, 0]], owner[pairs[:, 1]] = 0, 1
-        first = np.flatnonzero(owner[d[0]] == 0) if len(d) else []
-        second = np.flatnonzero(owner[d[0]] == 1) if len(d) else []
-        if len(first) != 1 or len(second) != 1:
+        ep = np.flatnonzero(owner[d[0]] == 0) if len(d) else np.array([24])
+        eq = np.flatnonzero(owner[d[0]] == 1) if len(d) else np.array([25])
+        if len(ep) != 1 or len(eq) != 1:
             raise KeyError("no cell-wise pair in the element")
-        self.ep, self.eq = int(first[0]), int(second[0])
-        if not (np.all(owner[d[:, self.ep]] == 0) and np.all(owner[d[:, self.eq]] == 1)):
+        self.ep, self.eq = int(ep[0]), int(eq[0])
+        if len(d) and not (np.all(owner[d[:, self.ep]] == 0)
+                           and np.all(owner[d[:, self.eq]] == 1)):
             raise KeyError("the cell-wise dofs sit at other element positions")
         self.srows = np.ascontiguousarray(rmap[d].astype(np.int32))
-        nd = d.shape[1]
-        keys = srow * max(m, 1) + scol
+        nd = d.shape[1] if len(d) else 0
+        width = max(n, 1)
+        keys = srow * width + scol
         self.offsets = np.empty((len(cells), nd * nd), dtype=np.uint8)
         for s in range(0, len(cells), _CHUNK):
+            dd = d[s:s + _CHUNK]
             sr = self.srows[s:s + _CHUNK].astype(np.int64)
-            inside = (sr[:, :, None] >= 0) & (sr[:, None, :] >= 0)
-            q = (sr[:, :, None] * max(m, 1) + sr[:, None, :])
+            inside = (sr[:, :, None] >= 0) & (sidx[dd][:, None, :] >= 0)
+            q = sr[:, :, None] * width + dd[:, None, :]
             pos = np.searchsorted(keys, np.where(inside, q, 0))
             pos = np.minimum(pos, max(len(keys) - 1, 0))
             if not np.all(~inside | (keys[pos] == q)):
                 raise KeyError("an element entry outside S's pattern")
             start = self.indptr[np.maximum(sr, 0)][:, :, None]
-            off = np.where(inside, pos - start, SKIP).reshape(len(sr), -1)
-            self.offsets[s:s + _CHUNK] = off
-        self.S = PETSc.Mat().createAIJWithArrays(
-            (m, m), (self.indptr.astype(PETSc.IntType), self.indices, self.values),
-            comm=PETSc.COMM_SELF)
-        self.usable = False
-        self.state: int | None = None
+            self.offsets[s:s + _CHUNK] = np.where(inside, pos - start, SKIP).reshape(
+                len(sr), -1)
+        self._local, self._scol = local, scol
+
+    def push(self) -> None:
+        """After the loop filled the values: give them to S (several ranks: the COO sum;
+        one rank: S is on them already) and decide ``usable`` on all ranks alike."""
+        if self.coo:
+            self.usable = bool(self.comm.allreduce(self.usable, op=MPI.LAND))
+            self.S.setValuesCOO(self.values, addv=PETSc.InsertMode.INSERT_VALUES)
+        else:
+            self.S.stateIncrease()
 
     def current(self, A: PETSc.Mat) -> bool:
         """Whether S belongs to K's present values (formed by K's last assembly)."""
@@ -334,6 +390,7 @@ class CSRMatrixAssembler:
             self.A.setAttr(ASSEMBLER_ATTRIBUTE, weakref.ref(self))
             return
         self.A = dolfinx.fem.petsc.create_matrix(form)
+        self.A.setAttr(ASSEMBLER_ATTRIBUTE, weakref.ref(self))
         indptr = np.asarray(self.csr.indptr)
         rows = np.repeat(np.arange(len(indptr) - 1), np.diff(indptr)).astype(PETSc.IntType)
         cols = np.asarray(self.csr.indices).astype(PETSc.IntType)
@@ -381,16 +438,16 @@ class CSRMatrixAssembler:
                  ) -> PETSc.Mat:
         values = self.csr.data
         self._assemble_csr(bcs, diag)
+        target = self.cell_loop.condensed if self.cell_loop is not None else None
         if self.shared:  # the values are K's already: mark K changed (a KSP refactorises)
             self.A.stateIncrease()
-            target = self.cell_loop.condensed if self.cell_loop is not None else None
-            if target is not None:  # S's values changed too (in place: tell PETSc)
-                target.S.stateIncrease()
-                target.state = self.A.stateGet()
-            return self.A
-        if self.extra is not None:
-            values = np.concatenate([values, self.extra.coo_values()])
-        self.A.setValuesCOO(values, addv=PETSc.InsertMode.INSERT_VALUES)
+        else:
+            if self.extra is not None:
+                values = np.concatenate([values, self.extra.coo_values()])
+            self.A.setValuesCOO(values, addv=PETSc.InsertMode.INSERT_VALUES)
+        if target is not None:  # S formed in the same pass: to S, with K's state
+            target.push()
+            target.state = self.A.stateGet()
         return self.A
 
     def condense(self, r: np.ndarray, pairs: np.ndarray) -> CondensedS | None:
@@ -398,11 +455,18 @@ class CSRMatrixAssembler:
         the local dofs of S in its order, pairs: the cell-wise (p, J) dofs, one row a cell);
         None where the cell loop cannot (several ranks or integrals, other elements)."""
         loop = self.cell_loop
-        if not self.shared or loop is None or len(loop.integrals) != 1:
-            return None
+        comm = self.csr.index_map(0).comm
+        if loop is None or len(loop.integrals) != 1 or self.extra is not None \
+                or self.form.function_spaces[0].dofmap.index_map_bs != 1:
+            return None  # (the same on every rank)
         try:
             target = CondensedS(loop, r, np.asarray(pairs, dtype=np.int64).reshape(-1, 2))
+            failed = False
         except KeyError:
+            target, failed = None, True
+        if comm.allreduce(failed, op=MPI.LOR):
+            if target is not None:
+                target.destroy()
             return None
         loop.condensed = target
         return target

@@ -317,18 +317,19 @@ class ReducedSolve:
             self.Kcc = take(self.is_c, self.is_c, self.Kcc)
 
     def _direct_s(self):
-        """S formed cell by cell in the pass that assembled K (one rank, the tangent's cell
-        loop: ``fem.matrix_assembly.CondensedS``) when it belongs to K's present values, else
-        None (then S is formed from K's blocks). The first factorisation asks the tangent's
-        assembler for it; the first S so formed is compared with the blocks' (the direct
-        form is dropped on a difference beyond 1e-10 of the largest entry)."""
+        """S formed cell by cell in the pass that assembled K (the tangent's cell loop:
+        ``fem.matrix_assembly.CondensedS``) when it belongs to K's present values, else None
+        (then S is formed from K's blocks). The first factorisation asks the tangent's
+        assembler for it; the first S so formed is compared with the blocks' (and dropped
+        on a difference beyond 1e-10 of the blocks' S in the max-row-sum norm). Every
+        decision here is the same on all ranks (collective norms, CondensedS.usable)."""
         target = getattr(self, "_direct", None)
         if target is None:  # first call: ask; S is formed from the blocks this time
             self._direct = False
-            if self.condensed and self.A.getComm().getSize() == 1:
+            if self.condensed:
                 from lambdamuscle.fem.matrix_assembly import ASSEMBLER_ATTRIBUTE
 
-                ref = self.A.getAttr(ASSEMBLER_ATTRIBUTE)
+                ref = self.A.getAttr(ASSEMBLER_ATTRIBUTE)  # (on every rank or none)
                 asm = ref() if ref is not None else None
                 if asm is not None:
                     r0 = self.A.getOwnershipRange()[0]
@@ -336,7 +337,7 @@ class ReducedSolve:
                                                 self.is_c.getIndices() - r0) or False
                     self._direct_asm = ref
             return None
-        if target is False or not target.current(self.A):
+        if target is False or not target.current(self.A):  # (the same on every rank)
             return None
         if not getattr(self, "_direct_checked", False):
             self._direct_checked = True
@@ -344,11 +345,14 @@ class ReducedSolve:
             self._take_blocks()
             self._invert_cell_blocks()
             self.T = self.Krc.matMatMult(self.Dinv, self.Kcr, result=self.T)
+            if self._axpy_structure is None:
+                self._axpy_structure = self._pattern_relation()
             self._subtract_product()
-            pi, pj, pv = self.S.getValuesCSR()
-            scale = float(np.abs(pv).max()) if len(pv) else 0.0
-            same = (np.array_equal(pi, target.indptr) and np.array_equal(pj, target.indices)
-                    and bool(np.all(np.abs(pv - target.values) <= 1e-10 * scale)))
+            diff = self.S.copy()
+            diff.axpy(-1.0, target.S, structure=PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
+            same = diff.norm(PETSc.NormType.INFINITY) <= 1e-10 * self.S.norm(
+                PETSc.NormType.INFINITY)
+            diff.destroy()
             if not same:
                 asm = self._direct_asm()
                 if asm is not None:
