@@ -141,6 +141,61 @@ int lm_add_cells(uintptr_t kernel, int32_t ncells, const int32_t* cells,
   return 0;
 }
 
+/* Byte offsets of each cell's (row, column) pairs in a CSR's rows: row = rowmap[dof_a]
+   (-1: SKIP for the whole row), SKIP where colskip[dof_b]; else the position of dof_b in
+   the row's sorted column indices, found by bisection. Returns -2 when a pair is not in
+   the pattern, -3 when an offset would not fit a byte. */
+int lm_offsets(int32_t ncells, const int32_t* cells, const int32_t* dofmap, int32_t nnodes,
+               int32_t bs, const int32_t* rowmap, const uint8_t* colskip,
+               const int64_t* indptr, const int32_t* indices, uint8_t* out)
+{
+  const int32_t nd = nnodes * bs;
+  int32_t d[64];
+  if (nd > 64)
+    return -1;
+  for (int32_t i = 0; i < ncells; ++i)
+  {
+    const int32_t* cdofs = dofmap + (int64_t)cells[i] * nnodes;
+    for (int32_t a = 0; a < nd; ++a)
+      d[a] = bs * cdofs[a / bs] + a % bs;
+    uint8_t* o = out + (int64_t)i * nd * nd;
+    for (int32_t a = 0; a < nd; ++a)
+    {
+      const int32_t row = rowmap[d[a]];
+      if (row < 0)
+      {
+        memset(o + (int64_t)a * nd, 255, nd);
+        continue;
+      }
+      const int32_t* c0 = indices + indptr[row];
+      const int64_t len = indptr[row + 1] - indptr[row];
+      for (int32_t b = 0; b < nd; ++b)
+      {
+        if (colskip[d[b]])
+        {
+          o[a * nd + b] = 255;
+          continue;
+        }
+        int64_t lo = 0, hi = len;
+        while (lo < hi)
+        {
+          const int64_t mid = (lo + hi) / 2;
+          if (c0[mid] < d[b])
+            lo = mid + 1;
+          else
+            hi = mid;
+        }
+        if (lo >= len || c0[lo] != d[b])
+          return -2;
+        if (lo >= 255)
+          return -3;
+        o[a * nd + b] = (uint8_t)lo;
+      }
+    }
+  }
+  return 0;
+}
+
 /* The same, and each cell's condensed element matrix A_uu - A_uc D^-1 A_cu (c: the two
    cell-wise dofs at element positions ep, eq; D = A_cc) added into S's CSR values at
    sindptr[srows[a]] + soffsets[a][b] (srows -1 / offset 255: not in S). *status = 1 when a
@@ -233,6 +288,9 @@ int lm_add_cells_condensed(uintptr_t kernel, int32_t ncells, const int32_t* cell
                  const int64_t* indptr, const uint8_t* offsets, double* data,
                  int32_t ep, int32_t eq, const int32_t* srows, const int64_t* sindptr,
                  const uint8_t* soffsets, double* sdata, int32_t* status);
+int lm_offsets(int32_t ncells, const int32_t* cells, const int32_t* dofmap, int32_t nnodes,
+               int32_t bs, const int32_t* rowmap, const uint8_t* colskip,
+               const int64_t* indptr, const int32_t* indices, uint8_t* out);
 """
 
 

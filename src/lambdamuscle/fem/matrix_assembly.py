@@ -131,31 +131,34 @@ class CellLoop:
         """Per integral, (cells, nd * nd) bytes: the column offset of each pair in its row,
         SKIP where the row or the column is a Dirichlet dof; KeyError when a pair is not in
         the sparsity pattern (then the loop is not used)."""
-        indptr = self.indptr
-        indices = np.asarray(self.csr.indices, dtype=np.int64)
-        ncols = int(indices.max()) + 1 if len(indices) else 1
-        rows = np.repeat(np.arange(len(indptr) - 1, dtype=np.int64), np.diff(indptr))
-        keys = rows * ncols + indices
-        del rows
-        if len(keys) > 1 and not np.all(keys[1:] > keys[:-1]):
-            raise KeyError("the CSR's columns are not sorted in each row")
-        out = []
-        for _, _, cells in self.integrals:
-            nd = self._unrolled(cells[:1]).shape[1] if len(cells) else 0
-            offsets = np.empty((len(cells), nd * nd), dtype=np.uint8)
-            for s in range(0, len(cells), _CHUNK):
-                d = self._unrolled(cells[s:s + _CHUNK])
-                q = (d[:, :, None] * ncols + d[:, None, :]).reshape(len(d), -1)
-                pos = np.searchsorted(keys, q)
-                pos = np.minimum(pos, len(keys) - 1)
-                if not np.array_equal(keys[pos], q):
-                    raise KeyError("an element matrix entry outside the sparsity pattern")
-                off = pos - np.repeat(indptr[d], nd, axis=1)
-                m = marked[d]
-                skip = (m[:, :, None] | m[:, None, :]).reshape(len(d), -1)
-                off[skip] = SKIP
-                offsets[s:s + _CHUNK] = off
-            out.append(offsets)
+        rowmap = np.where(marked, -1, np.arange(len(marked))).astype(np.int32)
+        indices = np.ascontiguousarray(self.csr.indices, dtype=np.int32)
+        return [self.offsets_of(cells, rowmap, marked.astype(np.uint8), self.indptr, indices)
+                for _, _, cells in self.integrals]
+
+    def offsets_of(self, cells: np.ndarray, rowmap: np.ndarray, colskip: np.ndarray,
+                   indptr: np.ndarray, indices: np.ndarray) -> np.ndarray:
+        """(cells, nd * nd) byte offsets of the cells' (row, column) pairs in a CSR pattern
+        (indptr, indices: columns in this rank's dof numbering, sorted in each row) whose
+        row of dof a is rowmap[a] (-1: not there), SKIP where colskip; KeyError where a pair
+        is missing (the compiled ``lm_offsets``)."""
+        nd = self.dofmap.shape[1] * self.bs
+        out = np.empty((len(cells), nd * nd), dtype=np.uint8)
+        lib, ffi = self.module.lib, self.module.ffi
+
+        def ptr(a, kind):
+            return ffi.cast(kind, a.ctypes.data)
+
+        rowmap = np.ascontiguousarray(rowmap, dtype=np.int32)
+        colskip = np.ascontiguousarray(colskip, dtype=np.uint8)
+        indptr = np.ascontiguousarray(indptr, dtype=np.int64)
+        indices = np.ascontiguousarray(indices, dtype=np.int32)
+        rc = lib.lm_offsets(len(cells), ptr(cells, "int32_t*"), ptr(self.dofmap, "int32_t*"),
+                            self.dofmap.shape[1], self.bs, ptr(rowmap, "int32_t*"),
+                            ptr(colskip, "uint8_t*"), ptr(indptr, "int64_t*"),
+                            ptr(indices, "int32_t*"), ptr(out, "uint8_t*"))
+        if rc != 0:
+            raise KeyError(f"the element's pairs do not fit the pattern (code {rc})")
         return out
 
     def _bc_dofs(self, bcs, mark: bool = True) -> tuple[tuple, np.ndarray | None]:
@@ -309,22 +312,9 @@ class CondensedS:
                            and np.all(owner[d[:, self.eq]] == 1)):
             raise KeyError("the cell-wise dofs sit at other element positions")
         self.srows = np.ascontiguousarray(rmap[d].astype(np.int32))
-        nd = d.shape[1] if len(d) else 0
-        width = max(n, 1)
-        keys = srow * width + scol
-        self.offsets = np.empty((len(cells), nd * nd), dtype=np.uint8)
-        for s in range(0, len(cells), _CHUNK):
-            dd = d[s:s + _CHUNK]
-            sr = self.srows[s:s + _CHUNK].astype(np.int64)
-            inside = (sr[:, :, None] >= 0) & (sidx[dd][:, None, :] >= 0)
-            q = sr[:, :, None] * width + dd[:, None, :]
-            pos = np.searchsorted(keys, np.where(inside, q, 0))
-            pos = np.minimum(pos, max(len(keys) - 1, 0))
-            if not np.all(~inside | (keys[pos] == q)):
-                raise KeyError("an element entry outside S's pattern")
-            start = self.indptr[np.maximum(sr, 0)][:, :, None]
-            self.offsets[s:s + _CHUNK] = np.where(inside, pos - start, SKIP).reshape(
-                len(sr), -1)
+        self.offsets = loop.offsets_of(cells, rmap.astype(np.int32),
+                                       (sidx < 0).astype(np.uint8), self.indptr,
+                                       scol.astype(np.int32))
         self._local, self._scol = local, scol
 
     def push(self) -> None:

@@ -348,8 +348,8 @@ class ReducedSolve:
             if self._axpy_structure is None:
                 self._axpy_structure = self._pattern_relation()
             self._subtract_product()
-            diff = self.S.copy()
-            diff.axpy(-1.0, target.S, structure=PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
+            diff = target.S.copy()  # (its pattern holds the blocks' S; several ranks: the
+            diff.axpy(-1.0, self.S, structure=self._copy_structure())  # column maps differ)
             same = diff.norm(PETSc.NormType.INFINITY) <= 1e-10 * self.S.norm(
                 PETSc.NormType.INFINITY)
             diff.destroy()
@@ -363,6 +363,12 @@ class ReducedSolve:
                 obj.destroy()
             self.T = self._S_copy = self._axpy_structure = None
         return target
+
+    def _copy_structure(self):
+        """SUBSET_NONZERO_PATTERN on one rank, else DIFFERENT (see _pattern_relation)."""
+        S = PETSc.Mat.Structure
+        return S.SUBSET_NONZERO_PATTERN if self.A.getComm().getSize() == 1 \
+            else S.DIFFERENT_NONZERO_PATTERN
 
     def _pattern_relation(self):
         """SAME_NONZERO_PATTERN on one rank when T's (row, column) pattern equals K_rr's (the
@@ -446,6 +452,14 @@ class ReducedSolve:
             if code:
                 self.failure_stage = f"forming S = K_rr - K_rc D^-1 K_cr (PETSc error {code})"
                 raise PETSc.Error(code)
+            target = getattr(self, "_direct", None)
+            if target and self.A.getComm().getSize() == 1:
+                # S will come formed: factorise its matrix from the start (one analysis,
+                # the KSP's operator kept). On several ranks the off-diagonal blocks' column
+                # maps differ (_pattern_relation) and S's matrix changes at the next one.
+                target.S.zeroEntries()
+                target.S.axpy(1.0, self.S, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+                self.S = target.S
         self.last_reduction_s = time.perf_counter() - t0
         if not self._operator_set or self.ksp.getOperators()[0].handle != self.S.handle:
             self.ksp.setOperators(self.S)  # (again when S changed from K_rr's copy)
