@@ -428,6 +428,7 @@ class CSRMatrixAssembler:
                  ) -> PETSc.Mat:
         values = self.csr.data
         self._assemble_csr(bcs, diag)
+        self._last = (list(bcs), diag)
         target = self.cell_loop.condensed if self.cell_loop is not None else None
         if self.shared:  # the values are K's already: mark K changed (a KSP refactorises)
             self.A.stateIncrease()
@@ -460,6 +461,20 @@ class CSRMatrixAssembler:
             return None
         loop.condensed = target
         return target
+
+    def refill_condensed(self) -> bool:
+        """Form S (condense()) at K's present values, now: the last assembly again (the
+        same K to the bit: the same kernel on the same state), with S; whether S is usable
+        (on every rank). Collective."""
+        loop = self.cell_loop
+        bcs, diag = self._last
+        self.csr.data[:] = 0.0
+        loop.add(bcs)
+        dolfinx.cpp.fem.insert_diagonal(self.csr._cpp_object, self.form.function_spaces[0],
+                                        [bc._cpp_object for bc in bcs], diag)
+        loop.condensed.push()
+        loop.condensed.state = self.A.stateGet()
+        return loop.condensed.usable
 
     def drop_condensed(self) -> None:
         """Stop forming S in the assembly (it did not pass its check)."""

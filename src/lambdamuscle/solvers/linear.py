@@ -319,50 +319,67 @@ class ReducedSolve:
     def _direct_s(self):
         """S formed cell by cell in the pass that assembled K (the tangent's cell loop:
         ``fem.matrix_assembly.CondensedS``) when it belongs to K's present values, else None
-        (then S is formed from K's blocks). The first factorisation asks the tangent's
-        assembler for it; the first S so formed is compared with the blocks' (and dropped
-        on a difference beyond 1e-10 of the blocks' S in the max-row-sum norm). Every
-        decision here is the same on all ranks (collective norms, CondensedS.usable)."""
+        (then S is formed from K's blocks). At the first factorisation the tangent's
+        assembler is asked for it and forms it at the present K; it is compared with the
+        blocks' S there (before any factor takes memory) and kept only when it agrees to
+        1e-10 of the blocks' S in the max-row-sum norm. Every decision here is the same on
+        all ranks (collective norms, CondensedS.usable)."""
         target = getattr(self, "_direct", None)
-        if target is None:  # first call: ask; S is formed from the blocks this time
+        if target is None:
             self._direct = False
-            if self.condensed:
-                from lambdamuscle.fem.matrix_assembly import ASSEMBLER_ATTRIBUTE
+            if not self.condensed:
+                return None
+            from lambdamuscle.fem.matrix_assembly import ASSEMBLER_ATTRIBUTE
 
-                ref = self.A.getAttr(ASSEMBLER_ATTRIBUTE)  # (on every rank or none)
-                asm = ref() if ref is not None else None
-                if asm is not None:
-                    r0 = self.A.getOwnershipRange()[0]
-                    self._direct = asm.condense(self.is_r.getIndices() - r0,
-                                                self.is_c.getIndices() - r0) or False
-                    self._direct_asm = ref
-            return None
-        if target is False or not target.current(self.A):  # (the same on every rank)
-            return None
-        if not getattr(self, "_direct_checked", False):
-            self._direct_checked = True
-            self._s_formed = False
-            self._take_blocks()
-            self._invert_cell_blocks()
-            self.T = self.Krc.matMatMult(self.Dinv, self.Kcr, result=self.T)
-            if self._axpy_structure is None:
-                self._axpy_structure = self._pattern_relation()
-            self._subtract_product()
-            diff = target.S.copy()  # (its pattern holds the blocks' S; several ranks: the
-            diff.axpy(-1.0, self.S, structure=self._copy_structure())  # column maps differ)
+            ref = self.A.getAttr(ASSEMBLER_ATTRIBUTE)  # (on every rank or none)
+            asm = ref() if ref is not None else None
+            if asm is None:
+                return None
+            r0 = self.A.getOwnershipRange()[0]
+            target = asm.condense(self.is_r.getIndices() - r0, self.is_c.getIndices() - r0)
+            if target is None or not asm.refill_condensed():
+                if target is not None:
+                    asm.drop_condensed()
+                return None
+            self._s_formed = False  # the blocks' S, to compare with
+            try:
+                self._take_blocks()
+                self._blocks_s()
+            except PETSc.Error:  # (raised on every rank alike, as from factorise)
+                asm.drop_condensed()
+                raise
+            diff = target.S.copy()  # (its pattern holds the blocks' S)
+            diff.axpy(-1.0, self.S, structure=self._copy_structure())
             same = diff.norm(PETSc.NormType.INFINITY) <= 1e-10 * self.S.norm(
                 PETSc.NormType.INFINITY)
             diff.destroy()
             if not same:
-                asm = self._direct_asm()
-                if asm is not None:
-                    asm.drop_condensed()
-                self._direct = False
+                asm.drop_condensed()
                 return None
             for obj in (self.T, self._S_copy):  # not needed while S comes formed
                 obj.destroy()
             self.T = self._S_copy = self._axpy_structure = None
+            self._direct = target
+        if target is False or not target.current(self.A):  # (the same on every rank)
+            return None
         return target
+
+    def _blocks_s(self) -> None:
+        """S = K_rr - K_rc D^-1 K_cr from the blocks just taken (D^-1, the kept triple
+        product, the subtraction); PETSc.Error on every rank when it fails on one."""
+        self._invert_cell_blocks()
+        self.T = self.Krc.matMatMult(self.Dinv, self.Kcr, result=self.T)
+        if self._axpy_structure is None:
+            self._axpy_structure = self._pattern_relation()
+        code = 0
+        try:
+            self._subtract_product()
+        except PETSc.Error as exc:  # local work: decided on all ranks before the next
+            code = int(exc.ierr) or 1  # collective (the symmetry test's products)
+        code = -min_over_ranks(self.A.getComm(), -code)
+        if code:
+            self.failure_stage = f"forming S = K_rr - K_rc D^-1 K_cr (PETSc error {code})"
+            raise PETSc.Error(code)
 
     def _copy_structure(self):
         """SUBSET_NONZERO_PATTERN on one rank, else DIFFERENT (see _pattern_relation)."""
@@ -439,27 +456,7 @@ class ReducedSolve:
             self.S = direct.S
             self._invert_cell_blocks()
         elif self.condensed:
-            self._invert_cell_blocks()
-            self.T = self.Krc.matMatMult(self.Dinv, self.Kcr, result=self.T)
-            if self._axpy_structure is None:
-                self._axpy_structure = self._pattern_relation()
-            code = 0
-            try:
-                self._subtract_product()
-            except PETSc.Error as exc:  # local work: decided on all ranks before the next
-                code = int(exc.ierr) or 1  # collective (the symmetry test's products)
-            code = -min_over_ranks(self.A.getComm(), -code)
-            if code:
-                self.failure_stage = f"forming S = K_rr - K_rc D^-1 K_cr (PETSc error {code})"
-                raise PETSc.Error(code)
-            target = getattr(self, "_direct", None)
-            if target and self.A.getComm().getSize() == 1:
-                # S will come formed: factorise its matrix from the start (one analysis,
-                # the KSP's operator kept). On several ranks the off-diagonal blocks' column
-                # maps differ (_pattern_relation) and S's matrix changes at the next one.
-                target.S.zeroEntries()
-                target.S.axpy(1.0, self.S, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
-                self.S = target.S
+            self._blocks_s()
         self.last_reduction_s = time.perf_counter() - t0
         if not self._operator_set or self.ksp.getOperators()[0].handle != self.S.handle:
             self.ksp.setOperators(self.S)  # (again when S changed from K_rr's copy)
