@@ -129,7 +129,9 @@ def test_memory_report_fields_exist_and_are_positive(tiny):
     (before the bench's reference factorisations)."""
     run = tiny["cases"]["cube-3"]["runs"]["1"]
     mem = run["memory"]
-    assert set(mem["matrices_mib"]) >= {"K", "S", "Krc", "Kcr", "Kcc", "Dinv", "T"}
+    assert set(mem["matrices_mib"]) >= {"K", "S", "Krc", "Kcr", "Kcc", "Dinv"}
+    # S formed in the tangent's cell loop: no K_rr copy and no triple product T kept
+    assert mem["S_formed_in_assembly"] and "T" not in mem["matrices_mib"]
     assert all(v > 0 for v in mem["matrices_mib"].values())
     assert mem["matrices_total_mib"] == pytest.approx(sum(mem["matrices_mib"].values()))
     # one rank: K is stored in the CSR's arrays, no second copy

@@ -192,7 +192,9 @@ def memory_report(pr) -> dict:
                           + np.asarray(csr.indptr).nbytes) / 2**20
     matrices = {k: float(comm.allreduce(v, op=MPI.SUM)) for k, v in local.items()}
     out: dict = {"matrices_mib": matrices, "matrices_total_mib": sum(matrices.values()),
-                 "K_in_csr_arrays": shared}
+                 "K_in_csr_arrays": shared,
+                 #: S formed in the tangent's cell loop (fem.matrix_assembly.CondensedS)
+                 "S_formed_in_assembly": bool(getattr(lin, "_direct", False))}
     pc = lin.ksp.getPC()
     if pc.getType() in ("lu", "cholesky") and pc.getFactorSolverType() == "mumps":
         try:

@@ -45,6 +45,14 @@ K_rc D^-1 K_cr is formed in K_rr's storage with a kept triple product (its patte
 K_rr's: both couple the dofs of a cell; when they are equal, as on the cube, the subtraction is
 one pass over the values). Per solve there are two products with the thin blocks and the
 scatters, besides the back-substitution with S.
+
+Where the tangent is assembled by the compiled cell loop (``fem.matrix_assembly``: one cell
+integral, the cell-wise pairs at the same element positions in every cell), S comes formed
+instead, in the same pass as K: each cell's element matrix less A_uc D_e^-1 A_cu, added at
+S's rows and columns (``CondensedS``; on several ranks through the COO interface). Then only
+the thin blocks K_rc, K_cr, K_cc are copied out (the solves need them) and there is no K_rr
+copy, triple product or T. The first factorisation forms S both ways and keeps the formed one
+only when they agree (1e-10 in the max-row-sum norm).
 """
 
 from __future__ import annotations
