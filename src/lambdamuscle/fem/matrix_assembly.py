@@ -22,15 +22,320 @@ the diagonal of the owned constrained dofs, as there.
 common cell): an object with ``coo_pattern()`` -> (rows, cols), global indices, called once,
 and ``coo_values()`` -> their values at each assembly (summed into the matrix; it zeroes its
 own Dirichlet rows and columns). The whole pattern is then given in global indices.
+
+**The cell loop** (:class:`CellLoop`, used where it applies): the cells go through a small
+compiled C loop (``fem.jit.cell_loop``) instead of ``dolfinx.fem.assemble_matrix``. For each
+cell it calls the form's generated kernel (the same function DOLFINx calls) and adds the
+element matrix to the CSR values at ``indptr[row] + offset``, with the offset of each of the
+cell's (row, column) pairs in its row found once (a byte a pair; 255 for a pair with a
+Dirichlet row or column, which is not added, as DOLFINx zeroes those rows and columns); the
+diagonal of the Dirichlet dofs is then set by DOLFINx's own ``insert_diagonal``. DOLFINx
+instead looks up each entry's column in its row (a binary search per entry) at every
+assembly. It applies to forms with cell integrals only, of one cell type, on spaces without
+dof transformations and rows of at most 254 entries; other forms take DOLFINx's assembly.
+Its first assembly is compared with DOLFINx's: on any difference beyond round-off
+(1e-12 of the largest entry) the loop is dropped for DOLFINx's, on every rank.
+``LAMBDAMUSCLE_CELL_LOOP=0`` turns it off (to compare).
 """
 
 from __future__ import annotations
 
+import os
+import weakref
 from collections.abc import Sequence
 
 import numpy as np
 
-from lambdamuscle._dolfinx import PETSc, dolfinx
+from lambdamuscle._dolfinx import MPI, PETSc, dolfinx
+
+#: the attribute of K (a weak reference to its CSRMatrixAssembler, one rank)
+ASSEMBLER_ATTRIBUTE = "lambdamuscle_assembler"
+#: the offset byte of a pair that is not added (a Dirichlet row or column)
+SKIP = 255
+#: cells a chunk when the offsets are computed (bounds the temporary arrays)
+_CHUNK = 2048
+
+
+class CellLoop:
+    """The cells of a bilinear form's cell integrals added into a DOLFINx CSR matrix by the
+    compiled loop (module docstring). ``CellLoop.applies(form, csr)`` says whether it can;
+    ``add(bcs)`` adds every cell's element matrix into ``csr.data`` (not zeroed here)."""
+
+    def __init__(self, form: dolfinx.fem.Form, csr):
+        from lambdamuscle.fem.jit import cell_loop
+
+        self.form = form
+        self.csr = csr
+        self.module = cell_loop()
+        cp = form._cpp_object
+        V = form.function_spaces[0]  # DOLFINx's C++ space
+        self.space = V
+        self.bs = int(V.dofmap.bs)
+        self.dofmap = np.ascontiguousarray(V.dofmap.map(), dtype=np.int32)
+        geometry = form.mesh.geometry
+        self.x = geometry.x  # (n, 3), read at each assembly (a moved mesh is seen)
+        xdofs = geometry.dofmaps[0] if hasattr(geometry, "dofmaps") else geometry.dofmap
+        self.xdofs = np.ascontiguousarray(xdofs, dtype=np.int32)
+        self.indptr = np.ascontiguousarray(csr.indptr, dtype=np.int64)
+        ufcx = form.ufcx_form
+        first = ufcx.form_integral_offsets[0]  # cell integrals come first (ufcx order)
+        ffi = form.module.ffi
+        self.integrals = []
+        for i in range(cp.num_integrals(_cell(), 0)):
+            kernel = ufcx.form_integrals[first + i].tabulate_tensor_float64
+            self.integrals.append((i, int(ffi.cast("uintptr_t", kernel)),
+                                   np.ascontiguousarray(cp.domains(_cell(), i),
+                                                        dtype=np.int32)))
+        self._offsets: list[np.ndarray] | None = None
+        self._bc_key: tuple | None = None
+        #: a CondensedS filled by each assembly, or None
+        self.condensed: CondensedS | None = None
+
+    @staticmethod
+    def applies(form: dolfinx.fem.Form, csr) -> bool:
+        """Whether the loop can assemble ``form`` into ``csr`` (module docstring)."""
+        if os.environ.get("LAMBDAMUSCLE_CELL_LOOP", "1").strip() in ("0", "off", "no"):
+            return False
+        try:
+            cp = form._cpp_object
+            V = form.function_spaces[0]
+            if set(cp.integral_types) != {_cell()} or form.dtype != np.float64:
+                return False
+            if V.element.needs_dof_transformations:
+                return False
+            if len(form.mesh.topology.entity_types[-1]) != 1:
+                return False
+            nd = V.dofmap.map().shape[1] * V.dofmap.bs
+            geometry = form.mesh.geometry
+            xdofs = geometry.dofmaps[0] if hasattr(geometry, "dofmaps") else geometry.dofmap
+            if nd > 64 or xdofs.shape[1] > 64:
+                return False
+            lengths = np.diff(np.asarray(csr.indptr))
+            if len(lengths) and lengths.max() >= SKIP:
+                return False
+            ufcx = form.ufcx_form
+            n = cp.num_integrals(_cell(), 0)
+            if ufcx.form_integral_offsets[1] - ufcx.form_integral_offsets[0] != n:
+                return False
+        except (AttributeError, TypeError, IndexError):
+            return False
+        return True
+
+    def _unrolled(self, cells: np.ndarray) -> np.ndarray:
+        d = self.dofmap[cells].astype(np.int64)
+        if self.bs == 1:
+            return d
+        return (self.bs * d[:, :, None] + np.arange(self.bs)).reshape(len(cells), -1)
+
+    def _compute_offsets(self, marked: np.ndarray) -> list[np.ndarray]:
+        """Per integral, (cells, nd * nd) bytes: the column offset of each pair in its row,
+        SKIP where the row or the column is a Dirichlet dof; KeyError when a pair is not in
+        the sparsity pattern (then the loop is not used)."""
+        rowmap = np.where(marked, -1, np.arange(len(marked))).astype(np.int32)
+        indices = np.ascontiguousarray(self.csr.indices, dtype=np.int32)
+        return [self.offsets_of(cells, rowmap, marked.astype(np.uint8), self.indptr, indices)
+                for _, _, cells in self.integrals]
+
+    def offsets_of(self, cells: np.ndarray, rowmap: np.ndarray, colskip: np.ndarray,
+                   indptr: np.ndarray, indices: np.ndarray) -> np.ndarray:
+        """(cells, nd * nd) byte offsets of the cells' (row, column) pairs in a CSR pattern
+        (indptr, indices: columns in this rank's dof numbering, sorted in each row) whose
+        row of dof a is rowmap[a] (-1: not there), SKIP where colskip; KeyError where a pair
+        is missing (the compiled ``lm_offsets``)."""
+        nd = self.dofmap.shape[1] * self.bs
+        out = np.empty((len(cells), nd * nd), dtype=np.uint8)
+        lib, ffi = self.module.lib, self.module.ffi
+
+        def ptr(a, kind):
+            return ffi.cast(kind, a.ctypes.data)
+
+        rowmap = np.ascontiguousarray(rowmap, dtype=np.int32)
+        colskip = np.ascontiguousarray(colskip, dtype=np.uint8)
+        indptr = np.ascontiguousarray(indptr, dtype=np.int64)
+        indices = np.ascontiguousarray(indices, dtype=np.int32)
+        rc = lib.lm_offsets(len(cells), ptr(cells, "int32_t*"), ptr(self.dofmap, "int32_t*"),
+                            self.dofmap.shape[1], self.bs, ptr(rowmap, "int32_t*"),
+                            ptr(colskip, "uint8_t*"), ptr(indptr, "int64_t*"),
+                            ptr(indices, "int32_t*"), ptr(out, "uint8_t*"))
+        if rc != 0:
+            raise KeyError(f"the element's pairs do not fit the pattern (code {rc})")
+        return out
+
+    def _bc_dofs(self, bcs, mark: bool = True) -> tuple[tuple, np.ndarray | None]:
+        """(the conditions' identities, the marked Dirichlet dofs or None)."""
+        key = []
+        marked = np.zeros(len(self.indptr) - 1, dtype=bool) if mark else None
+        for bc in bcs:
+            V = getattr(bc, "_cpp_object", bc).function_space
+            if not (V is self.space or self.space.contains(V)):
+                continue
+            key.append(id(bc))
+            if mark:
+                marked[bc.dof_indices()[0]] = True
+        return tuple(key), marked
+
+    def needs_offsets(self, bcs: Sequence[dolfinx.fem.DirichletBC] = ()) -> bool:
+        """Whether ``add(bcs)`` finds the offsets anew (first call, other conditions)."""
+        return self._offsets is None or self._bc_key != self._bc_dofs(bcs, False)[0]
+
+    def add(self, bcs: Sequence[dolfinx.fem.DirichletBC] = ()) -> None:
+        key, marked = self._bc_dofs(bcs)
+        if self._offsets is None or key != self._bc_key:
+            self._offsets = None
+            self._offsets = self._compute_offsets(marked)
+            self._bc_key = key
+        cp = self.form._cpp_object
+        coeffs = dolfinx.cpp.fem.pack_coefficients(cp)
+        consts = np.ascontiguousarray(dolfinx.cpp.fem.pack_constants(cp), dtype=np.float64)
+        x = np.ascontiguousarray(self.x, dtype=np.float64)
+        data = self.csr.data
+        lib, ffi = self.module.lib, self.module.ffi
+
+        def ptr(a, kind):
+            return ffi.cast(kind, a.ctypes.data)
+
+        for (i, kernel, cells), offsets in zip(self.integrals, self._offsets, strict=True):
+            if not len(cells):
+                continue
+            c = np.ascontiguousarray(coeffs[(_cell(), i)], dtype=np.float64)
+            stride = c.shape[1] if c.ndim == 2 else 0
+            if c.size == 0:
+                c = np.zeros(1)
+            args = (kernel, len(cells), ptr(cells, "int32_t*"), ptr(c, "double*"), stride,
+                    ptr(consts, "double*") if consts.size else ffi.NULL,
+                    ptr(x, "double*"), ptr(self.xdofs, "int32_t*"), self.xdofs.shape[1],
+                    ptr(self.dofmap, "int32_t*"), self.dofmap.shape[1], self.bs,
+                    ptr(self.indptr, "int64_t*"), ptr(offsets, "uint8_t*"),
+                    ptr(data, "double*"))
+            target = self.condensed
+            if target is None:
+                rc = lib.lm_add_cells(*args)
+            else:  # one integral (CondensedS): S formed in the same pass
+                target.values[:] = 0.0
+                status = np.zeros(1, dtype=np.int32)
+                rc = lib.lm_add_cells_condensed(
+                    *args, target.ep, target.eq, ptr(target.srows, "int32_t*"),
+                    ptr(target.indptr, "int64_t*"), ptr(target.offsets, "uint8_t*"),
+                    ptr(target.values, "double*"), ptr(status, "int32_t*"))
+                target.usable = rc == 0 and status[0] == 0
+            if rc != 0:
+                raise RuntimeError("the cell loop refused the element size")
+
+
+class CondensedS:
+    """The condensed matrix S = K_rr - K_rc D^-1 K_cr (``solvers.linear.ReducedSolve``)
+    formed by the cell loop in the pass that assembles K: each cell's element matrix A_e,
+    less A_uc D_e^-1 A_cu (c: the cell's two cell-wise dofs, D_e = A_cc: K_cc is block
+    diagonal and K_rc's column of a cell-wise dof is that cell's alone), added into S's values
+    at its rows and columns r (neither cell-wise nor Dirichlet), ghost rows included. On one
+    rank S is a PETSc matrix on this object's arrays (K_rr's pattern); on several, the values
+    go to S through the COO interface (ghost rows summed into their owners' rows), S's rows
+    being the owned r dofs of each rank in order, as ``MatCreateSubMatrix`` numbers them.
+    ``usable``: the last assembly formed it (no singular D_e on any rank); ``state``: K's
+    state it belongs to. Collective."""
+
+    def __init__(self, loop: CellLoop, r: np.ndarray, pairs: np.ndarray):
+        csr = loop.csr
+        imap = csr.index_map(0)
+        comm = imap.comm
+        n = len(loop.indptr) - 1  # local rows, ghosts included
+        n_owned = imap.size_local
+        # S's global index of every local dof (-1: not in S), ghosts from their owners
+        m = len(r)
+        first = comm.exscan(m) if comm.size > 1 else 0
+        first = 0 if first is None else int(first)
+        sidx = np.full(n, -1, dtype=np.int64)
+        sidx[np.asarray(r, dtype=np.int64)] = first + np.arange(m)
+        if comm.size > 1:
+            v = dolfinx.la.vector(imap, 1, dtype=np.float64)
+            v.array[:n_owned] = sidx[:n_owned]
+            v.scatter_forward()
+            sidx[n_owned:] = np.rint(v.array[n_owned:n]).astype(np.int64)
+        try:
+            self._patterns(loop, sidx, pairs)
+            error = ""
+        except KeyError as exc:  # decided on all ranks before S is made (collective)
+            error = str(exc)
+        if comm.allreduce(bool(error), op=MPI.LOR):
+            raise KeyError(error or "S cannot be formed in the assembly on another rank")
+        self.comm = comm
+        self.coo = comm.size > 1
+        local, scol = self._local, self._scol
+        if not self.coo:
+            self.indices = sidx[scol].astype(PETSc.IntType)  # S's columns (sorted: r is)
+            self.S = PETSc.Mat().createAIJWithArrays(
+                (m, m), (self.indptr.astype(PETSc.IntType), self.indices, self.values),
+                comm=PETSc.COMM_SELF)
+        else:
+            grow = np.repeat(sidx[local], np.diff(self.indptr))
+            self.S = PETSc.Mat().create(comm)
+            self.S.setSizes(((m, PETSc.DECIDE), (m, PETSc.DECIDE)))
+            self.S.setType(PETSc.Mat.Type.AIJ)
+            self.S.setPreallocationCOO(grow.astype(PETSc.IntType),
+                                       sidx[scol].astype(PETSc.IntType))
+        del self._local, self._scol
+        self.usable = False
+        self.state: int | None = None
+
+    def _patterns(self, loop: CellLoop, sidx: np.ndarray, pairs: np.ndarray) -> None:
+        """S's local CSR pattern, each cell's S rows and byte offsets; KeyError where the
+        element does not fit (module docstring)."""
+        csr = loop.csr
+        n = len(sidx)
+        local = np.flatnonzero(sidx >= 0)  # S's local rows (owned first, then ghosts)
+        rmap = np.full(n, -1, dtype=np.int64)
+        rmap[local] = np.arange(len(local))
+        indptr = loop.indptr
+        cols = np.asarray(csr.indices, dtype=np.int64)
+        rows = np.repeat(np.arange(n, dtype=np.int64), np.diff(indptr))
+        keep = (rmap[rows] >= 0) & (sidx[cols] >= 0)
+        srow, scol = rmap[rows[keep]], cols[keep]  # S's local row, K's local column
+        del rows, keep
+        ml = len(local)
+        self.indptr = np.zeros(ml + 1, dtype=np.int64)
+        np.cumsum(np.bincount(srow, minlength=ml), out=self.indptr[1:])
+        self.values = np.zeros(len(scol))
+        lengths = np.diff(self.indptr)
+        if len(lengths) and lengths.max() >= SKIP:
+            raise KeyError("rows of S too long for byte offsets")
+        # the element positions of each cell's two cell-wise dofs: the same in every cell
+        _, _, cells = loop.integrals[0]
+        d = loop._unrolled(cells)
+        owner = np.full(n, -1, dtype=np.int64)
+        owner[pairs[:, 0]], owner[pairs[:, 1]] = 0, 1
+        ep = np.flatnonzero(owner[d[0]] == 0) if len(d) else np.array([24])
+        eq = np.flatnonzero(owner[d[0]] == 1) if len(d) else np.array([25])
+        if len(ep) != 1 or len(eq) != 1:
+            raise KeyError("no cell-wise pair in the element")
+        self.ep, self.eq = int(ep[0]), int(eq[0])
+        if len(d) and not (np.all(owner[d[:, self.ep]] == 0)
+                           and np.all(owner[d[:, self.eq]] == 1)):
+            raise KeyError("the cell-wise dofs sit at other element positions")
+        self.srows = np.ascontiguousarray(rmap[d].astype(np.int32))
+        self.offsets = loop.offsets_of(cells, rmap.astype(np.int32),
+                                       (sidx < 0).astype(np.uint8), self.indptr,
+                                       scol.astype(np.int32))
+        self._local, self._scol = local, scol
+
+    def push(self) -> None:
+        """After the loop filled the values: give them to S (several ranks: the COO sum;
+        one rank: S is on them already) and decide ``usable`` on all ranks alike."""
+        if self.coo:
+            self.usable = bool(self.comm.allreduce(self.usable, op=MPI.LAND))
+            self.S.setValuesCOO(self.values, addv=PETSc.InsertMode.INSERT_VALUES)
+        else:
+            self.S.stateIncrease()
+
+    def current(self, A: PETSc.Mat) -> bool:
+        """Whether S belongs to K's present values (formed by K's last assembly)."""
+        return self.usable and self.state == A.stateGet()
+
+    def destroy(self) -> None:
+        self.S.destroy()
+
+
+def _cell():
+    return dolfinx.fem.IntegralType.cell
 
 
 class CSRMatrixAssembler:
@@ -49,6 +354,12 @@ class CSRMatrixAssembler:
         self.csr = dolfinx.fem.create_matrix(form, dolfinx.la.BlockMode.expanded)
         imap = self.csr.index_map(0)
         self.extra = extra
+        #: the compiled cell loop, or None for DOLFINx's assembly (module docstring); the
+        #: same on every rank
+        loop = CellLoop(form, self.csr) if CellLoop.applies(form, self.csr) else None
+        if imap.comm.allreduce(loop is None, op=MPI.LOR):
+            loop = None
+        self.cell_loop = loop
         #: on one rank K is a PETSc matrix on the CSR's own column and value arrays: one copy
         #: of the entries, no COO maps (a second copy and 16 bytes an entry otherwise)
         self.shared = imap.comm.size == 1 and imap.num_ghosts == 0 and extra is None
@@ -65,8 +376,11 @@ class CSRMatrixAssembler:
                                                      comm=PETSc.COMM_SELF)
             self.A.setBlockSize(bs)
             self.A.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, True)
+            # a ReducedSolve on K may ask for S formed in the assembly (condense())
+            self.A.setAttr(ASSEMBLER_ATTRIBUTE, weakref.ref(self))
             return
         self.A = dolfinx.fem.petsc.create_matrix(form)
+        self.A.setAttr(ASSEMBLER_ATTRIBUTE, weakref.ref(self))
         indptr = np.asarray(self.csr.indptr)
         rows = np.repeat(np.arange(len(indptr) - 1), np.diff(indptr)).astype(PETSc.IntType)
         cols = np.asarray(self.csr.indices).astype(PETSc.IntType)
@@ -81,18 +395,93 @@ class CSRMatrixAssembler:
             self.A.setPreallocationCOO(np.concatenate([gr, xr]).astype(PETSc.IntType),
                                        np.concatenate([gc, xc]).astype(PETSc.IntType))
 
+    def _assemble_csr(self, bcs, diag: float) -> None:
+        """The form's values into the CSR (zeroed first): the cell loop where it applies,
+        else DOLFINx's assembly (module docstring)."""
+        values = self.csr.data
+        values[:] = 0.0
+        loop = self.cell_loop
+        if loop is None:
+            dolfinx.fem.assemble_matrix(self.csr, self.form, bcs=list(bcs), diag=diag)
+            return
+        new_offsets = loop.needs_offsets(bcs)  # the same on every rank (the same bcs)
+        ok = True
+        try:
+            loop.add(bcs)
+            dolfinx.cpp.fem.insert_diagonal(self.csr._cpp_object, self.form.function_spaces[0],
+                                            [bc._cpp_object for bc in bcs], diag)
+        except (KeyError, RuntimeError):
+            ok = False
+        if not new_offsets:
+            return
+        # offsets found anew (the first assembly, or other Dirichlet conditions): this
+        # assembly is compared with DOLFINx's, and the loop dropped on any difference
+        mine = values.copy() if ok else None
+        values[:] = 0.0
+        dolfinx.fem.assemble_matrix(self.csr, self.form, bcs=list(bcs), diag=diag)
+        scale = float(np.abs(values).max()) if values.size else 0.0
+        bad = mine is None or bool(np.any(np.abs(mine - values) > 1e-12 * scale))
+        if self.csr.index_map(0).comm.allreduce(bad, op=MPI.LOR):
+            self.cell_loop = None
+
     def assemble(self, bcs: Sequence[dolfinx.fem.DirichletBC] = (), diag: float = 1.0
                  ) -> PETSc.Mat:
         values = self.csr.data
-        values[:] = 0.0
-        dolfinx.fem.assemble_matrix(self.csr, self.form, bcs=list(bcs), diag=diag)
+        self._assemble_csr(bcs, diag)
+        self._last = (list(bcs), diag)
+        target = self.cell_loop.condensed if self.cell_loop is not None else None
         if self.shared:  # the values are K's already: mark K changed (a KSP refactorises)
             self.A.stateIncrease()
-            return self.A
-        if self.extra is not None:
-            values = np.concatenate([values, self.extra.coo_values()])
-        self.A.setValuesCOO(values, addv=PETSc.InsertMode.INSERT_VALUES)
+        else:
+            if self.extra is not None:
+                values = np.concatenate([values, self.extra.coo_values()])
+            self.A.setValuesCOO(values, addv=PETSc.InsertMode.INSERT_VALUES)
+        if target is not None:  # S formed in the same pass: to S, with K's state
+            target.push()
+            target.state = self.A.stateGet()
         return self.A
 
+    def condense(self, r: np.ndarray, pairs: np.ndarray) -> CondensedS | None:
+        """From the next assembly on, also form S = K_rr - K_rc D^-1 K_cr (CondensedS; r:
+        the local dofs of S in its order, pairs: the cell-wise (p, J) dofs, one row a cell);
+        None where the cell loop cannot (several ranks or integrals, other elements)."""
+        loop = self.cell_loop
+        comm = self.csr.index_map(0).comm
+        if loop is None or len(loop.integrals) != 1 or self.extra is not None \
+                or self.form.function_spaces[0].dofmap.index_map_bs != 1:
+            return None  # (the same on every rank)
+        try:
+            target = CondensedS(loop, r, np.asarray(pairs, dtype=np.int64).reshape(-1, 2))
+            failed = False
+        except KeyError:
+            target, failed = None, True
+        if comm.allreduce(failed, op=MPI.LOR):
+            if target is not None:
+                target.destroy()
+            return None
+        loop.condensed = target
+        return target
+
+    def refill_condensed(self) -> bool:
+        """Form S (condense()) at K's present values, now: the last assembly again (the
+        same K to the bit: the same kernel on the same state), with S; whether S is usable
+        (on every rank). Collective."""
+        loop = self.cell_loop
+        bcs, diag = self._last
+        self.csr.data[:] = 0.0
+        loop.add(bcs)
+        dolfinx.cpp.fem.insert_diagonal(self.csr._cpp_object, self.form.function_spaces[0],
+                                        [bc._cpp_object for bc in bcs], diag)
+        loop.condensed.push()
+        loop.condensed.state = self.A.stateGet()
+        return loop.condensed.usable
+
+    def drop_condensed(self) -> None:
+        """Stop forming S in the assembly (it did not pass its check)."""
+        if self.cell_loop is not None and self.cell_loop.condensed is not None:
+            self.cell_loop.condensed.destroy()
+            self.cell_loop.condensed = None
+
     def destroy(self) -> None:
+        self.drop_condensed()
         self.A.destroy()

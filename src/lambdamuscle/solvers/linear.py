@@ -45,6 +45,14 @@ K_rc D^-1 K_cr is formed in K_rr's storage with a kept triple product (its patte
 K_rr's: both couple the dofs of a cell; when they are equal, as on the cube, the subtraction is
 one pass over the values). Per solve there are two products with the thin blocks and the
 scatters, besides the back-substitution with S.
+
+Where the tangent is assembled by the compiled cell loop (``fem.matrix_assembly``: one cell
+integral, the cell-wise pairs at the same element positions in every cell), S comes formed
+instead, in the same pass as K: each cell's element matrix less A_uc D_e^-1 A_cu, added at
+S's rows and columns (``CondensedS``; on several ranks through the COO interface). Then only
+the thin blocks K_rc, K_cr, K_cc are copied out (the solves need them) and there is no K_rr
+copy, triple product or T. The first factorisation forms S both ways and keeps the formed one
+only when they agree (1e-10 in the max-row-sum norm).
 """
 
 from __future__ import annotations
@@ -300,16 +308,92 @@ class ReducedSolve:
         return self.S
 
     def _take_blocks(self) -> None:
+        """The blocks out of K: K_rr (made S by _subtract_product), K_rc, K_cr, K_cc; all
+        but K_rr while ``_s_formed`` (S formed in the assembly, _direct_s)."""
         A = self.A
 
         def take(rows, cols, old):
             return A.createSubMatrix(rows, cols, submat=old)
 
-        self.S = take(self.is_r, self.is_r, self.S)  # K_rr, made S below
+        if not getattr(self, "_s_formed", False):
+            copy = getattr(self, "_S_copy", None)
+            self._S_copy = take(self.is_r, self.is_r, copy if copy is not None else self.S)
+            self.S = self._S_copy  # K_rr, made S below
         if self.condensed:
             self.Krc = take(self.is_r, self.is_c, self.Krc)
             self.Kcr = take(self.is_c, self.is_r, self.Kcr)
             self.Kcc = take(self.is_c, self.is_c, self.Kcc)
+
+    def _direct_s(self):
+        """S formed cell by cell in the pass that assembled K (the tangent's cell loop:
+        ``fem.matrix_assembly.CondensedS``) when it belongs to K's present values, else None
+        (then S is formed from K's blocks). At the first factorisation the tangent's
+        assembler is asked for it and forms it at the present K; it is compared with the
+        blocks' S there (before any factor takes memory) and kept only when it agrees to
+        1e-10 of the blocks' S in the max-row-sum norm. Every decision here is the same on
+        all ranks (collective norms, CondensedS.usable)."""
+        target = getattr(self, "_direct", None)
+        if target is None:
+            self._direct = False
+            if not self.condensed:
+                return None
+            from lambdamuscle.fem.matrix_assembly import ASSEMBLER_ATTRIBUTE
+
+            ref = self.A.getAttr(ASSEMBLER_ATTRIBUTE)  # (on every rank or none)
+            asm = ref() if ref is not None else None
+            if asm is None:
+                return None
+            r0 = self.A.getOwnershipRange()[0]
+            target = asm.condense(self.is_r.getIndices() - r0, self.is_c.getIndices() - r0)
+            if target is None or not asm.refill_condensed():
+                if target is not None:
+                    asm.drop_condensed()
+                return None
+            self._s_formed = False  # the blocks' S, to compare with
+            try:
+                self._take_blocks()
+                self._blocks_s()
+            except PETSc.Error:  # (raised on every rank alike, as from factorise)
+                asm.drop_condensed()
+                raise
+            diff = target.S.copy()  # (its pattern holds the blocks' S)
+            diff.axpy(-1.0, self.S, structure=self._copy_structure())
+            same = diff.norm(PETSc.NormType.INFINITY) <= 1e-10 * self.S.norm(
+                PETSc.NormType.INFINITY)
+            diff.destroy()
+            if not same:
+                asm.drop_condensed()
+                return None
+            for obj in (self.T, self._S_copy):  # not needed while S comes formed
+                obj.destroy()
+            self.T = self._S_copy = self._axpy_structure = None
+            self._direct = target
+        if target is False or not target.current(self.A):  # (the same on every rank)
+            return None
+        return target
+
+    def _blocks_s(self) -> None:
+        """S = K_rr - K_rc D^-1 K_cr from the blocks just taken (D^-1, the kept triple
+        product, the subtraction); PETSc.Error on every rank when it fails on one."""
+        self._invert_cell_blocks()
+        self.T = self.Krc.matMatMult(self.Dinv, self.Kcr, result=self.T)
+        if self._axpy_structure is None:
+            self._axpy_structure = self._pattern_relation()
+        code = 0
+        try:
+            self._subtract_product()
+        except PETSc.Error as exc:  # local work: decided on all ranks before the next
+            code = int(exc.ierr) or 1  # collective (the symmetry test's products)
+        code = -min_over_ranks(self.A.getComm(), -code)
+        if code:
+            self.failure_stage = f"forming S = K_rr - K_rc D^-1 K_cr (PETSc error {code})"
+            raise PETSc.Error(code)
+
+    def _copy_structure(self):
+        """SUBSET_NONZERO_PATTERN on one rank, else DIFFERENT (see _pattern_relation)."""
+        S = PETSc.Mat.Structure
+        return S.SUBSET_NONZERO_PATTERN if self.A.getComm().getSize() == 1 \
+            else S.DIFFERENT_NONZERO_PATTERN
 
     def _pattern_relation(self):
         """SAME_NONZERO_PATTERN on one rank when T's (row, column) pattern equals K_rr's (the
@@ -373,24 +457,17 @@ class ReducedSolve:
         every rank when forming S failed on one)."""
         t0 = time.perf_counter()
         self.failure_stage = ""
+        direct = self._direct_s()
+        self._s_formed = direct is not None
         self._take_blocks()
-        if self.condensed:
+        if direct is not None:  # S formed in the assembly; D^-1 for the solves
+            self.S = direct.S
             self._invert_cell_blocks()
-            self.T = self.Krc.matMatMult(self.Dinv, self.Kcr, result=self.T)
-            if self._axpy_structure is None:
-                self._axpy_structure = self._pattern_relation()
-            code = 0
-            try:
-                self._subtract_product()
-            except PETSc.Error as exc:  # local work: decided on all ranks before the next
-                code = int(exc.ierr) or 1  # collective (the symmetry test's products)
-            code = -min_over_ranks(self.A.getComm(), -code)
-            if code:
-                self.failure_stage = f"forming S = K_rr - K_rc D^-1 K_cr (PETSc error {code})"
-                raise PETSc.Error(code)
+        elif self.condensed:
+            self._blocks_s()
         self.last_reduction_s = time.perf_counter() - t0
-        if not self._operator_set:
-            self.ksp.setOperators(self.S)
+        if not self._operator_set or self.ksp.getOperators()[0].handle != self.S.handle:
+            self.ksp.setOperators(self.S)  # (again when S changed from K_rr's copy)
             self._operator_set = True
         self.factor_choice.choose(self.S)
         self.ksp.setUp()
@@ -447,7 +524,8 @@ class ReducedSolve:
         return [obj for p in parts for obj in p] + self._work
 
     def destroy(self) -> None:
-        for obj in (self.ksp, self.S, self.Krc, self.Kcr, self.Kcc, self.Dinv,
+        copy = getattr(self, "_S_copy", None)  # (S itself may be the assembler's)
+        for obj in (self.ksp, copy, self.Krc, self.Kcr, self.Kcc, self.Dinv,
                     self.T, self.is_r, self.is_c, self.is_d,
                     *self._vectors()):
             if obj is not None:
