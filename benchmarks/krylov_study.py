@@ -15,6 +15,19 @@ on the displacement block A_uu alone (the piece the fieldsplit inverts approxima
         --json benchmarks/results/krylov_study.json
 
 Prints one line per (N, t, variant): iterations, PETSc's reason, the true relative residual.
+
+``newton`` mode: Newton on the cube (N, to ``--t-end``, 1 rank or more) with the iterative
+path under several forcing terms (``ew:ETA_MAX,ETA_MIN``: Eisenstat-Walker choice 2 in those
+bounds; ``fixed:ETA``; ``direct``: the MUMPS path), each step's Newton residual history, the
+Krylov iterations and eta of every solve, CPU time; with ``--errors``, each Krylov update is
+compared with the MUMPS solve of the same K dw = R (|K e| / |R|, |e_u| / |dw_u|, and |R| after
+the exact update):
+
+    .venv/bin/python benchmarks/krylov_study.py newton --n 10 --t-end 0.1 --errors \
+        --forcing ew:1e-3,1e-6 ew:1e-6,1e-10 direct
+    .venv/bin/python benchmarks/krylov_study.py newton --n 10 20 --t-end 0.2 \
+        --forcing ew:1e-3,1e-6 ew:1e-4,1e-8 ew:1e-6,1e-10 fixed:1e-8 direct \
+        --json benchmarks/results/krylov_newton.json
 """
 
 from __future__ import annotations
@@ -147,9 +160,145 @@ def study(n: int, t: float, kappa: float, variants: list[str], first: int) -> li
     return rows
 
 
-def main(argv: list[str] | None = None) -> int:
+def _forcing(spec: str):
+    """``ew:ETA_MAX,ETA_MIN`` or ``fixed:ETA`` as a ForcingTerm; None for ``direct``."""
+    from lambdamuscle.solvers.krylov import ForcingTerm
+
+    if spec == "direct":
+        return None
+    kind, _, value = spec.partition(":")
+    if kind == "fixed":
+        return ForcingTerm(fixed=float(value))
+    if kind == "ew":
+        eta_max, eta_min = (float(v) for v in value.split(","))
+        return ForcingTerm(eta_max=eta_max, eta_min=eta_min)
+    raise SystemExit(f"--forcing {spec!r}: allowed ew:ETA_MAX,ETA_MIN, fixed:ETA, direct")
+
+
+def _exact_errors(s, log: list) -> None:
+    """Wrap s._linear_solve: after each Krylov update, the MUMPS solve of the same system
+    and the update's error against it, appended to ``log``."""
+    import math
+
+    from lambdamuscle._dolfinx import PETSc
+
+    lu = PETSc.KSP().create(s.comm)
+    lu.setType("preonly")
+    lu.getPC().setType("lu")
+    lu.getPC().setFactorSolverType("mumps")
+    inner = s._linear_solve
+
+    def solve() -> int:
+        reason = inner()
+        lu.setOperators(s.A)
+        exact = s.dw.duplicate()
+        lu.solve(s.b, exact)
+        e = s.dw.copy()
+        e.axpy(-1.0, exact)
+        ke = e.duplicate()
+        s.A.mult(e, ke)
+        u = s._fields[0]
+        eu = s.comm.allreduce(float(np.square(e.array_r[u]).sum()))
+        du = s.comm.allreduce(float(np.square(exact.array_r[u]).sum()))
+        x = s.w.x.petsc_vec
+        x.axpy(-1.0, exact)
+        x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        after = s.assemble_residual()[0]
+        x.axpy(1.0, exact)
+        x.ghostUpdate(addv=PETSc.InsertMode.INSERT, mode=PETSc.ScatterMode.FORWARD)
+        s.assemble_residual()
+        log.append({"linear_relative_residual": ke.norm() / s.b.norm(),
+                    "displacement_error": math.sqrt(eu / du) if du > 0 else 0.0,
+                    "residual_after_exact_update": after})
+        for v in (exact, e, ke):
+            v.destroy()
+        return reason
+
+    s._linear_solve = solve
+
+
+def newton_study(n: int, t_end: float, spec: str, errors: bool) -> dict:
+    """Newton on cube-n to t_end with the forcing term ``spec`` (or the direct path)."""
+    from lambdamuscle._dolfinx import MPI
+    from lambdamuscle.bench.cube import cube_answers, cube_control, cube_problem
+    from lambdamuscle.solvers.stepping import run_steps
+
+    comm = MPI.COMM_WORLD
+    pr = cube_problem(n, linear_solver="direct" if spec == "direct" else "iterative")
+    steps: list[list[float]] = []
+    pr.newton_options.report = None
+    pr.build()
+    s = pr._solver
+    forcing = _forcing(spec)
+    if forcing is not None:
+        s.linear.forcing = forcing
+    err: list[dict] = []
+    if errors and forcing is not None:
+        _exact_errors(s, err)
+    inner = s.solve
+
+    def solve():  # every attempt, a cut one too
+        res = inner()
+        steps.append([float(v) for v in res.residual_norms] + ([] if res.converged else
+                                                               ["failed"]))
+        return res
+
+    s.solve = solve
+    cpu0 = time.process_time()
+    summary = run_steps(pr, cube_control(t_end))
+    cpu = comm.allreduce(time.process_time() - cpu0, op=MPI.SUM)
+    lin = s.linear
+    row = {"n": n, "t_end": t_end, "forcing": spec, "ranks": comm.size,
+           "unknowns": s.A.getSize()[0], "newton_iterations": int(summary.newton_iterations),
+           "newton_iterations_all": sum(len([v for v in h if v != "failed"]) - 1
+                                        for h in steps),
+           "steps": len(summary.steps), "failed_attempts": summary.failed_attempts,
+           "residual_histories": steps, "cpu_s_all_ranks": cpu,
+           "answers": cube_answers(pr)}
+    if getattr(lin, "iterative", False):
+        row |= {"krylov": lin.krylov_summary(), "krylov_per_solve": list(lin.iterations),
+                "etas": list(lin.etas)}
+    if err:
+        row["errors"] = err
+    if comm.rank == 0:
+        kry = row.get("krylov", {}).get("krylov_iterations", 0)
+        print(f"N={n} t_end={t_end:g} {spec:16s} newton={row['newton_iterations_all']:3d} "
+              f"steps={row['steps']} cut={row['failed_attempts']} krylov={kry:5d} "
+              f"cpu={cpu:.1f}s", flush=True)
+        for h in steps:
+            print("   |R|: " + " ".join(v if isinstance(v, str) else f"{v:.1e}" for v in h),
+                  flush=True)
+        for e in err:
+            print(f"   |Ke|/|R| = {e['linear_relative_residual']:.1e}  |e_u|/|dw_u| = "
+                  f"{e['displacement_error']:.1e}  |R| after the exact update "
+                  f"{e['residual_after_exact_update']:.2e}", flush=True)
+    return row
+
+
+def main_newton(argv: list[str]) -> int:
     from lambdamuscle._dolfinx import MPI
 
+    p = argparse.ArgumentParser(description="Newton on the cube under forcing terms")
+    p.add_argument("--n", type=int, nargs="+", default=[10])
+    p.add_argument("--t-end", type=float, default=0.2)
+    p.add_argument("--forcing", nargs="+", default=["ew:1e-3,1e-6", "direct"])
+    p.add_argument("--errors", action="store_true")
+    p.add_argument("--json", type=Path)
+    a = p.parse_args(argv)
+    rows = [newton_study(n, a.t_end, f, a.errors) for n in a.n for f in a.forcing]
+    if a.json and MPI.COMM_WORLD.rank == 0:
+        a.json.write_text(json.dumps(rows, indent=1) + "\n")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    import sys
+
+    from lambdamuscle._dolfinx import MPI
+
+    argv = sys.argv[1:] if argv is None else argv
+    if argv and argv[0] == "newton":
+        return main_newton(argv[1:])
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--n", type=int, nargs="+", default=[6, 12])
     p.add_argument("--t", type=float, nargs="+", default=[0.1])

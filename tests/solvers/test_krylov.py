@@ -71,16 +71,19 @@ def test_iterative_gives_the_direct_answer(direct_cube, extra, method):
 
 
 def test_newton_still_reaches_its_tolerance_with_inexact_solves():
-    pr = cube_problem(3, linear_solver="iterative")
-    pr.build()
-    pr.set_time(0.1)
-    res = pr.solve()
-    assert res.converged
-    norms = res.residual_norms
-    ref = max(norms[:2])
-    assert norms[-1] <= pr.newton_options.rtol * max(norms)
-    # the last two iterations contract faster than the fixed eta_max would (superlinear)
-    assert norms[-1] / norms[-2] < krylov.ForcingTerm().eta_max or norms[-1] < 1e-12 * ref
+    counts = {}
+    for path in ("direct", "iterative"):
+        pr = cube_problem(3, linear_solver=path)
+        pr.build()
+        pr.set_time(0.1)
+        res = pr.solve()
+        assert res.converged
+        norms = res.residual_norms
+        assert norms[-1] <= pr.newton_options.rtol * max(norms)
+        counts[path] = res.iterations
+    # the forcing term in [1e-10, 1e-6]: at most one Newton iteration more than the direct
+    # path (3 here); the earlier [1e-6, 1e-3] took 3 more on the cube (module docstring)
+    assert counts["iterative"] <= counts["direct"] + 1
 
 
 def _unconstrained_solve(n=2, method="gamg"):
@@ -265,7 +268,8 @@ def test_krylov_divergence_is_a_failed_newton_iteration(extra):
     res = pr.solve()
     assert not res.converged
     assert "linear solver failed" in res.reason
-    assert "DIVERGED_MAX_IT after 1 Krylov iterations" in res.reason
+    retry = " (with its retry)" if not extra else ""
+    assert f"DIVERGED_MAX_IT after {1 if extra else 2} Krylov iterations{retry}" in res.reason
     assert "required 1.0e-12" in res.reason
 
 
@@ -289,23 +293,88 @@ def test_a_nan_right_hand_side_is_a_reported_ksp_failure(method):
     lin.destroy()
 
 
-def test_max_it_with_the_residual_under_eta_max_is_accepted():
-    pr, lin = _unconstrained_solve(method="fieldsplit")
+def _forced_rhs(pr, lin, seed):
     s = pr._solver
-    lin.forcing = ForcingTerm(eta_max=0.5, fixed=1e-12)
-    lin.ksp.setTolerances(max_it=3)
     lin.factorise()
     z = s.b.duplicate()
-    z.array[:] = np.random.default_rng(2).standard_normal(len(z.array)) * 1e-6
+    z.array[:] = np.random.default_rng(seed).standard_normal(len(z.array)) * 1e-6
     b = s.b.duplicate()
     s.A.mult(z, b)
-    x = b.duplicate()
+    return b, b.duplicate()
+
+
+def test_max_it_with_the_residual_under_eta_max_is_accepted():
+    pr, lin = _unconstrained_solve(method="fieldsplit")
+    lin.forcing = ForcingTerm(eta_max=0.5, fixed=1e-12)
+    lin.ksp.setTolerances(max_it=3)
+    b, x = _forced_rhs(pr, lin, 2)
     assert lin.solve(b, x) == PETSc.KSP.ConvergedReason.CONVERGED_ITS
-    assert lin.accepted_at_eta_max == 1 and lin.iterations == [3]
+    assert lin.accepted_at_eta_max == 1 and lin.iterations == [3] and lin.retries == 0
     assert lin.ksp.getResidualNorm() <= 0.5 * b.norm()
-    lin.forcing = ForcingTerm(eta_max=1e-9, eta_min=1e-12, fixed=1e-12)
-    assert lin.solve(b, x) < 0 and "DIVERGED_MAX_IT after 3" in lin.failure_detail
     lin.destroy()
+
+
+def test_max_it_far_from_the_tolerance_continues_with_twice_the_basis_then_fails():
+    pr, lin = _unconstrained_solve(method="fieldsplit")
+    lin.forcing = ForcingTerm(eta_max=1e-9, eta_min=1e-12, fixed=1e-12, max_it_accept=1e-9)
+    lin.ksp.setTolerances(max_it=3)
+    b, x = _forced_rhs(pr, lin, 2)
+    reason = lin.solve(b, x)
+    assert reason == PETSc.KSP.ConvergedReason.DIVERGED_MAX_IT
+    # 3 iterations, then 3 more from where they stopped: the residual went on falling
+    assert lin.retries == 1 and lin.iterations == [6]
+    assert "DIVERGED_MAX_IT after 6 Krylov iterations (with its retry)" in lin.failure_detail
+    y = b.duplicate()
+    pr._solver.A.mult(x, y)
+    y.axpy(-1.0, b)
+    lin2 = FieldSplitSolve(pr._solver.A, pr.W, cellwise_pairs(pr.W), np.zeros(0, np.int64),
+                           "test_krylov_three_its_")
+    lin2.forcing = lin.forcing
+    lin2.ksp.setTolerances(max_it=3)
+    lin2.factorise()
+    first = x.duplicate()
+    lin2.ksp.solve(b, first)  # the 3 iterations alone
+    z = b.duplicate()
+    pr._solver.A.mult(first, z)
+    z.axpy(-1.0, b)
+    assert y.norm() < z.norm()
+    # the same solve with max_it_accept at 0.5 (the default) takes the reduced residual
+    lin.forcing = ForcingTerm(eta_max=1e-9, eta_min=1e-12, fixed=1e-12)
+    if z.norm() <= 0.5 * b.norm():
+        assert lin.solve(b, x) == PETSc.KSP.ConvergedReason.CONVERGED_ITS
+        assert lin.accepted_at_max_it == 1 and lin.retries == 1
+    for obj in (lin, lin2):
+        obj.destroy()
+
+
+def _forced_max_it_run(max_it: int, t_end: float = 0.3):
+    pr = cube_problem(3, linear_solver="iterative" if max_it else "direct",
+                      petsc_options={"ksp_max_it": max_it} if max_it else None)
+    pr.build()
+    summary = run_steps(pr, cube_control(t_end))
+    return pr, summary
+
+
+@pytest.fixture(scope="module")
+def direct_cube_short():
+    pr, summary = _forced_max_it_run(0)
+    return cube_answers(pr), summary.newton_iterations
+
+
+@pytest.mark.parametrize("max_it", [8, 15])
+def test_newton_converges_with_a_forced_small_max_it(direct_cube_short, max_it):
+    # the solves stop at max_it (8: every one) with |r| <= 0.5 |r_0|: each is taken as an
+    # inexact Newton step, and Newton still reaches the direct answer to its tolerance
+    ref, direct_its = direct_cube_short
+    pr, summary = _forced_max_it_run(max_it)
+    got = cube_answers(pr)
+    for key in ("reaction_x_N", "P11_Pa", "u_nodal_norm_m"):
+        assert got[key] == pytest.approx(ref[key], rel=1e-7), key
+    s = pr._solver.linear.krylov_summary()
+    assert s["krylov_per_solve_max"] <= 2 * max_it
+    assert s["accepted_at_max_it"] > 0
+    assert summary.failed_attempts == 0
+    assert summary.newton_iterations > direct_its
 
 
 def test_model_file_key():
@@ -341,12 +410,16 @@ def test_bench_case_records_krylov_counts_and_memory(direct_cube, tmp_path, monk
 def _two_rank_answers() -> dict:
     pr, _ = _run_cube(3, "iterative")
     lin = pr._solver.linear
-    return cube_answers(pr) | {"method": type(lin).__name__,
-                               "krylov_iterations": lin.krylov_summary()["krylov_iterations"]}
+    forced, summary = _forced_max_it_run(8)
+    return cube_answers(pr) | {
+        "method": type(lin).__name__,
+        "krylov_iterations": lin.krylov_summary()["krylov_iterations"],
+        "forced": cube_answers(forced), "forced_failed_attempts": summary.failed_attempts,
+        "forced_accepted": forced._solver.linear.krylov_summary()["accepted_at_max_it"]}
 
 
 @pytest.mark.mpi
-def test_iterative_on_two_ranks(direct_cube, tmp_path):
+def test_iterative_on_two_ranks(direct_cube, direct_cube_short, tmp_path):
     from mpi_script import run_on_ranks
 
     ref = direct_cube[0]
@@ -354,6 +427,12 @@ def test_iterative_on_two_ranks(direct_cube, tmp_path):
     for key in ("reaction_x_N", "P11_Pa", "u_nodal_norm_m"):
         assert out[key] == pytest.approx(ref[key], rel=1e-7), key
     assert out["method"] == "FieldSplitSolve" and out["krylov_iterations"] > 0
+    # max_it = 8: the accept / continue decisions are the same on both ranks (a rank alone
+    # deciding otherwise would hang or cut the step on one rank only)
+    short = direct_cube_short[0]
+    for key in ("reaction_x_N", "P11_Pa", "u_nodal_norm_m"):
+        assert out["forced"][key] == pytest.approx(short[key], rel=1e-7), key
+    assert out["forced_accepted"] > 0 and out["forced_failed_attempts"] == 0
 
 
 if __name__ == "__main__":

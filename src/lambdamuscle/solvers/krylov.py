@@ -73,14 +73,49 @@ Eisenstat and Walker (1996, SIAM J. Sci. Comput. 17, 16-32, choice 2):
 
 with r_k the free residual at Newton iteration k (a first solve, or one whose residual
 grew, gets eta_max). Newton's own test on |R| is unchanged, so it converges to its own
-tolerance; the rate is linear with factor ~eta_max far from the solution and faster near it.
-eta_max = 1e-3 (1e-2 stalls Newton on the cube: its tangent is ill-conditioned, with soft
-near-mechanisms, and a loose residual leaves them unresolved). A ``ksp_rtol`` in the PETSc
-options fixes eta instead.
+tolerance. **eta in [1e-10, 1e-6]** (it was [1e-6, 1e-3]).
 
-A KSP that does not converge (DIVERGED_MAX_IT, DIVERGED_INDEFINITE_PC, DIVERGED_NANORINF, ...)
-returns its negative reason: Newton reports it as a failed iteration with the reason, and
-:attr:`_Forcing.failure_detail` adds the iterations and the residual reached.
+Why so tight (``benchmarks/krylov_study.py newton``, load-independent counts): on this
+tangent a small residual is not a small error. Against the MUMPS solve of the same K dw = R
+(cube-10, first step), |K dw - R| = 8e-4 |R| left |e_u| = 0.57 |dw_u| in the displacement
+update, then 0.37 and 0.16 (a 2-norm residual over u rows in N and p, J rows in m^3 does not
+see the soft shear modes, mu ~ 500 Pa against the fibre's ~1e5 Pa, nor the (p, J) rows,
+whose error the next iteration turns into forces of order kappa |r_c| / h), so Newton ran
+linearly with factors 0.1-0.5: 8 Newton iterations for the direct path's 3. Newton
+iterations / Krylov iterations to t = 0.2 (2 steps, 1 rank; direct: 6 / -):
+
+    forcing            cube-10      cube-20
+    [1e-6, 1e-3]       13 / 379     18 / 983
+    [1e-8, 1e-4]        9 / 271     30 / 2582 (not looked into)
+    [1e-10, 1e-6]       7 / 365      8 / 615   (the default)
+    [1e-10, 1e-7]        -           7 / 895
+    fixed 1e-8          6 / 383      6 / 720
+
+GMRES converges fast once past its first plateau, so the tighter tolerance costs few Krylov
+iterations more per solve and saves whole Newton iterations (a tangent, a residual and a
+preconditioner set-up each). Tried and not taken: weighting the (p, J) rows of the GMRES
+residual by their condensed effect |K_uc D^-1 e_j| (7 / 698 on cube-10: the same Newton
+count, twice the Krylov iterations), and starting GMRES from the Dirichlet values so that
+its test is against the free rows' force (the first solve of a step took 182-398 Krylov
+iterations instead of 10-49). The right-preconditioned GMRES already tests the true,
+unpreconditioned residual (a left-preconditioned norm would mix Pa, m and 1 in P^-1 r). A
+``ksp_rtol`` in the PETSc options fixes eta instead.
+
+**max_it.** A solve that reaches max_it is not at once a failed Newton iteration:
+
+- |r| <= max(eta_max, max_it_accept) |r_0| (max_it_accept = 0.5): the update is used as
+  an inexact Newton step. It is a descent direction of |R|^2 (R^T K dw = |R|^2 - R^T r
+  >= |R| (|R| - |r|) > 0); Newton's line search judges it (from the second iteration of
+  a step on; at the first only a non-finite residual backtracks);
+- otherwise GMRES goes on from where it stopped with twice the basis (restart) for max_it
+  more iterations (:class:`FieldSplitSolve`), and then the same test decides.
+
+The decisions use the KSP's (global) residual norm, so all ranks take the same one.
+
+A KSP that still does not converge (DIVERGED_MAX_IT, DIVERGED_INDEFINITE_PC,
+DIVERGED_NANORINF, ...) returns its negative reason: Newton reports it as a failed
+iteration with the reason, and :attr:`_Forcing.failure_detail` adds the iterations and the
+residual reached.
 
 **Selection** (``NewtonOptions.linear_solver``): "direct" (MUMPS LU on the reduced S),
 "iterative", or "auto": iterative from :data:`AUTO_MIN_UNKNOWNS` unknowns of K on (see
@@ -139,13 +174,19 @@ _DIRECT_KEYS = {"ksp_type": "preonly", "pc_type": "lu", "pc_factor_mat_solver_ty
 class ForcingTerm:
     """Eisenstat-Walker choice 2 (module docstring); ``fixed``: a constant eta instead."""
 
-    eta_max: float = 1e-3
-    eta_min: float = 1e-6
+    eta_max: float = 1e-6
+    eta_min: float = 1e-10
     gamma: float = 0.9
     alpha: float = 2.0
     fixed: float | None = None
+    #: a solve that reached max_it with |r| <= max_it_accept |r_0| (at once or after its
+    #: retry) is used as an inexact Newton step (module docstring, "max_it")
+    max_it_accept: float = 0.5
 
     def __post_init__(self) -> None:
+        if not 0.0 < self.max_it_accept < 1.0:
+            raise ValueError(f"ForcingTerm.max_it_accept = {self.max_it_accept} must lie in "
+                             "(0, 1)")
         if not 0.0 < self.eta_min <= self.eta_max < 1.0:
             raise ValueError(f"ForcingTerm: need 0 < eta_min = {self.eta_min} <= eta_max = "
                              f"{self.eta_max} < 1")
@@ -209,8 +250,12 @@ class _Forcing:
         self.krylov_s = 0.0
         #: what the last failed solve reached (iterations, residual), '' after a success
         self.failure_detail = ""
-        #: solves that reached max_it with the residual under eta_max |rhs| (accepted)
+        #: solves that reached max_it with the residual under eta_max |r_0| (accepted), and
+        #: those accepted under max_it_accept |r_0| as inexact steps
         self.accepted_at_eta_max = 0
+        self.accepted_at_max_it = 0
+        #: solves that reached max_it and were continued with a doubled GMRES basis
+        self.retries = 0
 
     def _next_eta(self, rhs_norm: float) -> float:
         eta = self.forcing.next(rhs_norm, self._last_norm, self._last_eta)
@@ -218,24 +263,35 @@ class _Forcing:
         self.ksp.setTolerances(rtol=eta, atol=0.0)
         return eta
 
-    def _record(self, reason: int, eta: float, rhs_norm: float) -> int:
-        """Book the solve (``rhs_norm``: the norm of the KSP's right-hand side); returns its
-        reason, where a solve that ran out of iterations but reduced the residual to eta_max
-        counts as converged (an inexact Newton direction as
-        good as the loosest the forcing term allows: near Newton's tolerance, eta_k |r_k|
-        may lie under GMRES's round-off floor)."""
-        its = int(self.ksp.getIterationNumber())
+    def _acceptable(self, rnorm: float, rhs_norm: float) -> bool:
+        """A solve stopped at max_it with residual ``rnorm`` against ``rhs_norm`` = |r_0|
+        is usable as an inexact Newton step."""
+        return rnorm <= max(self.forcing.eta_max, self.forcing.max_it_accept) * rhs_norm
+
+    def _record(self, reason: int, eta: float, rhs_norm: float, its: int | None = None,
+                retried: bool = False) -> int:
+        """Book the solve (``rhs_norm``: the norm the KSP's relative test is against, |r_0|;
+        ``its``: the Krylov iterations, the KSP's count by default); returns its reason,
+        where a solve that ran out of iterations but reduced its residual to
+        max(eta_max, max_it_accept) |r_0| counts as converged: an inexact Newton direction
+        (a descent direction of |R|^2 when |r| < |R|; the line search judges it)."""
+        its = int(self.ksp.getIterationNumber()) if its is None else int(its)
         self.iterations.append(its)
         self.etas.append(eta)
         max_it = PETSc.KSP.ConvergedReason.DIVERGED_MAX_IT
-        if reason == max_it and self.ksp.getResidualNorm() <= self.forcing.eta_max * rhs_norm:
-            self.accepted_at_eta_max += 1
+        rnorm = self.ksp.getResidualNorm()
+        if reason == max_it and self._acceptable(rnorm, rhs_norm):
+            if rnorm <= self.forcing.eta_max * rhs_norm:
+                self.accepted_at_eta_max += 1
+            else:
+                self.accepted_at_max_it += 1
             reason = PETSc.KSP.ConvergedReason.CONVERGED_ITS
         if reason < 0:
+            again = " (with its retry)" if retried else ""
             self.failure_detail = (
-                f"{ksp_reason_name(reason)} after {its} Krylov iterations (max_it "
-                f"{self.ksp.getTolerances()[3]}): residual {self.ksp.getResidualNorm():.3e}, "
-                f"required {eta:.1e} x |rhs|")
+                f"{ksp_reason_name(reason)} after {its} Krylov iterations{again} (max_it "
+                f"{self.ksp.getTolerances()[3]}): residual {rnorm:.3e}, "
+                f"required {eta:.1e} x |r_0| = {eta * rhs_norm:.3e}")
             self._last_norm = None  # the next solve starts again from eta_max
         else:
             self.failure_detail = ""
@@ -271,6 +327,7 @@ class _Forcing:
                 "krylov_per_solve_max": int(max(its)) if its else 0,
                 "eta_min_used": float(min(self.etas)) if self.etas else math.nan,
                 "accepted_at_eta_max": self.accepted_at_eta_max,
+                "accepted_at_max_it": self.accepted_at_max_it, "retries": self.retries,
                 "setup_s": self.setup_s, "krylov_s": self.krylov_s}
 
 
@@ -461,8 +518,9 @@ class FieldSplitSolve(_Forcing):
     block size 3), the cell-wise (p, J) block by the 2 x 2 blocks of the selfp Schur
     approximation. Robust in kappa / mu where GAMG on the condensed S is not (module
     docstring). Dirichlet rows of K are identity rows: dw_D = R_D is set exactly after the
-    Krylov solve. The factorise / solve / destroy interface of
-    :class:`~lambdamuscle.solvers.linear.FullSolve`."""
+    Krylov solve. A solve that reaches max_it is continued once from where it stopped with
+    twice the GMRES basis (module docstring, "max_it"). The factorise / solve / destroy
+    interface of :class:`~lambdamuscle.solvers.linear.FullSolve`."""
 
     iterative = True
     condensed = False
@@ -510,6 +568,24 @@ class FieldSplitSolve(_Forcing):
         finally:
             self.setup_s += time.perf_counter() - t0
 
+    def _continue(self, b: PETSc.Vec, x: PETSc.Vec) -> int:
+        """Go on from x (a solve that reached max_it) with twice the GMRES basis, for
+        max_it more iterations; PETSc's relative test stays against |b| (a nonzero initial
+        guess: the reference is |b|, not |b - K x|). Returns the iterations."""
+        self.retries += 1
+        gmres = self.ksp.getType() in ("gmres", "fgmres", "lgmres")
+        restart = int(self.petsc_options.get("ksp_gmres_restart", 30)) if gmres else None
+        if restart is not None:
+            self.ksp.setGMRESRestart(2 * restart)
+        self.ksp.setInitialGuessNonzero(True)
+        try:
+            self.ksp.solve(b, x)
+        finally:
+            if restart is not None:
+                self.ksp.setGMRESRestart(restart)
+            self.ksp.setInitialGuessNonzero(False)
+        return int(self.ksp.getIterationNumber())
+
     def solve(self, b: PETSc.Vec, x: PETSc.Vec) -> int:
         free = np.ones(len(b.array_r), dtype=bool)
         free[self._dirichlet] = False
@@ -518,10 +594,17 @@ class FieldSplitSolve(_Forcing):
         eta = self._next_eta(math.sqrt(local[0]))
         t0 = time.perf_counter()
         self.ksp.solve(b, x)
-        self.krylov_s += time.perf_counter() - t0
         reason = self.ksp.getConvergedReason()
+        its = int(self.ksp.getIterationNumber())
+        b_norm = b.norm()
+        retried = reason == PETSc.KSP.ConvergedReason.DIVERGED_MAX_IT and not \
+            self._acceptable(self.ksp.getResidualNorm(), b_norm)
+        if retried:  # the KSP's decision: the same on every rank
+            its += self._continue(b, x)
+            reason = self.ksp.getConvergedReason()
+        self.krylov_s += time.perf_counter() - t0
         x.array[self._dirichlet] = b.array_r[self._dirichlet]  # identity rows: dw_D = R_D
-        return self._record(reason, eta, b.norm())
+        return self._record(reason, eta, b_norm, its, retried)
 
     def destroy(self) -> None:
         for obj in (self.ksp, self.is_u, self.is_c, self._near_null, *self._modes):
