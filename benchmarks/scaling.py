@@ -72,7 +72,11 @@ def _row(d: dict) -> dict:
         "solver": info.get("solver", "direct"), "method": kry.get("method", "ReducedSolve (MUMPS)"),
         "unknowns": d.get("dofs"), "elements": d.get("elements"),
         "wall_s": d.get("wall_s"), "newton_iterations": its, "steps": d.get("steps"),
+        "failed_attempts": d.get("failed_attempts"),
         "iteration_wall_s": d["wall_s"] / its,
+        # the Newton loop's process CPU per Newton iteration, summed over the ranks (the
+        # bench's timers): the figure least sensitive to the other jobs on the machine
+        "iteration_cpu_s_all_ranks": d.get("iteration_cpu_s_all_ranks"),
         # the whole worker's CPU (construction, build, the reference solve included)
         "iteration_cpu_s_per_rank": d.get("cpu_s", math.nan) / d["ranks"] / its,
         # wall per Newton iteration times the share of a core the worker got on average
@@ -84,6 +88,9 @@ def _row(d: dict) -> dict:
         "split_per_iteration_s": d.get("per_iteration_s"),
         "krylov_per_newton_iteration": kry.get("krylov_per_newton_iteration"),
         "krylov_per_solve_max": kry.get("krylov_per_solve_max"),
+        "krylov_iterations": kry.get("krylov_iterations"),
+        "krylov_accepted_at_max_it": kry.get("accepted_at_max_it"),
+        "krylov_retries": kry.get("retries"),
         "peak_rss_mib_per_rank": rss,
         "answers": d.get("answers"),
         "P11_relative_error_to_closed_form": _closed_form_error(d),
@@ -226,9 +233,9 @@ def plot(data: dict, png: Path) -> None:
 def table(data: dict) -> str:
     """A Markdown table of the runs (for the READMEs)."""
     lines = ["| case | t_end | ranks | unknowns | Newton its | wall (s) | s / Newton it | "
-             "Krylov / Newton it | peak MiB per rank | rel. diff. to direct (reaction, u) | "
-             "P11 rel. error to closed form |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "CPU s / Newton it (all ranks) | Krylov / Newton it | peak MiB per rank | "
+             "rel. diff. to direct (reaction, u) | P11 rel. error to closed form |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for r in sorted(data["runs"], key=lambda r: (r["t_end"], r["solver"], r["ranks"],
                                                  r["unknowns"])):
         kry = r["krylov_per_newton_iteration"]
@@ -236,9 +243,12 @@ def table(data: dict) -> str:
         diff = None if not rel else (f"{rel.get('reaction_x_N', math.nan):.1e}, "
                                      f"{rel.get('u_field', math.nan):.1e}")
         rss = "/".join(f"{m:.0f}" for m in r["peak_rss_mib_per_rank"])
+        cpu = r.get("iteration_cpu_s_all_ranks")
+        cpu = "" if cpu is None else f"{cpu:.2f}"
         lines.append(f"| {r['case']} | {r['t_end']:g} | {r['ranks']} | {r['unknowns']} | "
                      f"{r['newton_iterations']} | {r['wall_s']:.0f} | "
-                     f"{r['iteration_wall_s']:.2f} | {'' if kry is None else f'{kry:.0f}'} | "
+                     f"{r['iteration_wall_s']:.2f} | {cpu} | "
+                     f"{'' if kry is None else f'{kry:.0f}'} | "
                      f"{rss} | {'' if diff is None else diff} | "
                      f"{r['P11_relative_error_to_closed_form']:.1e} |")
     return "\n".join(lines)
