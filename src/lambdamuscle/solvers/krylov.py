@@ -136,16 +136,15 @@ from lambdamuscle.solvers.linear import ReducedSolve, ksp_reason_name
 LINEAR_SOLVERS = ("direct", "iterative", "auto")
 
 #: with linear_solver = "auto", the number of unknowns of K (all fields) from which the
-#: iterative path is taken. Measured on the cube to t = 0.1 (benchmarks/scaling.py, 1 rank,
-#: README "Scaling"), CPU per Newton iteration (wall x the worker's CPU share, loaded
-#: machine): direct 2.5 s (cube-20, 43 783 unknowns) and 18.5 s (cube-30, 143 373: n^1.69),
-#: iterative 3.0 s and 8.9 s (n^0.91); Newton iterations for the step: direct 3, iterative
-#: 11 and 20 (a Krylov solve reached max_it and the step was cut). Per step the direct path
-#: is 4.4x (cube-20) and 3.2x (cube-30) the faster; the per-iteration exponents put the
-#: crossover at 0.3-0.6 million unknowns (extrapolated: the direct path was not run past
-#: cube-30; its peak, 2.3 GiB there and growing as n^1.15, would be ~12 GiB at 0.6 M
-#: against the iterative path's 0.75 GiB at cube-30). Hence 500 000: cube-40 (334 763
-#: unknowns) direct, cube-50 (647 953) iterative
+#: iterative path is taken. Measured on the cube to t = 0.1 (one step; benchmarks/scaling.py,
+#: 2 ranks, benchmarks/results/scaling_i18n, loaded machine), the Newton loop's process CPU
+#: per Newton iteration summed over the ranks: direct 2.6 s (cube-20, 43 783 unknowns) and
+#: 20.8 s (cube-30, 143 373: n^1.75), iterative 4.2 s and 20.8 s (n^1.34), with 3 Newton
+#: iterations a step on the direct path and 4 and 5 on the iterative one (forcing term in
+#: [1e-10, 1e-6]). Per step the direct path is 2.2x (cube-20) and 1.7x (cube-30) the
+#: cheaper; the exponents put the crossover near 0.5 million unknowns (extrapolated; peak
+#: memory per rank at cube-30: direct 1.1 GiB, iterative 0.7 GiB). Hence 500 000: cube-40
+#: (334 763 unknowns) direct, cube-50 (647 953) iterative
 AUTO_MIN_UNKNOWNS = 500_000
 
 #: PETSc options of :class:`IterativeSolve` (GAMG on S); the user's petsc_options override
