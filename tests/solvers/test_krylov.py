@@ -399,6 +399,10 @@ def test_bench_case_records_krylov_counts_and_memory(direct_cube, tmp_path, monk
     assert len(res["info"]["peak_rss_mib_per_rank"]) == 1
     assert res["info"]["peak_rss_mib_per_rank"][0] > 50.0
     assert res["reference"]["matrix"] == "iterative" and res["reference"]["solve_s"] > 0
+    # the reference's CPU time gives the CPU overhead ratio, as for the direct path
+    assert res["reference"]["factor_and_solve_cpu_s_all_ranks"] > 0
+    assert res["overhead_ratio_cpu"] == pytest.approx(
+        res["iteration_cpu_s_all_ranks"] / res["reference"]["factor_and_solve_cpu_s_all_ranks"])
     ref = direct_cube[0]
     for key in ("reaction_x_N", "P11_Pa", "u_nodal_norm_m"):
         assert res["answers"][key] == pytest.approx(ref[key], rel=1e-7), key

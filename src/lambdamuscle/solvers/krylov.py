@@ -299,24 +299,28 @@ class _Forcing:
     def reference_times(self, b: PETSc.Vec, x: PETSc.Vec) -> dict:
         """The bench's reference (``overhead_ratio``'s denominator): the preconditioner
         set-up on the current K and one solve of K x = b at eta_max, times the maximum over
-        ranks (the bookkeeping of the run is kept as it was)."""
+        ranks, and their CPU time summed over ranks (the bookkeeping of the run is kept as it
+        was)."""
         comm = b.getComm().tompi4py()
         kept = (list(self.iterations), list(self.etas), self.setup_s, self.krylov_s,
                 self._last_norm, self._last_eta)
         comm.Barrier()
+        c0 = time.process_time()
         t0 = time.perf_counter()
         self.factorise()
         t1 = time.perf_counter()
         self._last_norm = None
         self.solve(b, x)
         t2 = time.perf_counter()
+        cpu = float(comm.allreduce(time.process_time() - c0, op=MPI.SUM))
         its = self.iterations[-1]
         (self.iterations, self.etas, self.setup_s, self.krylov_s, self._last_norm,
          self._last_eta) = kept
         mx = lambda v: float(comm.allreduce(v, op=MPI.MAX))  # noqa: E731
         return {"matrix": "iterative", "unknowns": b.getSize(), "factor_s": mx(t1 - t0),
                 "solve_s": mx(t2 - t1), "factor_numeric_only_s": mx(t1 - t0),
-                "krylov_iterations": its, "eta": self.forcing.eta_max}
+                "krylov_iterations": its, "eta": self.forcing.eta_max,
+                "factor_and_solve_cpu_s_all_ranks": cpu}
 
     def krylov_summary(self) -> dict:
         """Krylov iterations (total, per solve: mean and max) and the set-up / solve time."""
