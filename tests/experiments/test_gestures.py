@@ -83,7 +83,9 @@ def test_gesture_file_validates_and_builds(badin, name, law):
         assert set(md.node_sets["lower_teeth_surface"]) & set(md.node_sets["lips"])
     else:
         assert supports["teeth_surface"].moves_with is None
-    assert all(b.support["factor"] == 3000.0 for b in supports.values())
+    factor = 300.0 if name == "closure" else 3000.0
+    assert all(b.support["factor"] == factor for b in supports.values())
+    assert all(b.support["smoothing"] == pytest.approx(1e-5) for b in supports.values())
     assert [c.name for c in model.spec.contact] == ["lips"]
     # the package's default contact: the augmented Lagrangian at factor 10, 0.05 mm
     (lips,) = model.spec.contact
