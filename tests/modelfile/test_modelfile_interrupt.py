@@ -9,6 +9,7 @@ GAP seconds apart, while rank 1 waits in the collective ``requested()``."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
@@ -68,8 +69,11 @@ def test_a_signal_sent_twice_to_one_rank_stops_after_the_step(tmp_path):
     ranks = _ranks(proc, "lambdamuscle.cli.run_cmd")
     assert len(ranks) == 2, ranks
     os.kill(ranks[0], signal.SIGTERM)
-    time.sleep(0.3)
-    os.kill(ranks[0], signal.SIGTERM)
+    time.sleep(0.05)
+    # the rank may already have saved its step and left (a fast step): then nothing is
+    # left to receive the copy, and the run must still have stopped as asked
+    with contextlib.suppress(ProcessLookupError):
+        os.kill(ranks[0], signal.SIGTERM)
     rc = _wait(proc, 120)
     err = proc.stderr.read()
     proc.stderr.close()

@@ -254,8 +254,10 @@ class CondensedS:
         try:
             self._patterns(loop, sidx, pairs)
             error = ""
-        except KeyError as exc:  # decided on all ranks before S is made (collective)
-            error = str(exc)
+        except (KeyError, IndexError) as exc:  # decided on all ranks before S is made
+            # (collective); IndexError: a ghost column that is no ghost row of this rank
+            # (the CSR's column map reaches past its rows), which sidx does not cover yet
+            error = str(exc) or type(exc).__name__
         if comm.allreduce(bool(error), op=MPI.LOR):
             raise KeyError(error or "S cannot be formed in the assembly on another rank")
         self.comm = comm

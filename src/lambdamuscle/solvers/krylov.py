@@ -456,6 +456,13 @@ class IterativeSolve(_Forcing, ReducedSolve):
         self._near_null = PETSc.NullSpace().create(vectors=self._modes, comm=self.S.getComm())
         self.S.setNearNullSpace(self._near_null)
 
+    def _direct_s(self):
+        """None: S is always formed from K's blocks here. The assembly-formed S
+        (ReducedSolve._direct_s) is built on ReducedSolve's is_r, which leaves the Dirichlet
+        dofs out; this S keeps every u dof, and comparing the two failed (PETSc: a new
+        nonzero in the formed S's pattern) on the unconstrained cube."""
+        return None
+
     def _take_blocks(self) -> None:
         super()._take_blocks()
         if self._near_null is None:  # S is made: the modes before the KSP first sees it
