@@ -91,6 +91,8 @@ _export("lambdamuscle.modelfile", "load_model", "run_model", "Model", "ModelFile
 # sweeps (Dask distributed) and mesh refinement
 _export("lambdamuscle.sweep", "run_sweep", "parse_grid", "SweepError")
 _export("lambdamuscle.mesh.refine", "refine_hexahedra")
+# interpenetration of a deformed mesh with itself (lip overlap in the volume)
+_export("lambdamuscle.mesh.overlap", "SelfOverlap", "overlap_depths")
 
 __all__ = sorted(_EXPORTS) + ["__version__"]
 

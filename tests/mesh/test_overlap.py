@@ -119,3 +119,15 @@ def test_bad_input_is_refused():
         overlap_depths(md, x)
     with pytest.raises(ValueError, match="node indices"):
         overlap_depths(md, md.points, nodes=np.array([len(md.points)]))
+
+
+def test_exported_in_the_package_namespace():
+    import lambdamuscle as lm
+
+    md, _, _ = two_blocks(gap=1e-3)
+    x = md.points.copy()
+    x[len(box_mesh(0.01, 0.01, 0.004, 4, 4, 2).points):, 2] -= 1.5e-3  # 0.5 mm into A
+    check = lm.SelfOverlap(md)
+    assert check(x).max_depth == pytest.approx(5e-4, rel=1e-9)
+    assert lm.overlap_depths(md, x).max_depth == check(x).max_depth
+    assert "SelfOverlap" in lm.__all__ and "overlap_depths" in lm.__all__
