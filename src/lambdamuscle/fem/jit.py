@@ -100,6 +100,39 @@ CELL_LOOP_SOURCE = r"""
 typedef void (*lm_kernel_t)(double*, const double*, const double*, const double*,
                             const int*, const uint8_t*, void*);
 
+/* Cell i (mesh cell c): its element matrix Ae (nd x nd, nd = nnodes bs) from the kernel,
+   added into the CSR values at indptr[row] + offsets[i][a][b] (255: not added). */
+static void lm_cell(lm_kernel_t k, int32_t i, int64_t c, const double* coeffs,
+                    int32_t cstride, const double* consts, const double* x,
+                    const int32_t* xdofs, int32_t nx, const int32_t* dofmap, int32_t nnodes,
+                    int32_t bs, const int64_t* indptr, const uint8_t* offsets, double* data,
+                    double* Ae, double* cd)
+{
+  const int32_t nd = nnodes * bs;
+  const int32_t nn = nd * nd;
+  for (int32_t a = 0; a < nx; ++a)
+  {
+    const double* xa = x + 3 * (int64_t)xdofs[c * nx + a];
+    cd[3 * a] = xa[0];
+    cd[3 * a + 1] = xa[1];
+    cd[3 * a + 2] = xa[2];
+  }
+  memset(Ae, 0, sizeof(double) * nn);
+  k(Ae, coeffs + (int64_t)i * cstride, consts, cd, NULL, NULL, NULL);
+  const uint8_t* off = offsets + (int64_t)i * nn;
+  const int32_t* cdofs = dofmap + c * nnodes;
+  for (int32_t a = 0; a < nd; ++a)
+  {
+    const int64_t row = (int64_t)bs * cdofs[a / bs] + a % bs;
+    double* rdata = data + indptr[row];
+    const uint8_t* roff = off + (int64_t)a * nd;
+    const double* ra = Ae + (int64_t)a * nd;
+    for (int32_t b = 0; b < nd; ++b)
+      if (roff[b] != 255)
+        rdata[roff[b]] += ra[b];
+  }
+}
+
 int lm_add_cells(uintptr_t kernel, int32_t ncells, const int32_t* cells,
                  const double* coeffs, int32_t cstride, const double* consts,
                  const double* x, const int32_t* xdofs, int32_t nx,
@@ -108,35 +141,14 @@ int lm_add_cells(uintptr_t kernel, int32_t ncells, const int32_t* cells,
 {
   lm_kernel_t k = (lm_kernel_t)kernel;
   const int32_t nd = nnodes * bs;
-  const int32_t nn = nd * nd;
   double Ae[4096];
   double cd[3 * 64];
   if (nd > 64 || nx > 64)
     return -1;
   for (int32_t i = 0; i < ncells; ++i)
   {
-    const int64_t c = cells[i];
-    for (int32_t a = 0; a < nx; ++a)
-    {
-      const double* xa = x + 3 * (int64_t)xdofs[c * nx + a];
-      cd[3 * a] = xa[0];
-      cd[3 * a + 1] = xa[1];
-      cd[3 * a + 2] = xa[2];
-    }
-    memset(Ae, 0, sizeof(double) * nn);
-    k(Ae, coeffs + (int64_t)i * cstride, consts, cd, NULL, NULL, NULL);
-    const uint8_t* off = offsets + (int64_t)i * nn;
-    const int32_t* cdofs = dofmap + c * nnodes;
-    for (int32_t a = 0; a < nd; ++a)
-    {
-      const int64_t row = (int64_t)bs * cdofs[a / bs] + a % bs;
-      double* rdata = data + indptr[row];
-      const uint8_t* roff = off + (int64_t)a * nd;
-      const double* ra = Ae + (int64_t)a * nd;
-      for (int32_t b = 0; b < nd; ++b)
-        if (roff[b] != 255)
-          rdata[roff[b]] += ra[b];
-    }
+    lm_cell(k, i, cells[i], coeffs, cstride, consts, x, xdofs, nx, dofmap, nnodes, bs,
+            indptr, offsets, data, Ae, cd);
   }
   return 0;
 }
@@ -218,28 +230,8 @@ int lm_add_cells_condensed(uintptr_t kernel, int32_t ncells, const int32_t* cell
     return -1;
   for (int32_t i = 0; i < ncells; ++i)
   {
-    const int64_t c = cells[i];
-    for (int32_t a = 0; a < nx; ++a)
-    {
-      const double* xa = x + 3 * (int64_t)xdofs[c * nx + a];
-      cd[3 * a] = xa[0];
-      cd[3 * a + 1] = xa[1];
-      cd[3 * a + 2] = xa[2];
-    }
-    memset(Ae, 0, sizeof(double) * nn);
-    k(Ae, coeffs + (int64_t)i * cstride, consts, cd, NULL, NULL, NULL);
-    const uint8_t* off = offsets + (int64_t)i * nn;
-    const int32_t* cdofs = dofmap + c * nnodes;
-    for (int32_t a = 0; a < nd; ++a)
-    {
-      const int64_t row = (int64_t)bs * cdofs[a / bs] + a % bs;
-      double* rdata = data + indptr[row];
-      const uint8_t* roff = off + (int64_t)a * nd;
-      const double* ra = Ae + (int64_t)a * nd;
-      for (int32_t b = 0; b < nd; ++b)
-        if (roff[b] != 255)
-          rdata[roff[b]] += ra[b];
-    }
+    lm_cell(k, i, cells[i], coeffs, cstride, consts, x, xdofs, nx, dofmap, nnodes, bs,
+            indptr, offsets, data, Ae, cd);
     /* D^-1 of the cell's 2 x 2 block, tested as ReducedSolve tests it */
     const double d00 = Ae[ep * nd + ep], d01 = Ae[ep * nd + eq];
     const double d10 = Ae[eq * nd + ep], d11 = Ae[eq * nd + eq];
