@@ -187,6 +187,28 @@ def test_facing_filter_and_errors():
         _solved.add_support(UnilateralSupport("xmin", modulus=E))
 
 
+def _central_difference(pr, d):
+    """(the residual's central difference (R(w + d) - R(w - d)) / 2, the tangent's K d) at
+    the problem's present state w, which is left as it was."""
+    w0 = pr.w.x.array.copy()
+    A = dolfinx.fem.petsc.assemble_matrix(pr.jacobian_form)
+    A.assemble()
+    x, y = A.createVecRight(), A.createVecLeft()
+    x.array[:] = d
+    A.mult(x, y)
+
+    def res(w):
+        pr.w.x.array[:] = w
+        b = dolfinx.fem.petsc.assemble_vector(pr.residual_form)
+        out = b.array.copy()
+        b.destroy()
+        return out
+
+    fd = (res(w0 + d) - res(w0 - d)) / 2
+    pr.w.x.array[:] = w0
+    return fd, y.array.copy()
+
+
 def _turning_motion(c=(3e-4, -1e-4, 2e-4)):
     """A rigid motion: 20 deg at t = 1 about an oblique axis through a point off the block,
     plus a translation c (rows: linear in t)."""
@@ -235,25 +257,9 @@ def test_moving_obstacle_tangent_matches_finite_differences():
     rng = np.random.default_rng(2)
     pr.w.interpolate(lambda x: motion.displacement(x, t) + 0.01 * L * n[:, None]
                      + 0.005 * L * np.sin(x / L))
-    w0 = pr.w.x.array.copy()
-    A = dolfinx.fem.petsc.assemble_matrix(pr.jacobian_form)
-    A.assemble()
-    d = 1e-6 * L * rng.standard_normal(w0.size)
-    x, y = A.createVecRight(), A.createVecLeft()
-    x.array[:] = d
-    A.mult(x, y)
-
-    def res(w):
-        pr.w.x.array[:] = w
-        b = dolfinx.fem.petsc.assemble_vector(pr.residual_form)
-        out = b.array.copy()
-        b.destroy()
-        return out
-
-    fd = (res(w0 + d) - res(w0 - d)) / 2
-    pr.w.x.array[:] = w0
+    fd, jd = _central_difference(pr, 1e-6 * L * rng.standard_normal(pr.w.x.array.size))
     assert pr.support_force(0) > 0
-    assert np.linalg.norm(fd - y.array) <= 1e-6 * np.linalg.norm(y.array)
+    assert np.linalg.norm(fd - jd) <= 1e-6 * np.linalg.norm(jd)
 
 
 def test_obstacle_moving_into_the_block_pushes_it():
@@ -309,23 +315,9 @@ def test_smoothed_penalty_tangent_matches_finite_differences(shift):
     # vertices of the face at penetrations spread over the ramp and past it
     pr.w.interpolate(lambda x: np.vstack([-shift * delta * (1 + x[1] / L) + 0.01 * x[0],
                                           0.01 * x[2], 0 * x[0]]))
-    w0 = pr.w.x.array.copy()
-    A = dolfinx.fem.petsc.assemble_matrix(pr.jacobian_form)
-    A.assemble()
-    d = 1e-3 * delta * np.random.default_rng(4).standard_normal(w0.size)
-    x, y = A.createVecRight(), A.createVecLeft()
-    x.array[:] = d
-    A.mult(x, y)
-
-    def res(w):
-        pr.w.x.array[:] = w
-        b = dolfinx.fem.petsc.assemble_vector(pr.residual_form)
-        out = b.array.copy()
-        b.destroy()
-        return out
-
-    fd = (res(w0 + d) - res(w0 - d)) / 2
-    assert np.linalg.norm(fd - y.array) <= 1e-6 * np.linalg.norm(y.array)
+    fd, jd = _central_difference(pr, 1e-3 * delta *
+                                 np.random.default_rng(4).standard_normal(pr.w.x.array.size))
+    assert np.linalg.norm(fd - jd) <= 1e-6 * np.linalg.norm(jd)
 
 
 def test_smoothed_support_still_stops_a_pushed_block():
