@@ -7,24 +7,27 @@ import sys
 import traceback
 
 from lambdamuscle import __version__
-from lambdamuscle.cli import (
-    antagonist_cmd,
-    bench_cmd,
-    face_cmd,
-    figures_cmd,
-    gesture_cmd,
-    inverse_cmd,
-    material_test_cmd,
-    motor_tasks_cmd,
-    run_cmd,
-    sweep_cmd,
-    unloading_cmd,
-)
-from lambdamuscle.cli.checks import document_defaults
 from lambdamuscle.cli.errors import UsageError
 
 
 def build_parser() -> argparse.ArgumentParser:
+    # the subcommands (and through them DOLFINx and PETSc) load here, after main() has put
+    # its SIGTERM handler in place: a SIGTERM while they load exits 143 like any other
+    from lambdamuscle.cli import (
+        antagonist_cmd,
+        bench_cmd,
+        face_cmd,
+        figures_cmd,
+        gesture_cmd,
+        inverse_cmd,
+        material_test_cmd,
+        motor_tasks_cmd,
+        run_cmd,
+        sweep_cmd,
+        unloading_cmd,
+    )
+    from lambdamuscle.cli.checks import document_defaults
+
     parser = argparse.ArgumentParser(
         prog="lambdamuscle",
         description="3D finite element muscle mechanics: the Distributed Feldman (lambda) "
@@ -64,8 +67,19 @@ def _install_sigterm() -> None:
         signal.signal(signal.SIGTERM, _on_sigterm)
 
 
+def _stopped(exc: KeyboardInterrupt) -> int:
+    term = isinstance(exc, Terminated)
+    print(f"lambdamuscle: {'terminated (SIGTERM)' if term else 'interrupted'}",
+          file=sys.stderr)
+    return 143 if term else 130
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    _install_sigterm()
+    try:
+        parser = build_parser()
+    except KeyboardInterrupt as exc:  # SIGTERM / Ctrl-C while the subcommands load
+        return _stopped(exc)
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in argv  # accepted anywhere on the line
     args = parser.parse_args([a for a in argv if a != "--debug"])
@@ -73,14 +87,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
-    _install_sigterm()
     try:
         return int(args.func(args) or 0)
     except KeyboardInterrupt as exc:
-        term = isinstance(exc, Terminated)
-        print(f"lambdamuscle: {'terminated (SIGTERM)' if term else 'interrupted'}",
-              file=sys.stderr)
-        return 143 if term else 130
+        return _stopped(exc)
     except (UsageError, ValueError, KeyError, FileNotFoundError, RuntimeError) as exc:
         if args.debug:
             traceback.print_exc()

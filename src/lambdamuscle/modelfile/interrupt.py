@@ -1,7 +1,8 @@
 """SIGINT and SIGTERM during a run: finish the step, save it, stop.
 
 While a run lives, both signals only set a flag (PETSc's own handler, which prints a crash
-dump and calls MPI_Abort on SIGTERM, is replaced). After each step the ranks agree on the
+dump and calls MPI_Abort(59) on SIGTERM, is never installed: ``lambdamuscle._dolfinx``
+initialises PETSc with ``-no_signal_handler``). After each step the ranks agree on the
 flag (a MAX reduction: a signal that reached one rank stops all), and the run writes a
 checkpoint of that step, the summary, and stops with the exit code of the signal (130 for
 SIGINT, 143 for SIGTERM: 128 + the signal number). A second signal before the step ends
@@ -84,6 +85,9 @@ class StopRequests:
         sys.stderr.write(f"lambdamuscle: rank {self.comm.rank}: a second {name} before the "
                          f"step ended: stopping every rank now (exit {code})\n")
         sys.stderr.flush()
+        # let mpiexec forward the line before the abort tears the ranks down (MPICH's
+        # proxies drop what they have not yet forwarded: the message was lost ~1 run in 10)
+        time.sleep(0.2)
         self.comm.Abort(code)
 
     def __enter__(self) -> StopRequests:
