@@ -52,6 +52,40 @@ from lambdamuscle.bench.cube import cube_problem
 from lambdamuscle.solvers.linear import asymmetry
 from lambdamuscle.solvers.stepping import StepControl, run_steps
 
+
+def dgemm_rate(sizes=(256, 512, 1024, 2048, 4096), seconds: float = 0.5) -> dict:
+    """GFlop/s of C = A B (n x n, double) with the OpenBLAS that PETSc and MUMPS link
+    (dolfinx_solver/lib/libopenblas.so.0, cblas_dgemm), one thread: the best of the calls
+    made in ``seconds`` per size, 2 n^3 flops a call. The hardware's rate for MUMPS's
+    dense kernels (its fronts are dense blocks of ~100-3000 rows)."""
+    import ctypes
+    import glob
+    import os
+
+    import numpy as np
+    import petsc4py
+
+    site = os.path.dirname(os.path.dirname(petsc4py.__file__))
+    lib = ctypes.CDLL(glob.glob(os.path.join(site, "dolfinx_solver", "lib",
+                                             "libopenblas.so*"))[0])
+    out = {}
+    for n in sizes:
+        a, b = np.random.default_rng(0).random((2, n, n))
+        c = np.zeros((n, n))
+        p = [x.ctypes.data_as(ctypes.c_void_p) for x in (a, b, c)]
+        args = (101, 111, 111, n, n, n, ctypes.c_double(1.0), p[0], n, p[1], n,
+                ctypes.c_double(0.0), p[2], n)  # row-major, no transposes
+        best, t_end = float("inf"), time.perf_counter() + seconds
+        while time.perf_counter() < t_end or best == float("inf"):
+            t0 = time.perf_counter()
+            lib.cblas_dgemm(*args)
+            best = min(best, time.perf_counter() - t0)
+        out[str(n)] = 2.0 * n ** 3 / best / 1e9
+    if np.abs(c - a @ b).max() > 1e-8 * n:  # the last size: the call computed A B
+        raise RuntimeError("cblas_dgemm gave a wrong product")
+    return out
+
+
 ORDERINGS = {"amd": 0, "amf": 2, "scotch": 3, "pord": 4, "metis": 5, "qamd": 6, "auto": 7}
 
 
@@ -134,6 +168,9 @@ def time_variant(M, rhs, kind: str, ordering: str | None, comm, tag: str,
            "negative_pivots": int(F.getMumpsInfog(12)),
            "delayed_pivots": int(F.getMumpsInfog(13)),
            "flops_factorisation": float(F.getMumpsRinfog(3)),
+           # RINFOG(3) (all ranks) over the numeric factorisation's wall / summed CPU time
+           "gflops_numeric": float(F.getMumpsRinfog(3)) / mx(t4 - t3) / 1e9,
+           "gflops_per_cpu_s": float(F.getMumpsRinfog(3)) / sm(c4 - c3) / 1e9,
            "reason": int(ksp.getConvergedReason())}
     sol = x.copy()
     for obj in (ksp, A, x):
@@ -187,6 +224,8 @@ def main() -> None:
     p.add_argument("--orderings", default="auto,metis,amd,pord,scotch,qamd,amf")
     p.add_argument("--matrix", choices=("condensed", "full"), default="condensed")
     p.add_argument("--json", default=None)
+    p.add_argument("--dgemm", action="store_true",
+                   help="also time OpenBLAS's dgemm (one thread) for the hardware's rate")
     p.add_argument("--newton", default=None, metavar="ICNTL/CNTL",
                    help="e.g. 35=2,cntl7=1e-8: the cube's step by Newton with these MUMPS "
                    "controls against the exact factor (instead of the factor variants)")
@@ -249,10 +288,16 @@ def main() -> None:
                       f"{r['factor_mb_all_ranks']} MB, entries {r['factor_entries']} "
                       f"(BLR {r['factor_entries_blr']}), ordering {r['ordering_used']}, "
                       f"diff {r['difference_from_first']:.1e}, res {r['residual']:.1e}, "
+                      f"{r['flops_factorisation'] / 1e9:.2f} GFlop: "
+                      f"{r['gflops_per_cpu_s']:.1f} GFlop/s CPU, "
                       f"load {machine.load_average()}", flush=True)
     best = {k: {key: (min(x[key] for x in v) if key.endswith("_s") else v[-1][key])
                 for key in v[-1]} for k, v in res.items() if "error" not in v[-1]}
+    gemm = dgemm_rate() if args.dgemm and comm.rank == 0 else None
+    if gemm is not None:
+        print("dgemm GFlop/s (one thread):", {k: round(v, 1) for k, v in gemm.items()})
     out = {"case": args.case or f"cube-{args.n}", "n": args.n, "ranks": comm.size,
+           "dgemm_gflops_one_thread": gemm,
            "load_average_start": load_start, "matrix": args.matrix,
            "unknowns": M.getSize()[0], "asymmetry": asymmetry(M),
            "machine": machine.describe(), "load_average_end": machine.load_average(),

@@ -48,6 +48,7 @@ def newton_options(model: Model) -> NewtonOptions:
                          tangent=n.tangent, lag_ratio=n.lag_ratio,
                          max_secant_updates=n.max_secant_updates,
                          linear_system=n.linear_system, symmetric=n.symmetric,
+                         factorisation=n.factorisation,
                          linear_solver=n.linear_solver,
                          convergence=n.convergence,
                          dtol=n.dtol, etol=n.etol, linearised_step=n.linearised_step,

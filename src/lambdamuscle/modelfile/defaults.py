@@ -167,6 +167,8 @@ lag_ratio = 0.5             # "lagged": refresh when |R| falls by less than this
 max_secant_updates = 20     # "broyden": secant steps kept before the memory restarts
 linear_system = "condensed" # without the Dirichlet dofs, p and J condensed out | "free" | "full"
 symmetric = "auto"          # a MUMPS LU becomes LDL^T where the matrix is symmetric | "off"
+factorisation = "auto"      # symmetric: Cholesky, LDL^T with pivoting where not SPD |
+                            # "ldlt" | "cholesky" | "lu"
 convergence = "residual"    # |R| <= rtol |R_ref| | "increment": ||du|| <= dtol ||u - u_n|| and
                             # |du . R| <= etol |du_1 . R_0| (FEBio's tests)
 dtol = 1e-3                 # "increment": displacement increment tolerance

@@ -282,6 +282,7 @@ class NewtonSpec(Strict):
     max_secant_updates: Annotated[int, Field(ge=1, le=1000)] = 20
     linear_system: Annotated[str, _choice(LINEAR_SYSTEMS, "Newton linear system")] = "condensed"
     symmetric: Literal["auto", "off"] = "auto"
+    factorisation: Literal["auto", "cholesky", "ldlt", "lu"] = "auto"
     convergence: Literal["residual", "increment"] = "residual"
     dtol: Q("dimensionless", gt=0) = 1e-3
     etol: Q("dimensionless", gt=0) = 1e-2

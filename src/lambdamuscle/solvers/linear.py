@@ -24,17 +24,46 @@ drops the Dirichlet dofs.
   solver could have chosen too.
 
 **Symmetric factorisation** (``symmetric = "auto"``, the default): where the KSP is a MUMPS
-LU (the default options) and the matrix to factorise (K or S) is symmetric, it is factorised
-as LDL^T instead (``pc_type = cholesky`` with MUMPS on a matrix flagged symmetric and not
-positive definite: MUMPS's SYM = 2, general symmetric with 2 x 2 pivots, so indefinite
-tangents are fine). About half the factor's entries, memory and flops of LU. The test, at
+LU (the default options) and the matrix M to factorise (K or S) is symmetric, it is
+factorised symmetrically instead, as ``factorisation`` says (:class:`FactorChoice`):
+
+- ``"auto"`` (the default): as symmetric positive definite, MUMPS's SYM = 1 (M flagged SPD,
+  ``pc_type = cholesky``: LDL^T without pivoting, no pivot search, no delayed pivots). Where
+  that fails (INFOG(1) < 0: a null pivot), the same M is factorised again as symmetric
+  indefinite, SYM = 2 (LDL^T with 1 x 1 and 2 x 2 pivots), and that factor is used. Where
+  it completes with negative pivots (INFOG(12) > 0: M is not SPD, e.g. at a Newton iterate
+  far from equilibrium, past a limit point, a muscle instability), the factor is kept (an
+  LDL^T without pivoting is exact while its pivots stay away from zero), and each solve
+  with it is checked: ||M x - b|| <= ``SOLVE_RTOL`` ||b||, else M is factorised as SYM = 2
+  and the solve redone. The decisions use MUMPS's global figures and collective norms, the
+  same on all ranks; ``FactorChoice.fallbacks`` counts the SYM = 2 factorisations (Newton's
+  ``NewtonResult.spd_fallbacks``). The condensed S of a stable hyperelastic problem, and
+  of a dynamic one (the mass term adds M / (beta dt^2)), is SPD. On the cube the first
+  iterate of a step (the boundary displacement applied to the last state) has an
+  indefinite S (1-9 negative pivots on cube-10), whose unpivoted solves have the pivoted
+  ones' residual (2e-12 against 3e-12) and agree with them to 2e-11;
+- ``"ldlt"``: SYM = 2 always (symmetric indefinite);
+- ``"cholesky"``: SYM = 1 always; a non-positive pivot fails the factorisation (a failed
+  Newton iteration);
+- ``"lu"``: LU whatever M is.
+
+LDL^T has about half the factor's entries, memory and flops of LU. The symmetry test, at
 every factorisation: ||M x - M^T x|| <= 1e-10 ||M x|| for a fixed x with entries sin(1 +
 0.7 i) (two products; a non-symmetric M passes with probability zero). The tangents of the
 hyperelastic laws, inertia and Rayleigh damping, and of the DFM and Hill laws (their stress
 depends on the fibre stretch and its rate, both functions of u: the second variation of
 a function stays symmetric) are symmetric to round-off (4e-16 on the cube and the face); a
 tangent that is not (a follower load, a force-velocity term of another form) falls back to
-LU at that factorisation. ``symmetric = "off"`` keeps the user's preconditioner as given.
+LU at that factorisation. ``symmetric = "off"`` keeps the user's preconditioner as given
+(``factorisation`` is then not used).
+
+**The symbolic factorisation is done once.** PETSc redoes MUMPS's analysis (ordering,
+symbolic factorisation) only when the operator's nonzero state changes (a new Mat, or new
+nonzeros inserted); Newton's S keeps its Mat and its pattern across iterations and steps
+(the kept sub-matrices, or the assembly-formed S filled by value), so every factorisation
+after the first is numeric only (PETSc's log: MatCholFctrSym once, MatCholFctrNum at each;
+``tests/solvers/test_factorisation.py``). The SYM = 1 and SYM = 2 factors are two KSPs on
+the same M with their own analyses, each made once.
 
 ``benchmarks/linear_system.py`` compares the three on the same tangent (figures in
 benchmarks/README.md).
@@ -57,6 +86,7 @@ only when they agree (1e-10 in the max-row-sum norm).
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
@@ -144,8 +174,14 @@ def diagnose_failure(ksp: PETSc.KSP, rank: bool = False) -> str:
 
 
 SYMMETRIC_MODES = ("auto", "off")
+#: NewtonOptions.factorisation: what a symmetric matrix is factorised with (module docstring)
+FACTORISATIONS = ("auto", "cholesky", "ldlt", "lu")
 #: ||M x - M^T x|| <= SYMMETRY_RTOL ||M x||: symmetric for the factorisation
 SYMMETRY_RTOL = 1e-10
+#: a solve with an unpivoted factor of an indefinite M is accepted when ||M x - b|| <=
+#: SOLVE_RTOL ||b|| (FactorChoice.solve); the pivoted factors of the cube's and the face's S
+#: give 1e-12 .. 2e-8 (kappa / mu ~ 1e4 makes S ill-conditioned), an unstable one O(1)
+SOLVE_RTOL = 1e-6
 
 
 def asymmetry(M: PETSc.Mat) -> float:
@@ -166,36 +202,184 @@ def asymmetry(M: PETSc.Mat) -> float:
             v.destroy()
 
 
-class FactorChoice:
-    """LU or LDL^T (MUMPS) for the KSP of a direct solve, chosen at each factorisation from
-    the symmetry of the matrix (module docstring). ``symmetric`` says what the last one
-    used; ``asymmetry`` the measured figure."""
+def _mumps_factor(ksp: PETSc.KSP) -> PETSc.Mat | None:
+    pc = ksp.getPC()
+    if pc.getType() not in ("lu", "cholesky") or pc.getFactorSolverType() != "mumps":
+        return None
+    return pc.getFactorMatrix()
 
-    def __init__(self, ksp: PETSc.KSP, mode: str = "auto"):
+
+def _set_up(ksp: PETSc.KSP) -> tuple[int, int]:
+    """Factorise (``ksp.setUp``) and return MUMPS's (INFOG(1), INFOG(12)): the error code
+    and the number of negative pivots, the same on every rank (MUMPS's global figures);
+    (0, 0) for another preconditioner. PETSc.Error when PETSc raises."""
+    ksp.setUp()
+    ksp.getPC().setUp()
+    F = _mumps_factor(ksp)
+    if F is None:
+        return 0, 0
+    return int(F.getMumpsInfog(1)), int(F.getMumpsInfog(12))
+
+
+class FactorChoice:
+    """The factorisation of a direct solve (MUMPS), chosen at each one from the symmetry of
+    the matrix M and ``factorisation`` (module docstring):
+
+    - M not symmetric: LU;
+    - ``"auto"``: SYM = 1 (LDL^T without pivoting); a failed one (INFOG(1) < 0) is
+      replaced by LDL^T with pivoting (SYM = 2); one with negative pivots is kept and its
+      solves are checked (:meth:`solve`), SYM = 2 where a check fails (``fallbacks``
+      counts the SYM = 2 factorisations);
+    - ``"cholesky"``: SYM = 1 only; a non-positive pivot fails the factorisation
+      (PETSc.Error, which Newton handles as a failed iteration);
+    - ``"ldlt"``: SYM = 2 (symmetric indefinite, 2 x 2 pivots);
+    - ``"lu"``: LU whatever M is.
+
+    The SYM = 1 and SYM = 2 factors are two KSPs on the same M, made once, each with its
+    own symbolic analysis, which PETSc keeps while M's nonzero pattern stays the same: a
+    fallback, and the return to Cholesky at the next factorisation, cost no new analysis.
+    ``ksp`` is the KSP of the last factorisation (the one to solve with); ``used`` names
+    its kind ("lu", "ldlt", "cholesky"), ``negative_pivots`` its INFOG(12) (for LDL^T with
+    pivoting: the number of negative eigenvalues of M, its inertia)."""
+
+    def __init__(self, ksp: PETSc.KSP, mode: str = "auto", factorisation: str = "auto",
+                 prefix: str | None = None):
         if mode not in SYMMETRIC_MODES:
             raise ValueError(f"symmetric = {mode!r}: allowed {', '.join(SYMMETRIC_MODES)}")
+        if factorisation not in FACTORISATIONS:
+            raise ValueError(f"factorisation = {factorisation!r}: allowed "
+                             f"{', '.join(FACTORISATIONS)}")
         pc = ksp.getPC()
         kind = pc.getType()
         solver = pc.getFactorSolverType() if kind in ("lu", "cholesky") else None
         self.ksp = ksp
-        #: the KSP is a MUMPS LU the choice may turn into LDL^T
-        self.active = mode == "auto" and kind == "lu" and solver == "mumps"
-        self.symmetric = kind == "cholesky"
+        self._primary = ksp
+        self._prefix = prefix
+        self.factorisation = factorisation
+        #: the KSP is a MUMPS LU the choice may turn into a symmetric factorisation
+        self.active = mode == "auto" and kind == "lu" and solver == "mumps" \
+            and factorisation != "lu"
+        self.used = "ldlt" if kind == "cholesky" else ("lu" if solver else "")
         self.asymmetry: float | None = None
+        self.negative_pivots: int | None = None
+        #: factorisations where Cholesky met a non-positive pivot and LDL^T was used
+        self.fallbacks = 0
+        #: factorisations whose (unpivoted) factor had negative pivots: M not SPD
+        self.indefinite = 0
+        self._ldlt: PETSc.KSP | None = None
+        self._operators: dict[int, int] = {}  # id(KSP) -> the handle of the M it was given
+        self._M: PETSc.Mat | None = None
+        self._verify = False  # the solves check their residual (solve)
 
-    def choose(self, M: PETSc.Mat) -> None:
+    @property
+    def symmetric(self) -> bool:
+        """The last factorisation was a symmetric one (Cholesky or LDL^T)."""
+        return self.used in ("cholesky", "ldlt")
+
+    def _prepare(self, ksp: PETSc.KSP, M: PETSc.Mat, kind: str, spd: bool) -> None:
+        """``ksp`` set to factorise M as ``kind``; the factor's SYM is fixed when PETSc makes
+        it (MatGetFactor reads M's SPD flag), so the flag is set before each setUp."""
+        pc = ksp.getPC()
+        if pc.getType() != kind:
+            pc.setType(kind)
+            pc.setFactorSolverType("mumps")
+        if self._operators.get(id(ksp)) != M.handle:
+            ksp.setOperators(M)
+            self._operators[id(ksp)] = M.handle
+        M.setOption(PETSc.Mat.Option.SYMMETRIC, kind == "cholesky")
+        if kind == "cholesky":
+            M.setOption(PETSc.Mat.Option.SPD, spd)
+
+    def _ldlt_ksp(self, M: PETSc.Mat) -> PETSc.KSP:
+        """The second KSP (LDL^T with pivoting), with the user's MUMPS options."""
+        if self._ldlt is None:
+            self._ldlt = _new_ksp(M.getComm(), self._prefix or "")
+            self._ldlt.getPC().setType("cholesky")
+            self._ldlt.getPC().setFactorSolverType("mumps")
+        return self._ldlt
+
+    def factorise(self, M: PETSc.Mat) -> None:
+        """Factorise M (the operator of ``ksp``) as chosen; PETSc.Error on every rank when
+        the factorisation fails."""
+        self._verify = False
         if not self.active:
+            _set_up(self.ksp)
             return
         self.asymmetry = asymmetry(M)
-        sym = self.asymmetry <= SYMMETRY_RTOL
-        M.setOption(PETSc.Mat.Option.SYMMETRIC, sym)
-        if sym:
-            M.setOption(PETSc.Mat.Option.SPD, False)
-        if sym != self.symmetric:
-            pc = self.ksp.getPC()
-            pc.setType("cholesky" if sym else "lu")
-            pc.setFactorSolverType("mumps")
-            self.symmetric = sym
+        if self.asymmetry > SYMMETRY_RTOL:
+            self._prepare(self._primary, M, "lu", False)
+            self.ksp, self.used = self._primary, "lu"
+            info, self.negative_pivots = _set_up(self._primary)
+            return
+        spd = self.factorisation in ("auto", "cholesky")
+        self._prepare(self._primary, M, "cholesky", spd)
+        self.ksp = self._primary
+        self.used = "cholesky" if spd else "ldlt"
+        if self.factorisation != "auto":
+            info, self.negative_pivots = _set_up(self._primary)
+            if spd and (info < 0 or self.negative_pivots > 0):
+                raise PETSc.Error(71)  # (MUMPS's global figures: the same on every rank)
+            return
+        info, self.negative_pivots = self._attempt(self._primary)
+        self._M = M
+        # an SPD factor is backward stable; one with negative pivots (no pivoting) has its
+        # solves checked (solve); a failed one is replaced now
+        self._verify = info >= 0 and self.negative_pivots > 0
+        self.indefinite += int(self._verify)
+        if info < 0:
+            self._fall_back()
+
+    def _fall_back(self) -> None:
+        """M factorised again as LDL^T with pivoting (SYM = 2), which is used from now on
+        until the next factorisation."""
+        M = self._M
+        ldlt = self._ldlt_ksp(M)
+        self._prepare(ldlt, M, "cholesky", False)
+        self.fallbacks += 1
+        self._verify = False
+        self.ksp, self.used = ldlt, "ldlt"
+        _, self.negative_pivots = _set_up(ldlt)
+
+    def solve(self, b: PETSc.Vec, x: PETSc.Vec) -> int:
+        """x = M^-1 b with the last factorisation; the KSP's converged reason. A solve with
+        an SPD factor that met negative pivots is checked: ||M x - b|| <= SOLVE_RTOL ||b||
+        (MUMPS's unpivoted LDL^T of an indefinite M is exact where its pivots stay away from
+        zero, else the growth of its entries shows as a large residual); where that fails,
+        M is factorised as LDL^T with pivoting and the solve is redone (a fallback)."""
+        self.ksp.solve(b, x)
+        reason = self.ksp.getConvergedReason()
+        if not self._verify:
+            return reason
+        r = b.duplicate()
+        try:
+            self._M.mult(x, r)
+            r.axpy(-1.0, b)
+            nr, nb = r.norm(), b.norm()  # (collective: the same decision on every rank)
+        finally:
+            r.destroy()
+        if reason >= 0 and math.isfinite(nr) and nr <= SOLVE_RTOL * nb:
+            return reason
+        self._fall_back()
+        self.ksp.solve(b, x)
+        return self.ksp.getConvergedReason()
+
+    def _attempt(self, ksp: PETSc.KSP) -> tuple[int, int]:
+        """_set_up with PETSc's errors decided on every rank together: (INFOG(1), INFOG(12)),
+        or (-1, 0) when PETSc raised on some rank."""
+        try:
+            out, raised = _set_up(ksp), False
+        except PETSc.Error:
+            out, raised = (-1, 0), True
+        if any_rank(ksp.getComm(), raised):
+            return -1, 0
+        return out
+
+    def destroy(self) -> None:
+        """Both KSPs (the primary one too)."""
+        for ksp in (self._primary, self._ldlt):
+            if ksp is not None:
+                ksp.destroy()
+        self._ldlt = None
 
 
 def _new_ksp(comm, prefix: str, operator: PETSc.Mat | None = None) -> PETSc.KSP:
@@ -213,10 +397,16 @@ class FullSolve:
 
     condensed = False
 
-    def __init__(self, A: PETSc.Mat, prefix: str, symmetric: str = "auto"):
+    def __init__(self, A: PETSc.Mat, prefix: str, symmetric: str = "auto",
+                 factorisation: str = "auto"):
         self.A = A
-        self.ksp = _new_ksp(A.getComm(), prefix, A)
-        self.factor_choice = FactorChoice(self.ksp, symmetric)
+        self.factor_choice = FactorChoice(_new_ksp(A.getComm(), prefix, A), symmetric,
+                                          factorisation, prefix)
+
+    @property
+    def ksp(self) -> PETSc.KSP:
+        """The KSP of the last factorisation (FactorChoice.ksp)."""
+        return self.factor_choice.ksp
 
     @property
     def operator(self) -> PETSc.Mat:
@@ -225,16 +415,13 @@ class FullSolve:
     def factorise(self) -> None:
         """Set the KSP up on the current K (a direct solver factorises it); PETSc.Error
         when that fails."""
-        self.factor_choice.choose(self.A)
-        self.ksp.setUp()
-        self.ksp.getPC().setUp()
+        self.factor_choice.factorise(self.A)
 
     def solve(self, b: PETSc.Vec, x: PETSc.Vec) -> int:
-        self.ksp.solve(b, x)
-        return self.ksp.getConvergedReason()
+        return self.factor_choice.solve(b, x)
 
     def destroy(self) -> None:
-        self.ksp.destroy()
+        self.factor_choice.destroy()
 
 
 def cellwise_pairs(W: dolfinx.fem.FunctionSpace) -> np.ndarray | None:
@@ -269,7 +456,8 @@ class ReducedSolve:
     in S; ``dirichlet``: the owned Dirichlet dofs (local indices)."""
 
     def __init__(self, A: PETSc.Mat, n_owned: int, pairs: np.ndarray | None,
-                 dirichlet: np.ndarray, prefix: str, symmetric: str = "auto"):
+                 dirichlet: np.ndarray, prefix: str, symmetric: str = "auto",
+                 factorisation: str = "auto"):
         comm = A.getComm()
         self.A = A
         start = A.getOwnershipRange()[0]
@@ -291,8 +479,9 @@ class ReducedSolve:
         self.Dinv = self.T = None
         #: where the last factorise() failed, when it failed before the factorisation
         self.failure_stage = ""
-        self.ksp = _new_ksp(comm, prefix)  # its operator S is set at the first factorisation
-        self.factor_choice = FactorChoice(self.ksp, symmetric)
+        # its operator S is set at the first factorisation
+        self.factor_choice = FactorChoice(_new_ksp(comm, prefix), symmetric, factorisation,
+                                          prefix)
         self._operator_set = False  # (not S is None: a first factorise may fail after S is made)
         self._axpy_structure = None
         #: seconds the last factorise() took to form S (blocks, D^-1, the triple product)
@@ -301,6 +490,11 @@ class ReducedSolve:
         # solve; _work: vectors for the intermediate results
         self._r = self._c = self._d = None
         self._work: list[PETSc.Vec] = []
+
+    @property
+    def ksp(self) -> PETSc.KSP:
+        """The KSP of the last factorisation (FactorChoice.ksp)."""
+        return self.factor_choice.ksp
 
     @property
     def operator(self) -> PETSc.Mat | None:
@@ -469,9 +663,7 @@ class ReducedSolve:
         if not self._operator_set or self.ksp.getOperators()[0].handle != self.S.handle:
             self.ksp.setOperators(self.S)  # (again when S changed from K_rr's copy)
             self._operator_set = True
-        self.factor_choice.choose(self.S)
-        self.ksp.setUp()
-        self.ksp.getPC().setUp()
+        self.factor_choice.factorise(self.S)
 
     def _scatters(self, b: PETSc.Vec) -> None:
         """The sub-vectors and the scatters between them and a full vector, made once."""
@@ -505,8 +697,7 @@ class ReducedSolve:
             self.Dinv.mult(vc, yc)                  # D^-1 R_c
             self.Krc.mult(yc, xr)
             vr.axpy(-1.0, xr)                       # R_r - K_rc D^-1 R_c
-        self.ksp.solve(vr, xr)
-        reason = self.ksp.getConvergedReason()
+        reason = self.factor_choice.solve(vr, xr)
         sr.scatter(xr, x, ins, rev)
         if self.condensed:
             self.Kcr.mult(xr, zc)                   # K_cr dw_r
@@ -525,7 +716,8 @@ class ReducedSolve:
 
     def destroy(self) -> None:
         copy = getattr(self, "_S_copy", None)  # (S itself may be the assembler's)
-        for obj in (self.ksp, copy, self.Krc, self.Kcr, self.Kcc, self.Dinv,
+        self.factor_choice.destroy()
+        for obj in (copy, self.Krc, self.Kcr, self.Kcc, self.Dinv,
                     self.T, self.is_r, self.is_c, self.is_d,
                     *self._vectors()):
             if obj is not None:

@@ -99,6 +99,7 @@ from lambdamuscle.solvers.krylov import (
     iterative_solve,
 )
 from lambdamuscle.solvers.linear import (
+    FACTORISATIONS,
     LINEAR_SYSTEMS,
     SYMMETRIC_MODES,
     FullSolve,
@@ -151,6 +152,10 @@ class NewtonOptions:
     #: "auto": a MUMPS LU becomes LDL^T where the matrix factorised is symmetric (checked at
     #: each factorisation; solvers/linear.py); "off": the PETSc options as given
     symmetric: str = "auto"
+    #: with symmetric = "auto", a symmetric matrix's factorisation: "auto" (Cholesky, SYM = 1,
+    #: falling back to LDL^T with pivoting where it meets a non-positive pivot), "ldlt",
+    #: "cholesky" or "lu" (solvers/linear.py FactorChoice)
+    factorisation: str = "auto"
     #: "residual" (|R| <= max(rtol R_ref, atol)) or "increment" (the displacement-increment
     #: and energy tests, dtol and etol; module docstring)
     convergence: str = "residual"
@@ -172,6 +177,7 @@ class NewtonOptions:
 
     def __post_init__(self) -> None:
         for name, allowed in (("tangent", TANGENT_POLICIES), ("symmetric", SYMMETRIC_MODES),
+                              ("factorisation", FACTORISATIONS),
                               ("convergence", CONVERGENCE_TESTS),
                               ("linearised_accept", LINEARISED_ACCEPT),
                               ("linear_system", LINEAR_SYSTEMS),
@@ -224,6 +230,9 @@ class NewtonResult:
     #: earlier solves (steps, attempts) the factorisation used last had served before this
     #: one: 0 when this solve factorised its own tangent
     tangent_age: int = 0
+    #: factorisations of this solve where Cholesky met a non-positive pivot and LDL^T with
+    #: pivoting was used instead (factorisation = "auto")
+    spd_fallbacks: int = 0
 
 
 class NewtonSolver:
@@ -286,10 +295,15 @@ class NewtonSolver:
             self.linear = iterative_solve(self.A, V, pairs, self._bc_dofs, prefix,
                                           self.options.petsc_options)
         elif self.options.linear_system == "full" or (pairs is None and n_fixed == 0):
-            self.linear = FullSolve(self.A, prefix, self.options.symmetric)
+            self.linear = FullSolve(self.A, prefix, self.options.symmetric,
+                                    self.options.factorisation)
         else:
             self.linear = ReducedSolve(self.A, self._n_owned, pairs, self._bc_dofs, prefix,
-                                       self.options.symmetric)
+                                       self.options.symmetric, self.options.factorisation)
+
+    def _spd_fallbacks(self) -> int:
+        choice = getattr(self.linear, "factor_choice", None)
+        return 0 if choice is None else choice.fallbacks
 
     @property
     def ksp(self) -> PETSc.KSP:
@@ -561,6 +575,7 @@ class NewtonSolver:
         for key in self.timings:
             self.timings[key] = 0.0
         factorisations0 = self.factorisations
+        fallbacks0 = self._spd_fallbacks()
         if self._have_factor:
             self._factor_solves += 1
         lagged = o.tangent in ("lagged", "broyden")
@@ -591,7 +606,8 @@ class NewtonSolver:
                 self._refresh_next = True  # the stepper restores another state
             return NewtonResult(converged, it, norms, alphas, reason, dict(self.timings),
                                 self.factorisations - factorisations0, updates, energies,
-                                linearised, self._factor_solves)
+                                linearised, self._factor_solves,
+                                self._spd_fallbacks() - fallbacks0)
 
         def converged_now(free: float, fixed: float, ref: float) -> bool:
             if not self._dirichlet_ok(fixed):
