@@ -8,6 +8,10 @@ muscle cube or of the Badin face (or the whole K), in one process.
     .venv/bin/mpiexec -n 2 .venv/bin/python benchmarks/factorisation.py --case face-dfm \
         --variant cholesky --variant cholesky:35=2,cntl7=1e-8
 
+``--ab ldlt,auto --t-end 0.3 --repeats 2`` instead runs the cube's first steps by Newton
+with each ``NewtonOptions.factorisation`` in turns: CPU time per Newton iteration, the factor
+time per iteration, fallbacks, the answers' difference.
+
 ``--newton 35=2,cntl7=1e-8`` instead runs the cube's step twice by Newton, with the exact
 factor and with these controls in ``NewtonOptions.petsc_options``: iterations, residual
 norms, CPU time and the solutions' relative difference.
@@ -212,18 +216,65 @@ def newton_check(n: int, variant: str, comm) -> dict:
     return out
 
 
+def factorisation_ab(n: int, kinds: list[str], t_end: float, rounds: int, comm) -> dict:
+    """The cube's first ``t_end`` (steps of 0.1) by Newton with each of ``kinds``
+    (NewtonOptions.factorisation), in turns, ``rounds`` times, in this process: iterations,
+    CPU time of the stepping loop summed over ranks (less load-sensitive than the wall
+    time) per Newton iteration, Newton's factor time per iteration (wall), the SYM = 2
+    fallbacks and indefinite factors, and the final w's difference from the first kind's."""
+    out: dict = {k: [] for k in kinds}
+    first = None
+    for rnd in range(rounds):
+        for kind in kinds:
+            pr = cube_problem(n, comm)
+            pr.newton_options.factorisation = kind
+            pr.build()
+            c0, t0 = time.process_time(), time.perf_counter()
+            summary = run_steps(pr, StepControl(t_end=t_end, dt=0.1, dt_max=0.1))
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+            its = int(sum(st.iterations for st in summary.steps))
+            factor = sum(st.newton.timings["factor"] for st in summary.steps)
+            choice = pr._solver.linear.factor_choice
+            w = pr.w.x.petsc_vec.copy()
+            if first is None:
+                first = w.copy()
+            w.axpy(-1.0, first)
+            r = {"iterations": its,
+                 "cpu_per_iteration_s_all_ranks": float(comm.allreduce(cpu, op=MPI.SUM)) / its,
+                 "wall_per_iteration_s": float(comm.allreduce(wall, op=MPI.MAX)) / its,
+                 "factor_per_iteration_s": float(comm.allreduce(factor, op=MPI.MAX)) / its,
+                 "used_last": choice.used, "fallbacks": int(choice.fallbacks),
+                 "indefinite_factors": int(choice.indefinite),
+                 "difference_from_first": w.norm() / first.norm(),
+                 "load_average": machine.load_average()}
+            out[kind].append(r)
+            if comm.rank == 0:
+                print(f"round {rnd} {kind}: {its} it., CPU/it "
+                      f"{r['cpu_per_iteration_s_all_ranks']:.3f} s, wall/it "
+                      f"{r['wall_per_iteration_s']:.3f} s, factor/it "
+                      f"{r['factor_per_iteration_s']:.3f} s, fallbacks {r['fallbacks']}, "
+                      f"indefinite {r['indefinite_factors']}, diff {r['difference_from_first']:.1e}"
+                      f", load {r['load_average']}", flush=True)
+            w.destroy()
+    return out
+
+
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--case", default=None,
                    help="face-dfm or face-hill (the face's S); default the cube of --n")
     p.add_argument("--t-end", type=float, default=0.05,
-                   help="face: the protrusion before the tangent is taken")
+                   help="face: the protrusion before the tangent is taken; --ab: the cube's "
+                   "pseudo-time (0.3: 3 of its 10 steps)")
     p.add_argument("--variant", action="append", default=[])
     p.add_argument("--n", type=int, default=20)
     p.add_argument("--repeats", type=int, default=2)
     p.add_argument("--orderings", default="auto,metis,amd,pord,scotch,qamd,amf")
     p.add_argument("--matrix", choices=("condensed", "full"), default="condensed")
     p.add_argument("--json", default=None)
+    p.add_argument("--ab", default=None, metavar="KIND,KIND",
+                   help="e.g. ldlt,auto: the cube's first --t-end by Newton with these "
+                   "NewtonOptions.factorisation values in turns (--repeats rounds)")
     p.add_argument("--dgemm", action="store_true",
                    help="also time OpenBLAS's dgemm (one thread) for the hardware's rate")
     p.add_argument("--newton", default=None, metavar="ICNTL/CNTL",
@@ -231,6 +282,16 @@ def main() -> None:
                    "controls against the exact factor (instead of the factor variants)")
     args = p.parse_args()
     comm = MPI.COMM_WORLD
+    if args.ab:
+        res = {"case": f"cube-{args.n}", "ranks": comm.size, "t_end": args.t_end,
+               "load_average_start": machine.load_average(),
+               "runs": factorisation_ab(args.n, args.ab.split(","), args.t_end, args.repeats,
+                                        comm)}
+        res |= {"machine": machine.describe(), "load_average_end": machine.load_average()}
+        if comm.rank == 0 and args.json:
+            Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+            Path(args.json).write_text(json.dumps(res, indent=1))
+        return
     if args.newton:
         res = newton_check(args.n, args.newton, comm)
         res |= {"case": f"cube-{args.n}", "ranks": comm.size, "machine": machine.describe(),

@@ -124,9 +124,9 @@ def test_febio_per_iteration_comparison():
 
 def test_memory_report_fields_exist_and_are_positive(tiny):
     """The breakdown of where the memory goes: the kept matrices (K, its CSR copy, S and the
-    blocks that form it), MUMPS's factor (estimated and allocated, LDL^T on the symmetric
-    cube: half the entries of LU), the resident memory around the build and the run's peak
-    (before the bench's reference factorisations)."""
+    blocks that form it), MUMPS's factor (estimated and allocated, Cholesky on the
+    symmetric positive definite S of the cube: half the entries of LU), the resident memory
+    around the build and the run's peak (before the bench's reference factorisations)."""
     run = tiny["cases"]["cube-3"]["runs"]["1"]
     mem = run["memory"]
     assert set(mem["matrices_mib"]) >= {"K", "S", "Krc", "Kcr", "Kcc", "Dinv"}
@@ -139,7 +139,8 @@ def test_memory_report_fields_exist_and_are_positive(tiny):
     # K holds more entries than S (its Dirichlet and p, J rows and columns)
     assert mem["matrices_mib"]["K"] > mem["matrices_mib"]["S"]
     m = mem["mumps"]
-    assert m["factorisation"] == "LDL^T" and run["reference"]["factorisation"] == "LDL^T"
+    # the cube's S at a converged state is SPD: MUMPS's SYM = 1 (FactorChoice "auto")
+    assert m["factorisation"] == "Cholesky" and run["reference"]["factorisation"] == "Cholesky"
     for key in ("estimated_mb_max_rank", "estimated_mb_all_ranks", "factor_mb_max_rank",
                 "factor_mb_all_ranks", "factor_entries"):
         assert m[key] > 0, key

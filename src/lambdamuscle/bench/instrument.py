@@ -199,7 +199,9 @@ def memory_report(pr) -> dict:
     if pc.getType() in ("lu", "cholesky") and pc.getFactorSolverType() == "mumps":
         try:
             F = pc.getFactorMatrix()
-            out["mumps"] = {"factorisation": "LDL^T" if pc.getType() == "cholesky" else "LU",
+            used = getattr(getattr(lin, "factor_choice", None), "used", "")
+            out["mumps"] = {"factorisation": FACTOR_LABELS.get(used) or (
+                                "LDL^T" if pc.getType() == "cholesky" else "LU"),
                             "estimated_mb_max_rank": int(F.getMumpsInfog(16)),
                             "estimated_mb_all_ranks": int(F.getMumpsInfog(17)),
                             "factor_mb_max_rank": int(F.getMumpsInfog(18)),
@@ -211,7 +213,15 @@ def memory_report(pr) -> dict:
     choice = getattr(lin, "factor_choice", None)
     if choice is not None and choice.asymmetry is not None:
         out["asymmetry"] = float(choice.asymmetry)
+    if choice is not None:  # over the whole run (FactorChoice's counters)
+        out["factorisations_indefinite"] = int(choice.indefinite)
+        out["factorisations_fallback_to_ldlt"] = int(choice.fallbacks)
     return out
+
+
+#: FactorChoice.used -> the name the bench reports: "Cholesky" is MUMPS's SYM = 1 (LDL^T
+#: without pivoting), "LDL^T" its SYM = 2 (with pivoting)
+FACTOR_LABELS = {"lu": "LU", "ldlt": "LDL^T", "cholesky": "Cholesky"}
 
 
 def _max(comm, x: float) -> float:
@@ -219,9 +229,10 @@ def _max(comm, x: float) -> float:
 
 
 def _fresh_ksp_times(M: PETSc.Mat, rhs: PETSc.Vec, petsc_options: dict, repeats: int,
-                     comm, tag: str, symmetric: bool = False) -> dict:
+                     comm, tag: str, kind: str = "lu") -> dict:
     """On copies of M: a fresh KSP's setUp (symbolic + numeric factorisation for a direct
-    solver) + one solve, best of ``repeats``; and the numeric-only refactorisation."""
+    solver) + one solve, best of ``repeats``; and the numeric-only refactorisation.
+    ``kind``: the factorisation Newton used (FactorChoice.used: "lu", "ldlt", "cholesky")."""
     opts = PETSc.Options()
     factor, solve, numeric, cpu = [], [], [], []
     for i in range(max(int(repeats), 1)):
@@ -235,9 +246,9 @@ def _fresh_ksp_times(M: PETSc.Mat, rhs: PETSc.Vec, petsc_options: dict, repeats:
             opts[prefix + key] = value
         ksp.setFromOptions()
         ksp.setOperators(A)
-        if symmetric:  # the LDL^T Newton uses (solvers/linear.py FactorChoice)
+        if kind in ("ldlt", "cholesky"):  # as Newton's (solvers/linear.py FactorChoice)
             A.setOption(PETSc.Mat.Option.SYMMETRIC, True)
-            A.setOption(PETSc.Mat.Option.SPD, False)
+            A.setOption(PETSc.Mat.Option.SPD, kind == "cholesky")
             ksp.getPC().setType("cholesky")
             ksp.getPC().setFactorSolverType("mumps")
         comm.Barrier()
@@ -297,20 +308,22 @@ def factor_solve_reference(pr, repeats: int = 3) -> dict:
         return lin.reference_times(solver.b, solver.dw) | {"tangent_assembly_s": tangent_s}
     if not isinstance(lin, ReducedSolve):
         lin.factorise()
-        sym = bool(choice is not None and choice.symmetric)
-        out = _fresh_ksp_times(solver.A, solver.b, options, repeats, comm, "ref", sym)
+        kind = choice.used if choice is not None else "lu"
+        out = _fresh_ksp_times(solver.A, solver.b, options, repeats, comm, "ref", kind)
         return out | {"matrix": "full", "tangent_assembly_s": tangent_s,
-                      "factorisation": "LDL^T" if sym else "LU"}
+                      "factorisation": FACTOR_LABELS.get(kind, kind)}
     lin.factorise()  # forms S at the final state (and factorises it, as Newton would)
-    sym = bool(choice is not None and choice.symmetric)
+    kind = choice.used if choice is not None else "lu"
     reduction_s = _max(comm, lin.last_reduction_s)
     rhs = lin.S.createVecLeft()
     scatter = PETSc.Scatter().create(solver.b, lin.is_r, rhs, None)
     scatter.scatter(solver.b, rhs, PETSc.InsertMode.INSERT_VALUES, PETSc.ScatterMode.FORWARD)
-    out = _fresh_ksp_times(lin.S, rhs, options, repeats, comm, "ref", sym)
-    full = _fresh_ksp_times(solver.A, solver.b, options, 1, comm, "ref_full", sym)
+    out = _fresh_ksp_times(lin.S, rhs, options, repeats, comm, "ref", kind)
+    # (K itself is not SPD: its p, J blocks make it a saddle point; LDL^T there)
+    full = _fresh_ksp_times(solver.A, solver.b, options, 1, comm, "ref_full",
+                            "ldlt" if kind == "cholesky" else kind)
     for obj in (scatter, rhs):
         obj.destroy()
     return out | {"matrix": solver.options.linear_system, "tangent_assembly_s": tangent_s,
-                  "reduction_s": reduction_s, "factorisation": "LDL^T" if sym else "LU",
+                  "reduction_s": reduction_s, "factorisation": FACTOR_LABELS.get(kind, kind),
                   "full_tangent": full}

@@ -108,6 +108,7 @@ def run_case(name: str, warmup: bool = False, t_end: float | None = None, repeat
                            "max_secant_updates": pr.newton_options.max_secant_updates,
                            "linear_system": pr.newton_options.linear_system,
                            "symmetric": pr.newton_options.symmetric,
+                           "factorisation": pr.newton_options.factorisation,
                            "convergence": pr.newton_options.convergence,
                            "linearised_step": pr.newton_options.linearised_step,
                            "petsc_options": dict(pr.newton_options.petsc_options)},
