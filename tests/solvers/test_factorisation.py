@@ -103,6 +103,26 @@ def test_a_null_pivot_without_pivoting_falls_back_to_pivoted_ldlt():
     solver.destroy()
 
 
+def test_cholesky_is_used_again_after_a_failed_one():
+    """A failed SYM = 1 factorisation (a null pivot) leaves PETSc's factor unusable (it skips
+    every later numeric factorisation while INFOG(1) < 0): the factor is made afresh, so new
+    values with the same pattern, SPD now, are factorised by Cholesky again."""
+    saddle = np.array([[0.0, 1.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0],
+                       [0.0, 0.0, 0.0, 2.0], [0.0, 0.0, 2.0, 0.0]])
+    spd = _with_eigenvalues([1.0, 2.0, 3.0, 4.0])
+    solver = _full_solve(saddle)
+    rhs = np.array([1.0, 2.0, 3.0, 4.0])
+    np.testing.assert_allclose(_solve(solver, rhs), np.linalg.solve(saddle, rhs), rtol=1e-12)
+    choice = solver.factor_choice
+    assert (choice.used, choice.fallbacks) == ("ldlt", 1)
+    idx = np.arange(4, dtype=PETSc.IntType)
+    solver.A.setValues(idx, idx, spd.ravel())
+    solver.A.assemble()
+    np.testing.assert_allclose(_solve(solver, rhs), np.linalg.solve(spd, rhs), rtol=1e-12)
+    assert (choice.used, choice.fallbacks, choice.negative_pivots) == ("cholesky", 1, 0)
+    solver.destroy()
+
+
 def test_an_inaccurate_unpivoted_solve_falls_back_to_pivoted_ldlt():
     """A tiny pivot (1e-13 next to O(1) couplings): the unpivoted factor completes with a
     negative pivot but its solve misses ||M x - b|| <= SOLVE_RTOL ||b|| (element growth);

@@ -270,6 +270,7 @@ class FactorChoice:
         self._operators: dict[int, int] = {}  # id(KSP) -> the handle of the M it was given
         self._M: PETSc.Mat | None = None
         self._verify = False  # the solves check their residual (solve)
+        self._root_set = 0  # the handle of the SYM = 1 factor given ICNTL(13) = 1
 
     @property
     def symmetric(self) -> bool:
@@ -289,6 +290,23 @@ class FactorChoice:
         M.setOption(PETSc.Mat.Option.SYMMETRIC, kind == "cholesky")
         if kind == "cholesky":
             M.setOption(PETSc.Mat.Option.SPD, spd)
+        if spd and M.getComm().getSize() > 1:
+            self._sequential_root(ksp)
+
+    def _sequential_root(self, ksp: PETSc.KSP) -> None:
+        """ICNTL(13) = 1 for a SYM = 1 factor on several ranks (unless the options set it):
+        there MUMPS factorises the root front by ScaLAPACK's Cholesky, which stops at the
+        first negative pivot (INFOG(1) = -40), where its own LDL^T (one rank, or the root on
+        one process) completes and counts them. Set on the factor before its analysis."""
+        pc = ksp.getPC()
+        key = (self._prefix or "") + "mat_mumps_icntl_13"
+        if PETSc.Options().hasName(key):
+            return
+        pc.setFactorSetUpSolverType()  # makes the factor (with M's SPD flag) if not yet
+        F = pc.getFactorMatrix()
+        if self._root_set != F.handle:
+            F.setMumpsIcntl(13, 1)
+            self._root_set = F.handle
 
     def _ldlt_ksp(self, M: PETSc.Mat) -> PETSc.KSP:
         """The second KSP (LDL^T with pivoting), with the user's MUMPS options."""
@@ -327,6 +345,12 @@ class FactorChoice:
         self._verify = info >= 0 and self.negative_pivots > 0
         self.indefinite += int(self._verify)
         if info < 0:
+            # a failed factorisation makes PETSc skip every later numeric one of this factor
+            # (MatFactorNumeric_MUMPS returns at once while INFOG(1) < 0): a fresh factor,
+            # with its analysis, at the next attempt
+            self._primary.reset()
+            self._operators.pop(id(self._primary), None)
+            self._primary.getPC().setFactorSolverType("mumps")
             self._fall_back()
 
     def _fall_back(self) -> None:
