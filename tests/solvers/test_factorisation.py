@@ -186,6 +186,18 @@ def test_model_file_factorisation_key():
         NewtonSpec(factorisation="pardiso")
 
 
+def test_model_file_key_reaches_newton_options():
+    from types import SimpleNamespace
+
+    from lambdamuscle.modelfile.build import newton_options
+    from lambdamuscle.modelfile.schema import NewtonSpec
+
+    for value in FACTORISATIONS:
+        spec = NewtonSpec(factorisation=value)
+        model = SimpleNamespace(spec=SimpleNamespace(analysis=SimpleNamespace(newton=spec)))
+        assert newton_options(model).factorisation == value
+
+
 def _events() -> dict[str, int]:
     return {name: int(PETSc.Log.Event(name).getPerfInfo()["count"])
             for name in ("MatCholFctrSym", "MatCholFctrNum", "MatLUFactorSym")}
