@@ -149,8 +149,26 @@ def test_an_inaccurate_unpivoted_solve_falls_back_to_pivoted_ldlt():
 
 
 def test_cholesky_only_fails_on_an_indefinite_matrix():
-    M = _with_eigenvalues([-1.0, 1.0, 2.0, 3.0])
-    solver = _full_solve(M, "cholesky")
+    """factorisation = "cholesky": a null pivot fails the factorisation (PETSc.Error, a failed
+    Newton iteration); the next one, SPD values on the same pattern, succeeds (the failed
+    factor was dropped)."""
+    saddle = np.array([[0.0, 1.0, 0.0, 0.0], [1.0, 0.0, 0.0, 0.0],
+                       [0.0, 0.0, 0.0, 2.0], [0.0, 0.0, 2.0, 0.0]])
+    solver = _full_solve(saddle, "cholesky")
+    with pytest.raises(PETSc.Error):
+        solver.factorise()
+    spd = _with_eigenvalues([1.0, 2.0, 3.0, 4.0])
+    idx = np.arange(4, dtype=PETSc.IntType)
+    solver.A.setValues(idx, idx, spd.ravel())
+    solver.A.assemble()
+    rhs = np.ones(4)
+    np.testing.assert_allclose(_solve(solver, rhs), np.linalg.solve(spd, rhs), rtol=1e-12)
+    assert solver.factor_choice.used == "cholesky"
+    solver.destroy()
+
+
+def test_cholesky_only_refuses_negative_pivots():
+    solver = _full_solve(_with_eigenvalues([-1.0, 1.0, 2.0, 3.0]), "cholesky")
     with pytest.raises(PETSc.Error):
         solver.factorise()
     solver.destroy()

@@ -328,6 +328,8 @@ class FactorChoice:
             self._prepare(self._primary, M, "lu", False)
             self.ksp, self.used = self._primary, "lu"
             info, self.negative_pivots = _set_up(self._primary)
+            if info < 0:
+                self._discard(self._primary)
             return
         spd = self.factorisation in ("auto", "cholesky")
         self._prepare(self._primary, M, "cholesky", spd)
@@ -335,6 +337,8 @@ class FactorChoice:
         self.used = "cholesky" if spd else "ldlt"
         if self.factorisation != "auto":
             info, self.negative_pivots = _set_up(self._primary)
+            if info < 0:
+                self._discard(self._primary)
             if spd and (info < 0 or self.negative_pivots > 0):
                 raise PETSc.Error(71)  # (MUMPS's global figures: the same on every rank)
             return
@@ -345,13 +349,16 @@ class FactorChoice:
         self._verify = info >= 0 and self.negative_pivots > 0
         self.indefinite += int(self._verify)
         if info < 0:
-            # a failed factorisation makes PETSc skip every later numeric one of this factor
-            # (MatFactorNumeric_MUMPS returns at once while INFOG(1) < 0): a fresh factor,
-            # with its analysis, at the next attempt
-            self._primary.reset()
-            self._operators.pop(id(self._primary), None)
-            self._primary.getPC().setFactorSolverType("mumps")
+            self._discard(self._primary)
             self._fall_back()
+
+    def _discard(self, ksp: PETSc.KSP) -> None:
+        """Drop ``ksp``'s failed factor: PETSc skips every later numeric factorisation of a
+        MUMPS factor whose INFOG(1) < 0 (seen: one failure made all later ones fail), so
+        the next factorisation makes a fresh one, with its analysis."""
+        ksp.reset()
+        self._operators.pop(id(ksp), None)
+        ksp.getPC().setFactorSolverType("mumps")
 
     def _fall_back(self) -> None:
         """M factorised again as LDL^T with pivoting (SYM = 2), which is used from now on
@@ -362,7 +369,9 @@ class FactorChoice:
         self.fallbacks += 1
         self._verify = False
         self.ksp, self.used = ldlt, "ldlt"
-        _, self.negative_pivots = _set_up(ldlt)
+        info, self.negative_pivots = _set_up(ldlt)
+        if info < 0:
+            self._discard(ldlt)
 
     def solve(self, b: PETSc.Vec, x: PETSc.Vec) -> int:
         """x = M^-1 b with the last factorisation; the KSP's converged reason. A solve with
