@@ -8,6 +8,10 @@ muscle cube or of the Badin face (or the whole K), in one process.
     .venv/bin/mpiexec -n 2 .venv/bin/python benchmarks/factorisation.py --case face-dfm \
         --variant cholesky --variant cholesky:35=2,cntl7=1e-8
 
+``--ab ldlt,auto --t-end 0.3 --repeats 2`` instead runs the cube's first steps by Newton
+with each ``NewtonOptions.factorisation`` in turns: CPU time per Newton iteration, the factor
+time per iteration, fallbacks, the answers' difference.
+
 ``--newton 35=2,cntl7=1e-8`` instead runs the cube's step twice by Newton, with the exact
 factor and with these controls in ``NewtonOptions.petsc_options``: iterations, residual
 norms, CPU time and the solutions' relative difference.
@@ -51,6 +55,40 @@ from lambdamuscle.bench import machine
 from lambdamuscle.bench.cube import cube_problem
 from lambdamuscle.solvers.linear import asymmetry
 from lambdamuscle.solvers.stepping import StepControl, run_steps
+
+
+def dgemm_rate(sizes=(256, 512, 1024, 2048, 4096), seconds: float = 0.5) -> dict:
+    """GFlop/s of C = A B (n x n, double) with the OpenBLAS that PETSc and MUMPS link
+    (dolfinx_solver/lib/libopenblas.so.0, cblas_dgemm), one thread: the best of the calls
+    made in ``seconds`` per size, 2 n^3 flops a call. The hardware's rate for MUMPS's
+    dense kernels (its fronts are dense blocks of ~100-3000 rows)."""
+    import ctypes
+    import glob
+    import os
+
+    import numpy as np
+    import petsc4py
+
+    site = os.path.dirname(os.path.dirname(petsc4py.__file__))
+    lib = ctypes.CDLL(glob.glob(os.path.join(site, "dolfinx_solver", "lib",
+                                             "libopenblas.so*"))[0])
+    out = {}
+    for n in sizes:
+        a, b = np.random.default_rng(0).random((2, n, n))
+        c = np.zeros((n, n))
+        p = [x.ctypes.data_as(ctypes.c_void_p) for x in (a, b, c)]
+        args = (101, 111, 111, n, n, n, ctypes.c_double(1.0), p[0], n, p[1], n,
+                ctypes.c_double(0.0), p[2], n)  # row-major, no transposes
+        best, t_end = float("inf"), time.perf_counter() + seconds
+        while time.perf_counter() < t_end or best == float("inf"):
+            t0 = time.perf_counter()
+            lib.cblas_dgemm(*args)
+            best = min(best, time.perf_counter() - t0)
+        out[str(n)] = 2.0 * n ** 3 / best / 1e9
+    if np.abs(c - a @ b).max() > 1e-8 * n:  # the last size: the call computed A B
+        raise RuntimeError("cblas_dgemm gave a wrong product")
+    return out
+
 
 ORDERINGS = {"amd": 0, "amf": 2, "scotch": 3, "pord": 4, "metis": 5, "qamd": 6, "auto": 7}
 
@@ -134,6 +172,9 @@ def time_variant(M, rhs, kind: str, ordering: str | None, comm, tag: str,
            "negative_pivots": int(F.getMumpsInfog(12)),
            "delayed_pivots": int(F.getMumpsInfog(13)),
            "flops_factorisation": float(F.getMumpsRinfog(3)),
+           # RINFOG(3) (all ranks) over the numeric factorisation's wall / summed CPU time
+           "gflops_numeric": float(F.getMumpsRinfog(3)) / mx(t4 - t3) / 1e9,
+           "gflops_per_cpu_s": float(F.getMumpsRinfog(3)) / sm(c4 - c3) / 1e9,
            "reason": int(ksp.getConvergedReason())}
     sol = x.copy()
     for obj in (ksp, A, x):
@@ -175,23 +216,82 @@ def newton_check(n: int, variant: str, comm) -> dict:
     return out
 
 
+def factorisation_ab(n: int, kinds: list[str], t_end: float, rounds: int, comm) -> dict:
+    """The cube's first ``t_end`` (steps of 0.1) by Newton with each of ``kinds``
+    (NewtonOptions.factorisation), in turns, ``rounds`` times, in this process: iterations,
+    CPU time of the stepping loop summed over ranks (less load-sensitive than the wall
+    time) per Newton iteration, Newton's factor time per iteration (wall), the SYM = 2
+    fallbacks and indefinite factors, and the final w's difference from the first kind's."""
+    out: dict = {k: [] for k in kinds}
+    first = None
+    for rnd in range(rounds):
+        for kind in kinds:
+            pr = cube_problem(n, comm)
+            pr.newton_options.factorisation = kind
+            pr.build()
+            c0, t0 = time.process_time(), time.perf_counter()
+            summary = run_steps(pr, StepControl(t_end=t_end, dt=0.1, dt_max=0.1))
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+            its = int(sum(st.iterations for st in summary.steps))
+            factor = sum(st.newton.timings["factor"] for st in summary.steps)
+            choice = pr._solver.linear.factor_choice
+            w = pr.w.x.petsc_vec.copy()
+            if first is None:
+                first = w.copy()
+            w.axpy(-1.0, first)
+            r = {"iterations": its,
+                 "cpu_per_iteration_s_all_ranks": float(comm.allreduce(cpu, op=MPI.SUM)) / its,
+                 "wall_per_iteration_s": float(comm.allreduce(wall, op=MPI.MAX)) / its,
+                 "factor_per_iteration_s": float(comm.allreduce(factor, op=MPI.MAX)) / its,
+                 "used_last": choice.used, "fallbacks": int(choice.fallbacks),
+                 "indefinite_factors": int(choice.indefinite),
+                 "difference_from_first": w.norm() / first.norm(),
+                 "load_average": machine.load_average()}
+            out[kind].append(r)
+            if comm.rank == 0:
+                print(f"round {rnd} {kind}: {its} it., CPU/it "
+                      f"{r['cpu_per_iteration_s_all_ranks']:.3f} s, wall/it "
+                      f"{r['wall_per_iteration_s']:.3f} s, factor/it "
+                      f"{r['factor_per_iteration_s']:.3f} s, fallbacks {r['fallbacks']}, "
+                      f"indefinite {r['indefinite_factors']}, diff {r['difference_from_first']:.1e}"
+                      f", load {r['load_average']}", flush=True)
+            w.destroy()
+    return out
+
+
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--case", default=None,
                    help="face-dfm or face-hill (the face's S); default the cube of --n")
     p.add_argument("--t-end", type=float, default=0.05,
-                   help="face: the protrusion before the tangent is taken")
+                   help="face: the protrusion before the tangent is taken; --ab: the cube's "
+                   "pseudo-time (0.3: 3 of its 10 steps)")
     p.add_argument("--variant", action="append", default=[])
     p.add_argument("--n", type=int, default=20)
     p.add_argument("--repeats", type=int, default=2)
     p.add_argument("--orderings", default="auto,metis,amd,pord,scotch,qamd,amf")
     p.add_argument("--matrix", choices=("condensed", "full"), default="condensed")
     p.add_argument("--json", default=None)
+    p.add_argument("--ab", default=None, metavar="KIND,KIND",
+                   help="e.g. ldlt,auto: the cube's first --t-end by Newton with these "
+                   "NewtonOptions.factorisation values in turns (--repeats rounds)")
+    p.add_argument("--dgemm", action="store_true",
+                   help="also time OpenBLAS's dgemm (one thread) for the hardware's rate")
     p.add_argument("--newton", default=None, metavar="ICNTL/CNTL",
                    help="e.g. 35=2,cntl7=1e-8: the cube's step by Newton with these MUMPS "
                    "controls against the exact factor (instead of the factor variants)")
     args = p.parse_args()
     comm = MPI.COMM_WORLD
+    if args.ab:
+        res = {"case": f"cube-{args.n}", "ranks": comm.size, "t_end": args.t_end,
+               "load_average_start": machine.load_average(),
+               "runs": factorisation_ab(args.n, args.ab.split(","), args.t_end, args.repeats,
+                                        comm)}
+        res |= {"machine": machine.describe(), "load_average_end": machine.load_average()}
+        if comm.rank == 0 and args.json:
+            Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+            Path(args.json).write_text(json.dumps(res, indent=1))
+        return
     if args.newton:
         res = newton_check(args.n, args.newton, comm)
         res |= {"case": f"cube-{args.n}", "ranks": comm.size, "machine": machine.describe(),
@@ -249,10 +349,16 @@ def main() -> None:
                       f"{r['factor_mb_all_ranks']} MB, entries {r['factor_entries']} "
                       f"(BLR {r['factor_entries_blr']}), ordering {r['ordering_used']}, "
                       f"diff {r['difference_from_first']:.1e}, res {r['residual']:.1e}, "
+                      f"{r['flops_factorisation'] / 1e9:.2f} GFlop: "
+                      f"{r['gflops_per_cpu_s']:.1f} GFlop/s CPU, "
                       f"load {machine.load_average()}", flush=True)
     best = {k: {key: (min(x[key] for x in v) if key.endswith("_s") else v[-1][key])
                 for key in v[-1]} for k, v in res.items() if "error" not in v[-1]}
+    gemm = dgemm_rate() if args.dgemm and comm.rank == 0 else None
+    if gemm is not None:
+        print("dgemm GFlop/s (one thread):", {k: round(v, 1) for k, v in gemm.items()})
     out = {"case": args.case or f"cube-{args.n}", "n": args.n, "ranks": comm.size,
+           "dgemm_gflops_one_thread": gemm,
            "load_average_start": load_start, "matrix": args.matrix,
            "unknowns": M.getSize()[0], "asymmetry": asymmetry(M),
            "machine": machine.describe(), "load_average_end": machine.load_average(),
