@@ -65,6 +65,36 @@ def test_increment_test_reports_its_figures_when_it_fails():
     assert "||du||" in res.reason and "energy" in res.reason
 
 
+def test_absolute_floors_accept_updates_below_them():
+    """dtol_abs / etol_abs: with relative tolerances no solve can meet (dtol 1e-14, etol
+    1e-30), the floors alone end the iteration, at the first update whose size and work are
+    below them; the update before it was above one of them, and a floor of 0 (the default)
+    leaves the relative tests in force."""
+    strict = dict(convergence="increment", dtol=1e-14, etol=1e-30, atol=0.0, stol=0.0,
+                  max_iterations=12)
+    pr = _block(NewtonOptions(**strict, dtol_abs=1e-9, etol_abs=1e-12))
+    pr.set_time(0.5)
+    res = pr.solve()
+    assert res.converged, res.reason
+    assert res.update_norms[-1] <= 1e-9 and res.energy_norms[-1] <= 1e-12
+    assert res.update_norms[-2] > 1e-9 or res.energy_norms[-2] > 1e-12
+    assert res.iterations < 12
+    pr0 = _block(NewtonOptions(**{**strict, "max_iterations": 3}))
+    pr0.set_time(0.5)
+    assert not pr0.solve().converged
+
+
+def test_floor_options_are_model_file_keys():
+    from lambdamuscle.modelfile.schema import NewtonSpec
+
+    n = NewtonSpec(dtol_abs="0.1 um", etol_abs=1e-9)
+    assert n.dtol_abs == pytest.approx(1e-7) and n.etol_abs == 1e-9
+    with pytest.raises(ValueError, match="dtol_abs"):
+        NewtonSpec(dtol_abs=-1.0)
+    with pytest.raises(ValueError, match="NewtonOptions.etol_abs"):
+        NewtonOptions(etol_abs=float("nan"))
+
+
 @pytest.mark.parametrize("field,value", [("convergence", "energy"), ("dtol", 0.0),
                                          ("etol", float("nan")), ("linearised_rtol", -1.0),
                                          ("linearised_accept", "sometimes")])

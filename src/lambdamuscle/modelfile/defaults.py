@@ -171,6 +171,8 @@ convergence = "residual"    # |R| <= rtol |R_ref| | "increment": ||du|| <= dtol 
                             # |du . R| <= etol |du_1 . R_0| (FEBio's tests)
 dtol = 1e-3                 # "increment": displacement increment tolerance
 etol = 1e-2                 # "increment": energy tolerance
+dtol_abs = 0.0              # "increment": floors (m, J) of the two tests: ||du|| <=
+etol_abs = 0.0              # max(dtol ||u - u_n||, dtol_abs), |du . R| <= max(etol ..., etol_abs)
 linearised_step = false     # accept a step after one update when |R_1| <= linearised_rtol |R_0|
 linearised_rtol = 1e-2
 linearised_accept = "first"  # "any": the same test accepts a step after a later update too

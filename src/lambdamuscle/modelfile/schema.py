@@ -285,6 +285,9 @@ class NewtonSpec(Strict):
     convergence: Literal["residual", "increment"] = "residual"
     dtol: Q("dimensionless", gt=0) = 1e-3
     etol: Q("dimensionless", gt=0) = 1e-2
+    #: absolute floors of the increment and energy tests (NewtonOptions)
+    dtol_abs: Q("length", ge=0) = 0.0
+    etol_abs: Q("dimensionless", ge=0) = 0.0  # J
     linearised_step: bool = False
     linearised_rtol: Q("dimensionless", gt=0) = 1e-2
     linearised_accept: Literal["first", "any"] = "first"

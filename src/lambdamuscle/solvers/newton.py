@@ -55,6 +55,15 @@ Convergence tests (``NewtonOptions.convergence``):
 
   both, once the Dirichlet values hold (``atol`` still accepts a residual that is
   already zero). No residual at the unpredicted start is needed for a reference.
+  Absolute floors ``dtol_abs`` (m) and ``etol_abs`` (J), 0 by default: ||du_k|| <=
+  max(dtol ||u_k - u_n||, dtol_abs) and |du_k . R(w_k)| <= max(etol |du_1 . R(w_0)|,
+  etol_abs). Where nothing moves (a held posture) both references shrink with the step's
+  own first update, and the relative tests then ask for updates far below any length that
+  matters (the closure gesture's hold: a first work of ~1e-9 J, a residual cycling at
+  ~4e-3 N under updates of tens of nm). A documented rule for the floors: dtol_abs = a
+  displacement delta well below the tolerance that matters (no node's update exceeds
+  delta when ||du|| <= delta), and etol_abs = k delta^2 A, the work of the stiffest
+  penalty k (Pa/m) on the area A (m^2) it acts on over that delta.
 
 Linearised step (``NewtonOptions.linearised_step``, opt-in; as ArtiSynth steps the face): a
 step is accepted after its first update when |R(w_1)| <= ``linearised_rtol`` |R(w_0)| (w_0
@@ -158,6 +167,11 @@ class NewtonOptions:
     dtol: float = 1e-3
     #: with "increment": |du_k . R(w_k)| <= etol |du_1 . R(w_0)|
     etol: float = 1e-2
+    #: with "increment": absolute floors of the two tests (m, 2-norm of the update over the
+    #: displacement dofs; J): ||du_k|| <= max(dtol ||u_k - u_n||, dtol_abs) and
+    #: |du_k . R(w_k)| <= max(etol |du_1 . R(w_0)|, etol_abs); 0: none (module docstring)
+    dtol_abs: float = 0.0
+    etol_abs: float = 0.0
     #: accept a step after one update when |R(w_1)| <= linearised_rtol |R(w_0)|
     linearised_step: bool = False
     linearised_rtol: float = 1e-2
@@ -185,7 +199,7 @@ class NewtonOptions:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0.0):
                 raise ValueError(f"NewtonOptions.{name} = {v} must be finite and > 0")
-        for name in ("rtol", "atol", "stol"):
+        for name in ("rtol", "atol", "stol", "dtol_abs", "etol_abs"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0.0):
                 raise ValueError(f"NewtonOptions.{name} = {v} must be finite and >= 0")
@@ -600,8 +614,8 @@ class NewtonSolver:
                 return True
             if not increment:
                 return free <= o.rtol * ref
-            return (inc["du"] <= o.dtol * inc["total"]
-                    and inc["energy"] <= o.etol * inc["energy0"])
+            return (inc["du"] <= max(o.dtol * inc["total"], o.dtol_abs)
+                    and inc["energy"] <= max(o.etol * inc["energy0"], o.etol_abs))
 
         prediction = self._predict(reference=not increment and not o.linearised_step)
         free, fixed = self.assemble_residual()
