@@ -64,6 +64,20 @@ master's below -0.2, falling to 0 at 0) and it lies within ``search_radius`` of 
 shares keep the force continuous where a point slides off the other surface's edge (the
 lips' commissures); their own variation is left out of the tangent.
 
+Evaluation cost (every residual of Newton's iterations evaluates the contact): the
+candidate facets of a slave point (the 8 nearest centres) come from a kd-tree search that
+is kept while no point or facet centre has moved past a limit since it
+(:class:`~.contact_search.FacetSearch`: ``search_move`` h, and less where the kept
+candidates would not prove the nearest 8 among them: then the same candidates as a new
+search, exactly); the points whose nearest centre is farther than sqrt(radius^2 +
+(2 tol)^2) plus the facets' reach cannot take part and are not projected; the
+projections start from the last evaluation's closest points on the same facets
+(``warm_start``; the same points to round-off where the distance has one minimum on the
+facet, as for the mildly warped facets of a surface in contact: a strongly warped facet
+far from the point can have two, and a warm start may then end in the other one). Tests:
+the kept search and warm starts against a fresh search and cold projections over a
+sequence of states (tests/fem/test_contact_search.py).
+
 Parallel: the two surfaces are small; their facets, reference coordinates and global dofs are
 gathered on every rank, every rank evaluates the whole contact, and each adds only the rows
 of the residual and the tangent it owns (the same numbers on any number of ranks, up to the
@@ -85,10 +99,14 @@ import numpy as np
 from lambdamuscle._dolfinx import MPI, PETSc
 from lambdamuscle.fem.boundary import BoundaryError, Where
 from lambdamuscle.fem.contact_search import (
+    FacetSearch,
     candidate_pairs,
     closest_facets,
     facet_areas,
+    facet_reach,
+    nearest_of,
     nodal_normals,
+    project,
 )
 
 if TYPE_CHECKING:
@@ -99,6 +117,8 @@ if TYPE_CHECKING:
 FACING_RAMP = 0.2
 #: a point with at least this share is in full contact (on the other surface, facing it)
 FULL = 1.0 - 1e-12
+#: the search is redone once a surface point has moved this fraction of h (FacetSearch)
+SEARCH_MOVE = 0.25
 #: the contact laws of :class:`ContactPair`
 METHODS = ("augmented-lagrangian", "penalty")
 
@@ -240,6 +260,13 @@ class ContactSet:
         #: state had not changed
         self.evaluations = 0
         self.reused = 0
+        #: the candidate facets of the slave points are searched again once a point or a
+        #: facet centre has moved more than search_move * h since the last search
+        #: (:class:`~.contact_search.FacetSearch`; 0: a search at every evaluation)
+        self.search_move = SEARCH_MOVE
+        #: the projections start from the last evaluation's closest points on the same
+        #: facets (False: from the facets' centres)
+        self.warm_start = True
 
     # ------------------------------------------------------------------ set-up
     def build(self) -> None:
@@ -282,6 +309,11 @@ class ContactSet:
                 self._check_facing(pair, a, b, radius)
         self._bc_mask_setup()
         self._pattern_setup()
+        self._searches = [[FacetSearch(move=self.search_move * self._eps[i][1])
+                           for _ in self._passes(i)] for i in range(len(self.pairs))]
+        self._pass_masters = [[m for _, m, *_ in self._passes(i)]
+                              for i in range(len(self.pairs))]
+        self._last_proj = [[None for _ in self._passes(i)] for i in range(len(self.pairs))]
         self._built = True
         shapes = [[len(s.X) for s, *_ in self._passes(i)] for i in range(len(self.pairs))]
         if self._lam is None or [[len(v) for v in pair] for pair in self._lam] != shapes:
@@ -396,6 +428,54 @@ class ContactSet:
         self.comm.Allreduce(MPI.IN_PLACE, u, op=MPI.SUM)
         return u
 
+    def _closest(self, i: int, k: int, xs: np.ndarray, xm: np.ndarray, radius: float,
+                 tol: float):
+        """Pass k of pair i: each slave point's closest point on the master surface (the
+        best of the facets with the 8 nearest centres, as :func:`closest_facets`), for
+        the points that can touch: a point takes part only where |x_s - S| <
+        sqrt(radius^2 + (2 tol)^2) (|g_N| <= radius, tangential offset < 2 tol), and
+        |x_s - S| >= |x_s - c_F| - r_F for the facet's centre c_F and reach r_F
+        (:func:`facet_reach`), so the points whose nearest centre lies farther than that
+        bound plus r_F are left out (facet -1, g = inf, near False). Returns (facet, N, n,
+        d, g, near)."""
+        m = self._pass_masters[i][k]
+        Xf = xm[m.facets]
+        centres = Xf.mean(axis=1)
+        cand, cdist = self._searches[i][k].candidates(xs, centres)
+        reach = float(np.hypot(radius, 2.0 * tol)) * (1.0 + 1e-9) + \
+            facet_reach(Xf) * (1.0 + 1e-9)
+        near = cdist[:, 0] <= reach
+        sel = np.flatnonzero(near)
+        P = len(xs)
+        f = np.full(P, -1, dtype=np.int64)
+        N, n, d = np.zeros((P, 4)), np.zeros((P, 3)), np.zeros((P, 3))
+        g = np.full(P, np.inf)
+        if len(sel):
+            c = cand[sel]
+            kk = c.shape[1]
+            start = None
+            if self.warm_start:  # from the last projection onto the same facet
+                last = self._last_proj[i][k]
+                start = (np.zeros(c.shape), np.zeros(c.shape))
+                if last is not None and last[0].shape[1] == kk:
+                    lc, lxi, leta = last
+                    same = lc[sel] == c
+                    start[0][same], start[1][same] = lxi[sel][same], leta[sel][same]
+                start = (start[0].ravel(), start[1].ravel())
+            xi, eta, Nk, nk, dk, gk = project(np.repeat(xs[sel], kk, axis=0),
+                                              Xf[c.ravel()], start=start)
+            if self.warm_start:
+                keep = (np.full((P, kk), -1, dtype=np.int64), np.zeros((P, kk)),
+                        np.zeros((P, kk)))
+                keep[0][sel], keep[1][sel], keep[2][sel] = c, xi.reshape(-1, kk), \
+                    eta.reshape(-1, kk)
+                self._last_proj[i][k] = keep
+            best = nearest_of(np.linalg.norm(dk, axis=1).reshape(len(sel), kk))
+            pick = np.arange(len(sel)) * kk + best
+            f[sel] = c[np.arange(len(sel)), best]
+            N[sel], n[sel], d[sel], g[sel] = Nk[pick], nk[pick], dk[pick], gk[pick]
+        return f, N, n, d, g, near
+
     def update(self) -> None:
         """Evaluate every pass at the current state (collective). The search and the
         projections are redone only when the surfaces' displacements or the multipliers
@@ -423,18 +503,21 @@ class ContactSet:
             passes = []
             for k, (s, m, bs_, bm, w) in enumerate(self._passes(i)):
                 xs, xm = x[id(s)], x[id(m)]
-                f, _, _, N, n, d, g = closest_facets(xs, m.facets, xm)
+                f, N, n, d, g, near = self._closest(i, k, xs, xm, radius, tol)
                 ns = nodal_normals(s.facets, xs, len(xs))
-                tangential = np.linalg.norm(d - g[:, None] * n, axis=1)
-                cos = np.einsum("ij,ij->i", ns, n)
+                share = np.zeros(len(xs))
                 # the point's share: 1 on the master surface and facing it, going to 0
                 # continuously beyond its edge (tangential offset tol .. 2 tol) and as the
                 # normals turn (cos -FACING_RAMP .. 0), so no force jumps on or off
-                share = np.clip(2.0 - tangential / max(tol, 1e-300), 0.0, 1.0) * \
-                    np.clip(-cos / FACING_RAMP, 0.0, 1.0) * (np.abs(g) <= radius)
+                dn, gn, nn = d[near], g[near], n[near]
+                tangential = np.linalg.norm(dn - gn[:, None] * nn, axis=1)
+                cos = np.einsum("ij,ij->i", ns[near], nn)
+                share[near] = np.clip(2.0 - tangential / max(tol, 1e-300), 0.0, 1.0) * \
+                    np.clip(-cos / FACING_RAMP, 0.0, 1.0) * (np.abs(gn) <= radius)
                 valid = share > 0
                 # p = <lambda_N - eps g_N> (lambda_N = 0: the penalty)
-                raw = np.where(valid, np.maximum(self._lam[i][k] - eps * g, 0.0), 0.0)
+                raw = np.zeros(len(xs))
+                raw[valid] = np.maximum(self._lam[i][k][valid] - eps * g[valid], 0.0)
                 active = raw > 0
                 pressure = raw * share
                 passes.append(dict(slave=s, master=m, bc_s=bs_, bc_m=bm, weight=w,

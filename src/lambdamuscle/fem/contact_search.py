@@ -35,36 +35,87 @@ def shape_functions(xi: np.ndarray, eta: np.ndarray):
     return 0.25 * a * b, 0.25 * _XI * b, 0.25 * a * _ETA
 
 
-def project(x: np.ndarray, X: np.ndarray, iterations: int = 12):
+def bilinear_coefficients(X: np.ndarray):
+    """(a, b, c, d), each (P, 3), of facets X (P, 4, 3) written as
+    S(xi, eta) = a + b xi + c eta + d xi eta: a = sum X_i / 4, b = sum xi_i X_i / 4,
+    c = sum eta_i X_i / 4, d = sum xi_i eta_i X_i / 4 (so S_xi = b + d eta, S_eta = c + d xi,
+    S_xieta = d)."""
+    X0, X1, X2, X3 = X[:, 0], X[:, 1], X[:, 2], X[:, 3]
+    return (0.25 * (X0 + X1 + X2 + X3), 0.25 * (-X0 + X1 + X2 - X3),
+            0.25 * (-X0 - X1 + X2 + X3), 0.25 * (X0 - X1 + X2 - X3))
+
+
+def _dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return u[:, 0] * v[:, 0] + u[:, 1] * v[:, 1] + u[:, 2] * v[:, 2]
+
+
+def project(x: np.ndarray, X: np.ndarray, iterations: int = 30, xtol: float = 1e-13,
+            start: tuple[np.ndarray, np.ndarray] | None = None):
     """Closest points of points x (P, 3) on facets X (P, 4, 3), one facet a point.
+
+    Minimises f = |S(xi, eta) - x|^2 / 2 over the square from the facet's centre (or from
+    ``start`` = (xi0, eta0), e.g. the last projection of a point that moved little). Each
+    iteration takes the better (smaller f) of two candidates: Newton's step on r = 0
+    (module docstring) clamped to the square, and one sweep of exact minimisation along
+    xi, then eta (S is linear in each, so each is a convex quadratic in one variable,
+    minimised in closed form and clamped). The sweep never increases f, so the iteration
+    cannot cycle, and it finds a minimum on an edge of the square, where the clamped
+    Newton step does not; near an interior minimum Newton's step wins and converges
+    quadratically. A point stops once its iterate moved by at most ``xtol`` (in xi, eta);
+    the others go on, to ``iterations`` at most.
 
     Returns (xi (P,), eta (P,), N (P, 4), n (P, 3) unit normal, d (P, 3) = x - S, the gap
     g = d . n (P,))."""
     P = len(x)
-    xi = np.zeros(P)
-    eta = np.zeros(P)
-    cross = 0.25 * (X[:, 0] - X[:, 1] + X[:, 2] - X[:, 3])  # S_xieta
+    if start is None:
+        xi, eta = np.zeros(P), np.zeros(P)
+    else:
+        xi = np.clip(np.asarray(start[0], dtype=float), -1.0, 1.0)
+        eta = np.clip(np.asarray(start[1], dtype=float), -1.0, 1.0)
+    a, b, c, dd = bilinear_coefficients(X)
+    todo = np.arange(P)
+
+    def point(at, bt, ct, dt, xt, et):
+        return at + bt * xt[:, None] + ct * et[:, None] + dt * (xt * et)[:, None]
+
     for _ in range(iterations):
-        N, Nx, Ne = shape_functions(xi, eta)
-        S = np.einsum("pi,pij->pj", N, X)
-        Sx = np.einsum("pi,pij->pj", Nx, X)
-        Se = np.einsum("pi,pij->pj", Ne, X)
-        r = S - x
-        g1 = np.einsum("pj,pj->p", r, Sx)
-        g2 = np.einsum("pj,pj->p", r, Se)
-        h11 = np.einsum("pj,pj->p", Sx, Sx)
-        h22 = np.einsum("pj,pj->p", Se, Se)
-        h12 = np.einsum("pj,pj->p", Sx, Se) + np.einsum("pj,pj->p", r, cross)
+        if len(todo) == 0:
+            break
+        if len(todo) == P:
+            xt, et, at, bt, ct, dt, x_t = xi, eta, a, b, c, dd, x
+        else:
+            xt, et, at, bt, ct, dt, x_t = (xi[todo], eta[todo], a[todo], b[todo], c[todo],
+                                           dd[todo], x[todo])
+        Sx = bt + dt * et[:, None]
+        Se = ct + dt * xt[:, None]
+        r = point(at, bt, ct, dt, xt, et) - x_t
+        g1 = _dot(r, Sx)
+        g2 = _dot(r, Se)
+        h11 = _dot(Sx, Sx)
+        h22 = _dot(Se, Se)
+        h12 = _dot(Sx, Se) + _dot(r, dt)
         det = h11 * h22 - h12 * h12
         tiny = 1e-14 * (h11 * h22 + 1e-300)
         det = np.where(np.abs(det) > tiny, det, tiny)
-        dxi = (h22 * g1 - h12 * g2) / det
-        deta = (h11 * g2 - h12 * g1) / det
-        xi = np.clip(xi - dxi, -1.0, 1.0)
-        eta = np.clip(eta - deta, -1.0, 1.0)
-    N, Nx, Ne = shape_functions(xi, eta)
-    S = np.einsum("pi,pij->pj", N, X)
-    n = np.cross(np.einsum("pi,pij->pj", Nx, X), np.einsum("pi,pij->pj", Ne, X))
+        nxi = np.clip(xt - (h22 * g1 - h12 * g2) / det, -1.0, 1.0)
+        neta = np.clip(et - (h11 * g2 - h12 * g1) / det, -1.0, 1.0)
+        rn = point(at, bt, ct, dt, nxi, neta) - x_t
+        # the sweep: xi exactly at this eta, then eta exactly at that xi
+        cxi = np.clip(xt - g1 / np.maximum(h11, 1e-300), -1.0, 1.0)
+        rc = r + Sx * (cxi - xt)[:, None]
+        Se_c = ct + dt * cxi[:, None]
+        ceta = np.clip(et - _dot(rc, Se_c) / np.maximum(_dot(Se_c, Se_c), 1e-300), -1.0, 1.0)
+        rc = rc + Se_c * (ceta - et)[:, None]
+        newton = _dot(rn, rn) <= _dot(rc, rc)
+        nxi = np.where(newton, nxi, cxi)
+        neta = np.where(newton, neta, ceta)
+        moved = np.maximum(np.abs(nxi - xt), np.abs(neta - et))
+        xi[todo] = nxi
+        eta[todo] = neta
+        todo = todo[moved > xtol]
+    N, _, _ = shape_functions(xi, eta)
+    S = point(a, b, c, dd, xi, eta)
+    n = np.cross(b + dd * eta[:, None], c + dd * xi[:, None])
     ln = np.linalg.norm(n, axis=1)
     bad = ln < 1e-300
     if bad.any():  # a collapsed corner (triangle apex): the normal of the whole facet
@@ -74,7 +125,7 @@ def project(x: np.ndarray, X: np.ndarray, iterations: int = 12):
         ln[bad] = np.linalg.norm(nf, axis=1)
     n = n / np.where(ln > 0, ln, 1.0)[:, None]
     d = x - S
-    return xi, eta, N, n, d, np.einsum("pj,pj->p", d, n)
+    return xi, eta, N, n, d, _dot(d, n)
 
 
 def facet_normals(X: np.ndarray) -> np.ndarray:
@@ -121,10 +172,19 @@ def closest_facets(x: np.ndarray, facets: np.ndarray, X: np.ndarray, k: int = 8)
     P = len(x)
     xs = np.repeat(x, k, axis=0)
     xi, eta, N, n, d, g = project(xs, Xf[cand.ravel()])
-    dist = np.linalg.norm(d, axis=1).reshape(P, k)
-    best = np.argmin(dist, axis=1)
+    best = nearest_of(np.linalg.norm(d, axis=1).reshape(P, k))
     sel = np.arange(P) * k + best
     return cand[np.arange(P), best], xi[sel], eta[sel], N[sel], n[sel], d[sel], g[sel]
+
+
+def nearest_of(dist: np.ndarray, rtol: float = 1e-10) -> np.ndarray:
+    """Per row of distances (P, k) to the candidate facets (nearest centre first), the
+    column of the closest: the first of those within rtol of the row's smallest distance,
+    so a point whose closest point is an edge or corner shared by two facets (equal
+    distances up to round-off) takes the facet with the nearer centre, whatever the
+    round-off."""
+    dmin = dist.min(axis=1, keepdims=True)
+    return np.argmax(dist <= dmin * (1.0 + rtol), axis=1)
 
 
 def candidate_pairs(xs: np.ndarray, facets: np.ndarray, X: np.ndarray, radius: float
@@ -143,3 +203,77 @@ def candidate_pairs(xs: np.ndarray, facets: np.ndarray, X: np.ndarray, radius: f
         s_idx.extend([s] * len(fs))
         f_idx.extend(fs)
     return np.asarray(s_idx, dtype=np.int64), np.asarray(f_idx, dtype=np.int64)
+
+
+def facet_reach(X: np.ndarray) -> float:
+    """The largest distance (m) from a facet's centre to its nodes, over facets X (F, 4, 3):
+    every point of a bilinear facet (a convex combination of its nodes) lies within it of
+    the centre."""
+    if len(X) == 0:
+        return 0.0
+    return float(np.linalg.norm(X - X.mean(axis=1)[:, None, :], axis=2).max())
+
+
+class FacetSearch:
+    """The k facets with the nearest centres of each slave point (as :func:`closest_facets`
+    picks them), with the kd-tree search skipped while nothing has moved far.
+
+    A search at positions (x0, c0) (points, facet centres) keeps each point's K > k nearest
+    centres, at distances r_1 <= ... <= r_K. While every point and every centre lies within
+    m = min(``move``, min_p (r_K - r_k) / 4) of where it was at the search, a centre outside
+    the kept K was farther than r_k + 4 m then and is farther than r_k + 2 m now, while the
+    old k nearest are within r_k + 2 m now: the current k nearest are among the kept K, and
+    sorting the kept K by their current distances gives exactly the k a new search would
+    give. Past m, or with new surfaces (other sizes), the search is redone."""
+
+    def __init__(self, k: int = 8, kept: int = 24, move: float = 0.0):
+        if int(k) < 1 or int(kept) < int(k) or not (np.isfinite(move) and move >= 0.0):
+            raise ValueError(f"FacetSearch: k = {k}, kept = {kept}, move = {move}: k >= 1, "
+                             "kept >= k and a finite move >= 0 (m)")
+        self.k = int(k)
+        self.kept = int(kept)
+        #: the movement (m) past which the search is redone (0: a search every time)
+        self.move = float(move)
+        self._x0: np.ndarray | None = None
+        self.searches = 0
+        self.reused = 0
+
+    def _search(self, x: np.ndarray, c: np.ndarray) -> None:
+        K = int(min(self.kept, len(c)))
+        k = int(min(self.k, len(c)))
+        dist, idx = cKDTree(c).query(x, k=K)
+        dist = dist.reshape(len(x), K)
+        self._idx = idx.reshape(len(x), K)
+        if len(c) == K:  # every facet kept: valid for any movement
+            self._limit = np.inf
+        else:
+            self._limit = float(np.min(dist[:, K - 1] - dist[:, k - 1])) / 4.0 \
+                if len(x) else np.inf
+        self._limit = min(self._limit, self.move)
+        self._x0, self._c0 = x.copy(), c.copy()
+        self.searches += 1
+
+    def _moved(self, x: np.ndarray, c: np.ndarray) -> float:
+        dx = np.sqrt(np.max(_dot(x - self._x0, x - self._x0))) if len(x) else 0.0
+        dc = np.sqrt(np.max(_dot(c - self._c0, c - self._c0))) if len(c) else 0.0
+        return float(max(dx, dc))
+
+    def candidates(self, x: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(facet indices (P, k), centre distances (P, k)) of the k nearest centres c (F, 3)
+        of each point x (P, 3), nearest first."""
+        k = int(min(self.k, len(c)))
+        fresh = (self._x0 is None or self._x0.shape != x.shape or self._c0.shape != c.shape
+                 or not self._moved(x, c) <= self._limit)
+        if fresh:
+            self._search(x, c)
+        else:
+            self.reused += 1
+        idx = self._idx
+        diff = c[idx] - x[:, None, :]
+        dist = np.sqrt(np.einsum("pkj,pkj->pk", diff, diff))
+        if idx.shape[1] > k:
+            part = np.argpartition(dist, k - 1, axis=1)[:, :k]
+            idx = np.take_along_axis(idx, part, axis=1)
+            dist = np.take_along_axis(dist, part, axis=1)
+        order = np.argsort(dist, axis=1, kind="stable")
+        return np.take_along_axis(idx, order, axis=1), np.take_along_axis(dist, order, axis=1)
