@@ -149,7 +149,9 @@ def run_variant(law: str, t_end: float, newton: dict, contact: dict, comm,
                    active_points=int(sum(r["active_points"] for r in res.values())),
                    penetration_m=max((r["max_penetration_m"] for r in res.values()),
                                      default=0.0),
-                   linearised=bool(rec.newton.linearised) if rec.newton else False)
+                   linearised=bool(rec.newton.linearised) if rec.newton else False,
+                   measures={k: state["m"].get(k) for k in MEASURES},
+                   teeth_penetration_m=pen_teeth)
         steps.append(row)
         out_s[0] += time.perf_counter() - t0
 
@@ -164,6 +166,9 @@ def run_variant(law: str, t_end: float, newton: dict, contact: dict, comm,
            "failed_attempts": summary.failed_attempts, "steps": steps,
            "contact_evaluations": pr.contact.evaluations if pr.contact else 0,
            "contact_reused": pr.contact.reused if pr.contact else 0,
+           # the kd-tree candidate searches done and kept (FacetSearch), all passes
+           "contact_searches": _searches(pr, "searches"),
+           "contact_searches_kept": _searches(pr, "reused"),
            "answers": {**{k: m.get(k) for k in MEASURES},
                        "max_penetration_m": state["pen"],
                        "max_penetration_edge_m": state["pen_edge"],
@@ -175,6 +180,13 @@ def run_variant(law: str, t_end: float, newton: dict, contact: dict, comm,
                          ("all", lambda t: True, t_end))}
     pr._solver.destroy()
     return out
+
+
+def _searches(pr, what: str) -> int:
+    cs = pr.contact
+    if cs is None or not hasattr(cs, "_searches"):
+        return 0
+    return int(sum(getattr(s, what) for p in cs._searches for s in p))
 
 
 def _phase(steps: list[dict], simulated: float) -> dict:
@@ -191,14 +203,93 @@ def _phase(steps: list[dict], simulated: float) -> dict:
     return out
 
 
+def contact_replay(t_end: float, comm) -> dict:
+    """The contact evaluation alone: the closure DFM run to ``t_end`` records the lip
+    surfaces' displacements at every evaluation; those states are then evaluated again
+    (search, projection, nodal normals, both passes) with a fresh search and projections
+    from the facet centres at every state, and with the kept search and warm starts (the
+    defaults), 3 rounds each; CPU time per evaluation (this rank) and the largest difference
+    of the gaps of the points within h of the other surface."""
+    from lambdamuscle.fem.contact_search import FacetSearch, nodal_normals
+
+    model = _model("dfm", t_end, {}, {})
+    pr = prepare(model, comm).problem
+    pr.build()
+    cs = pr.contact
+    rec: list[np.ndarray] = []
+    gather = cs._gather_u
+
+    def spy(surface):
+        u = gather(surface)
+        rec.append(u.copy())
+        return u
+
+    cs._gather_u = spy
+    run_steps(pr, step_control(model))
+    cs._gather_u = gather
+    a, b = cs.surfaces[0]
+    states: list[tuple[np.ndarray, np.ndarray]] = []
+    for i in range(0, len(rec) - 1, 2):
+        if not states or not (np.array_equal(rec[i], states[-1][0])
+                              and np.array_equal(rec[i + 1], states[-1][1])):
+            states.append((rec[i], rec[i + 1]))
+    _, h, radius = cs._eps[0]
+    tol = cs.pairs[0].tangential_tolerance * h
+
+    def evaluate(kept: bool) -> list[np.ndarray]:
+        cs.warm_start = kept
+        cs._searches = [[FacetSearch(move=cs.search_move * h if kept else 0.0)
+                         for _ in cs._passes(0)]]
+        cs._last_proj = [[None for _ in cs._passes(0)]]
+        out = []
+        for ua, ub in states:
+            x = {id(a): a.X + ua, id(b): b.X + ub}
+            for k, (s, m, *_) in enumerate(cs._passes(0)):
+                _, _, _, _, g, near = cs._closest(0, k, x[id(s)], x[id(m)], radius, tol)
+                nodal_normals(s.facets, x[id(s)], len(s.X))
+                # the points within h of the other surface (those that can touch)
+                out.append(np.where(near & (np.abs(g) <= h), g, 0.0))
+        return out
+
+    out = {"t_end": t_end, "evaluations": len(states), "rounds": {}}
+    for _ in range(3):
+        for name, kept in (("fresh_search_cold_projection", False),
+                           ("kept_search_warm_projection", True)):
+            c0 = time.process_time()
+            gaps = evaluate(kept)
+            out["rounds"].setdefault(name, []).append(
+                (time.process_time() - c0) / len(states) * 1e3)
+            out.setdefault("gaps", {})[name] = gaps
+    ref, got = out["gaps"].pop("fresh_search_cold_projection"), out["gaps"].pop(
+        "kept_search_warm_projection")
+    out.pop("gaps")
+    out["max_gap_difference_m"] = float(max(np.abs(x - y).max() for x, y in
+                                            zip(ref, got, strict=True)))
+    out["cpu_ms_per_evaluation"] = {k: float(np.median(v)) for k, v in out["rounds"].items()}
+    out["searches"] = [int(s.searches) for s in cs._searches[0]]
+    out["searches_kept"] = [int(s.reused) for s in cs._searches[0]]
+    out["load_average_after"] = os.getloadavg()
+    return out
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--contact-replay", type=float, default=None, metavar="T",
+                   help="only time the contact evaluation over the states of a T s run "
+                        "(1 rank)")
     p.add_argument("--model", choices=("dfm", "hill"), default="dfm")
     p.add_argument("--t-end", type=float, default=1.0)
     p.add_argument("--variant", action="append", default=None)
     p.add_argument("--json", required=True)
     args = p.parse_args()
     comm = MPI.COMM_WORLD
+    if args.contact_replay is not None:
+        out = contact_replay(args.contact_replay, comm)
+        if comm.rank == 0:
+            print(json.dumps({k: v for k, v in out.items() if k != "rounds"}, default=float))
+            Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+            Path(args.json).write_text(json.dumps(out, indent=1, default=float))
+        return
     variants = [parse_variant(v) for v in (args.variant or ["default"])]
     result = {"model": args.model, "t_end": args.t_end, "ranks": comm.size,
               "load_average_start": os.getloadavg(), "variants": {}}
