@@ -54,7 +54,9 @@ A point in an edge ramp of the share below (0 < s < 1: past the other surface's 
 where the normals turn) keeps lambda_N = 0 and acts as a penalty s eps <-g_N>: there the
 "penetration" is the distance below the other surface's edge line, which no multiplier
 can remove (closure gesture, t = 0.147 s: 0.32 mm at s = 0.23, unchanged by 10 updates
-while lambda_N grew to 0.18 MPa); it is reported apart (``max_penetration_edge_m``).
+while lambda_N grew to 0.18 MPa, with the earlier projection, which stopped short of
+minima on a facet's edge; with the present one the closure DFM's largest edge-ramp value
+over 1 s is 0.031 mm); it is reported apart (``max_penetration_edge_m``).
 
 A point takes part (with a share s in [0, 1] of its pressure and stiffness) when its
 projection lies on the master surface (s = 1 for a tangential offset of x_s - S below
