@@ -1,5 +1,6 @@
 """The volumetric self-overlap measure: two blocks of one mesh pushed into each other by a
-known depth, a block that only deforms, wedges, and bad input."""
+known depth, a block that only deforms, a fold closed past its hinge (the face crossed
+shares a node with the node's ring), wedges, and bad input."""
 
 import numpy as np
 import pytest
@@ -78,6 +79,58 @@ def test_a_folded_block_is_found_overlapping_itself():
     assert r.max_depth == pytest.approx(0.001, rel=1e-6)
 
 
+@pytest.mark.parametrize("drop", [5e-5, 2e-4])
+def test_a_fold_closed_past_its_hinge(drop):
+    """Two cells joined at one edge, the hinge: A the 1 mm cube [0, 1]^3 mm, B above it,
+    its bottom face F running from the hinge (x = 1, z = 1 mm) to x = -0.5 mm at z = 1 mm -
+    ``drop`` (widening to y = -0.5 .. 1.5 mm there), its top 1 mm higher. A's top node
+    q = (0, 0, 1) mm lies inside B, at the distance drop / sqrt(1.5^2 + drop^2) (mm) from
+    the plane of F. F holds the hinge nodes,
+    which are in q's ring (A's nodes): the ring exclusion measures to B's far end instead."""
+    mm = 1e-3
+    a = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
+                  [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], dtype=float)
+    t = drop / mm
+    b_new = np.array([[-0.5, -0.5, 1 - t], [-0.5, 1.5, 1 - t],
+                      [1, 0, 2], [-0.5, -0.5, 2 - t], [-0.5, 1.5, 2 - t], [1, 1, 2]])
+    pts = np.vstack([a, b_new]) * mm
+    cells = np.array([[0, 1, 2, 3, 4, 5, 6, 7],
+                      [5, 8, 9, 6, 10, 11, 12, 13]])
+    md = MeshData(pts, cells, "hexahedron")
+    q = 4
+    exact = t / np.sqrt(1.5 ** 2 + t * t) * mm
+    r = overlap_depths(md, md.points, nodes=np.array([q]))
+    assert r.depth[0] == pytest.approx(exact, rel=1e-9)
+    assert r.cell[0] == 1
+    ring = overlap_depths(md, md.points, nodes=np.array([q]), exclude="ring")
+    assert ring.depth[0] == pytest.approx(0.5 * mm, rel=1e-9)  # B's far end, x = -0.5 mm
+
+
+@pytest.mark.parametrize("side", [1.0, -1.0])
+def test_a_warped_face_by_its_bilinear_centre(side):
+    """A 1 mm cube with its top face warped into a saddle (nodes 4 and 6 raised by w = 0.2
+    mm): the bilinear face's centre lies at z = 1 + w/2 mm, the diagonal 4-6's midpoint at
+    1 + w. A node of a second cube placed eps = 0.02 mm above that centre is outside the
+    bilinear face: the face-centred split says so, the diagonal split finds it inside; eps
+    below, both find it inside, the face-centred split within eps of the face."""
+    mm, w, eps = 1e-3, 0.2, 0.02
+    a = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0],
+                  [0, 0, 1 + w], [1, 0, 1], [1, 1, 1 + w], [0, 1, 1]], dtype=float)
+    z = 1 + w / 2 + side * eps
+    b = np.array([[0.5, 0.5, z], [1.5, 0.5, z], [1.5, 1.5, z], [0.5, 1.5, z],
+                  [0.5, 0.5, z + 1], [1.5, 0.5, z + 1], [1.5, 1.5, z + 1], [0.5, 1.5, z + 1]])
+    md = MeshData(np.vstack([a, b]) * mm, np.array([np.arange(8), 8 + np.arange(8)]),
+                  "hexahedron")
+    q = np.array([8])
+    centred = overlap_depths(md, md.points, nodes=q).depth[0]
+    diagonal = overlap_depths(md, md.points, nodes=q, split="diagonal").depth[0]
+    assert diagonal > 0.5 * (w / 2 - eps) * mm
+    if side > 0:
+        assert centred == 0.0
+    else:
+        assert 0.5 * eps * mm < centred <= eps * mm * (1 + 1e-9)
+
+
 def test_wedges_as_degenerate_hexahedra():
     # a wedge (a hexahedron with nodes 2 = 3 and 6 = 7) standing 0.2 mm into a block's top,
     # 2 mm or more from its sides
@@ -119,6 +172,10 @@ def test_bad_input_is_refused():
         overlap_depths(md, x)
     with pytest.raises(ValueError, match="node indices"):
         overlap_depths(md, md.points, nodes=np.array([len(md.points)]))
+    with pytest.raises(ValueError, match=r"exclude = 'cells'; allowed: 'faces', 'ring'"):
+        overlap_depths(md, md.points, exclude="cells")
+    with pytest.raises(ValueError, match=r"split = 'mid'; allowed: 'face-centred', 'diag"):
+        overlap_depths(md, md.points, split="mid")
 
 
 def test_exported_in_the_package_namespace():

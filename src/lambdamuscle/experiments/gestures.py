@@ -309,8 +309,9 @@ def lip_nodes(md) -> np.ndarray:
     return np.unique(np.concatenate(sets)) if sets else np.zeros(0, dtype=np.int64)
 
 
-#: overlaps below this (m) count as touching: the rest mesh itself has 9.4 um (node index
-#: 6038, a lower-lip contact node beside the right commissure, where the lips' surfaces meet)
+#: overlaps below this (m) count as touching: the rest mesh itself has 8.3 um (node index
+#: 1631, a lower-lip contact node, where the lips' surfaces meet; 9.4 um at node 6038 by the
+#: diagonal split of mesh/overlap.py)
 OVERLAP_TOUCHING = 1e-5
 
 

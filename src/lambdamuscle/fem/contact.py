@@ -56,6 +56,10 @@ where the normals turn) keeps lambda_N = 0 and acts as a penalty s eps <-g_N>: t
 can remove (closure gesture, t = 0.147 s: 0.32 mm at s = 0.23, unchanged by 10 updates
 while lambda_N grew to 0.18 MPa); it is reported apart (``max_penetration_edge_m``).
 
+Surfaces may share nodes (two surfaces of one body meeting at a fold, the lips'
+commissures): a shared node is not its own master, so it takes no part as a slave in
+either pass (share 0); it stays a node of the other surface's facets.
+
 A point takes part (with a share s in [0, 1] of its pressure and stiffness) when its
 projection lies on the master surface (s = 1 for a tangential offset of x_s - S below
 ``tangential_tolerance`` h, falling linearly to 0 at twice that: beyond the master's edge),
@@ -259,6 +263,7 @@ class ContactSet:
         geo_dofs = self._geometry_dofs()
         n_owned_facets = mesh.topology.index_map(mesh.topology.dim - 1).size_local
         self.surfaces: list[tuple[_Surface, _Surface]] = []
+        self._shared_nodes: dict = {}
         for pair in self.pairs:
             sides = []
             for where, facing, tag in ((pair.surface_a, pair.facing_a, "surface_a"),
@@ -432,6 +437,7 @@ class ContactSet:
                 # normals turn (cos -FACING_RAMP .. 0), so no force jumps on or off
                 share = np.clip(2.0 - tangential / max(tol, 1e-300), 0.0, 1.0) * \
                     np.clip(-cos / FACING_RAMP, 0.0, 1.0) * (np.abs(g) <= radius)
+                share[self._shared(s, m)] = 0.0  # a node is not its own master
                 valid = share > 0
                 # p = <lambda_N - eps g_N> (lambda_N = 0: the penalty)
                 raw = np.where(valid, np.maximum(self._lam[i][k] - eps * g, 0.0), 0.0)
@@ -442,6 +448,15 @@ class ContactSet:
                                    share=share, pressure=pressure, raw=raw,
                                    force=pressure * w * s.area))
             self.state.append(passes)
+
+    def _shared(self, s: _Surface, m: _Surface) -> np.ndarray:
+        """Which slave nodes of ``s`` are nodes of the master ``m`` too (surfaces that meet
+        at a fold): they take no part in that pass (kept from the first call)."""
+        cache = self.__dict__.setdefault("_shared_nodes", {})
+        key = (id(s), id(m))
+        if key not in cache:
+            cache[key] = np.isin(s.gdofs[:, 0], m.gdofs[:, 0])
+        return cache[key]
 
     # ------------------------------------------------------------------ augmented Lagrangian
     @property
