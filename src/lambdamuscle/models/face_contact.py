@@ -15,10 +15,11 @@ within ``SLIT_REACH`` of a face of the other lip.
 
 The commissures (:func:`extend_over_commissures`, applied to either source): the PLY
 surfaces end about a face short of each other at the corners of the mouth, where a strip of
-exterior faces with nodes of neither set joins them. A node of one lip that slides past the
-other surface's edge there has no master facet (closure gesture, lower-lip nodes 6308 / 1920,
-0-based: 0.43-0.68 mm into the upper lip's tissue at 0.4 s). Each surface is grown over that
-strip, ring by ring (``CORNER_RINGS``): ring k adds the exterior faces F that
+exterior faces with nodes of neither set joins them and folds round the corner. A node of
+one lip that slides past the other surface's edge there has no master facet (closure
+gesture, lower-lip nodes 6308 / 1920, 0-based, 0.10-0.17 mm into the tissue at 0.25-0.4 s).
+Each surface is grown over that strip, ring by ring (``CORNER_RINGS``): ring k adds the
+exterior faces F that
 
 - share a node with the lip's set S (as grown so far) and have a node outside it,
 - have no node in the other lip's set O (as grown so far),
@@ -32,16 +33,16 @@ faces holding it are added to neither.
 
 That leaves the fold at each commissure, where the two grown surfaces meet: exterior faces
 with all their nodes in S_upper u S_lower and some in each (the Badin face: 11 a side, all
-facing down, n_z -0.22 .. -0.97). A node of one lip that closes the fold crosses these faces
-(closure: lower-lip node 6308 entered the cell behind faces {6351, 6352, 6314, 6377} and
-{6348, 6201, 6314, 6352}, 0.04 mm at 0.25 s, 0.09 mm at 0.4 s). With ``fold = True`` each
-such face facing a lip's way (upper: n_z < -``CORNER_FACING``, lower: > ) joins that lip's
-surface, and its nodes of the other lip (the fold line) are then in both sets. A shared node
-is inert in both passes of the contact: its closest point on the other surface is itself
-(a vertex of a facet there), so g_N = 0 and it carries no pressure; its neighbours on either
-side of the fold have master facets over the fold. The sets before the extension stay
-available as ``upper_lip_ply`` / ``lower_lip_ply`` (or ``upper_lip_slit`` /
-``lower_lip_slit``).
+facing down, n_z -0.22 .. -0.97; 10 a side past the facing threshold). A node of one lip
+that closes the fold crosses these faces (closure: lower-lip node 6308 entered the cell
+behind faces {6351, 6352, 6314, 6377} and {6348, 6201, 6314, 6352}, 0.04 mm at 0.25 s,
+0.09 mm at 0.4 s). With ``fold = True`` each such face facing a lip's way (upper: n_z <
+-``CORNER_FACING``, lower: > ) joins that lip's surface, and its nodes of the other lip (the
+fold line) are then in both sets. A node of both surfaces is not its own master: the
+contact leaves it out as a slave in both passes (:mod:`lambdamuscle.fem.contact`); its
+neighbours on either side of the fold have master facets over the fold. The sets before
+the extension stay available as ``upper_lip_ply`` / ``lower_lip_ply`` (or
+``upper_lip_slit`` / ``lower_lip_slit``).
 """
 
 from __future__ import annotations
