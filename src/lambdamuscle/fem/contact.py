@@ -58,6 +58,10 @@ while lambda_N grew to 0.18 MPa, with the earlier projection, which stopped shor
 minima on a facet's edge; with the present one the closure DFM's largest edge-ramp value
 over 1 s is 0.031 mm); it is reported apart (``max_penetration_edge_m``).
 
+Surfaces may share nodes (two surfaces of one body meeting at a fold, the lips'
+commissures): a shared node is not its own master, so it takes no part as a slave in
+either pass (share 0); it stays a node of the other surface's facets.
+
 A point takes part (with a share s in [0, 1] of its pressure and stiffness) when its
 projection lies on the master surface (s = 1 for a tangential offset of x_s - S below
 ``tangential_tolerance`` h, falling linearly to 0 at twice that: beyond the master's edge),
@@ -288,6 +292,7 @@ class ContactSet:
         geo_dofs = self._geometry_dofs()
         n_owned_facets = mesh.topology.index_map(mesh.topology.dim - 1).size_local
         self.surfaces: list[tuple[_Surface, _Surface]] = []
+        self._shared_nodes: dict = {}
         for pair in self.pairs:
             sides = []
             for where, facing, tag in ((pair.surface_a, pair.facing_a, "surface_a"),
@@ -516,6 +521,7 @@ class ContactSet:
                 cos = np.einsum("ij,ij->i", ns[near], nn)
                 share[near] = np.clip(2.0 - tangential / max(tol, 1e-300), 0.0, 1.0) * \
                     np.clip(-cos / FACING_RAMP, 0.0, 1.0) * (np.abs(gn) <= radius)
+                share[self._shared(s, m)] = 0.0  # a node is not its own master
                 valid = share > 0
                 # p = <lambda_N - eps g_N> (lambda_N = 0: the penalty)
                 raw = np.zeros(len(xs))
@@ -527,6 +533,15 @@ class ContactSet:
                                    share=share, pressure=pressure, raw=raw,
                                    force=pressure * w * s.area))
             self.state.append(passes)
+
+    def _shared(self, s: _Surface, m: _Surface) -> np.ndarray:
+        """Which slave nodes of ``s`` are nodes of the master ``m`` too (surfaces that meet
+        at a fold): they take no part in that pass (kept from the first call)."""
+        cache = self.__dict__.setdefault("_shared_nodes", {})
+        key = (id(s), id(m))
+        if key not in cache:
+            cache[key] = np.isin(s.gdofs[:, 0], m.gdofs[:, 0])
+        return cache[key]
 
     # ------------------------------------------------------------------ augmented Lagrangian
     @property
