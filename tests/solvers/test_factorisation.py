@@ -14,18 +14,10 @@ import pytest
 from lambdamuscle._dolfinx import MPI, PETSc
 from lambdamuscle.solvers.linear import FACTORISATIONS, FactorChoice, FullSolve
 from lambdamuscle.solvers.newton import DEFAULT_PETSC_OPTIONS, NewtonOptions
+from petsc_dense import dense_matrix as _matrix  # noqa: E402
+from petsc_dense import factorise_and_solve as _solve  # noqa: E402
 
 _prefixes = iter(range(10**6))
-
-
-def _matrix(dense: np.ndarray) -> PETSc.Mat:
-    n = dense.shape[0]
-    A = PETSc.Mat().createAIJ((n, n), comm=MPI.COMM_SELF)
-    A.setUp()
-    for i in range(n):
-        A.setValues(i, np.arange(n, dtype=PETSc.IntType), dense[i])
-    A.assemble()
-    return A
 
 
 def _full_solve(dense: np.ndarray, factorisation: str = "auto") -> FullSolve:
@@ -34,15 +26,6 @@ def _full_solve(dense: np.ndarray, factorisation: str = "auto") -> FullSolve:
     for k, v in DEFAULT_PETSC_OPTIONS.items():
         opts[prefix + k] = v
     return FullSolve(_matrix(dense), prefix, factorisation=factorisation)
-
-
-def _solve(solver: FullSolve, rhs: np.ndarray) -> np.ndarray:
-    b = solver.A.createVecLeft()
-    b.array[:] = rhs
-    x = b.duplicate()
-    solver.factorise()
-    assert solver.solve(b, x) > 0
-    return x.array.copy()
 
 
 def _with_eigenvalues(eigenvalues, seed: int = 5) -> np.ndarray:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from lambdamuscle._dolfinx import MPI, PETSc
+from lambdamuscle._dolfinx import PETSc
 from lambdamuscle.fem.boundary import Dirichlet
 from lambdamuscle.fem.fe_mesh import create_fe_mesh
 from lambdamuscle.fem.solid import MaterialRegion, SolidProblem
@@ -14,27 +14,10 @@ from lambdamuscle.materials import make_material
 from lambdamuscle.mesh.generators import box_mesh
 from lambdamuscle.solvers.linear import SYMMETRY_RTOL, FullSolve, asymmetry
 from lambdamuscle.solvers.newton import DEFAULT_PETSC_OPTIONS, NewtonOptions
+from petsc_dense import dense_matrix as _matrix  # noqa: E402
+from petsc_dense import factorise_and_solve as _solve  # noqa: E402
 
 _prefixes = iter(range(10**6))
-
-
-def _matrix(dense: np.ndarray) -> PETSc.Mat:
-    n = dense.shape[0]
-    A = PETSc.Mat().createAIJ((n, n), comm=MPI.COMM_SELF)
-    A.setUp()
-    for i in range(n):
-        A.setValues(i, np.arange(n, dtype=PETSc.IntType), dense[i])
-    A.assemble()
-    return A
-
-
-def _solve(solver: FullSolve, rhs: np.ndarray) -> np.ndarray:
-    b = solver.A.createVecLeft()
-    b.array[:] = rhs
-    x = b.duplicate()
-    solver.factorise()
-    assert solver.solve(b, x) > 0
-    return x.array.copy()
 
 
 def test_factor_choice_follows_the_symmetry_of_the_matrix():
