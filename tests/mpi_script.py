@@ -19,14 +19,23 @@ def mpiexec() -> str | None:
     return str(cand) if cand.exists() else shutil.which("mpiexec")
 
 
+def _path_with_tests() -> str:
+    """PYTHONPATH with this folder (tests/) first: a test file run as a script finds
+    ``petsc_dense`` and ``mpi_script`` as it does under pytest."""
+    here = str(Path(__file__).resolve().parent)
+    rest = os.environ.get("PYTHONPATH", "")
+    return here + (os.pathsep + rest if rest else "")
+
+
 def run_on_ranks(script: str | Path, nranks: int, out: Path, timeout: float = 240) -> dict:
     """The JSON that ``script`` writes to ``out`` when run on ``nranks`` ranks (one
-    OpenMP/BLAS thread each); skips the test where there is no mpiexec."""
+    OpenMP/BLAS thread each), with tests/ on its path (for the shared test helpers); skips the
+    test where there is no mpiexec."""
     launcher = mpiexec()
     if launcher is None:
         pytest.skip("no mpiexec beside the Python interpreter or on PATH")
     proc = subprocess.run([launcher, "-n", str(nranks), sys.executable, str(script), str(out)],
                           capture_output=True, text=True, timeout=timeout,
-                          env=dict(os.environ, OMP_NUM_THREADS="1"))
+                          env=dict(os.environ, OMP_NUM_THREADS="1", PYTHONPATH=_path_with_tests()))
     assert proc.returncode == 0, proc.stderr[-3000:]
     return json.loads(Path(out).read_text())
