@@ -16,6 +16,20 @@ time per iteration, fallbacks, the answers' difference.
 factor and with these controls in ``NewtonOptions.petsc_options``: iterations, residual
 norms, CPU time and the solutions' relative difference.
 
+PARDISO (MKL, ``NewtonOptions.direct_solver = "pardiso"``, solvers/pardiso.py) on the same
+S: ``--variant pardiso-spd`` (mtype 2, L L^T), ``pardiso-ldlt`` (mtype -2, Bunch-Kaufman
+pivoting), ``pardiso-lu`` (mtype 11), each ``[:threads=T,K=V,...]`` (K a 0-based iparm
+index), timed as MUMPS's variants (analysis + factorisation, numeric-only refactorisation,
+solve; iparm[17] factor entries, iparm[18] MFlop, iparm[22] negative pivots, MKL's memory
+iparm[14..16]), alternating with them:
+
+    .venv/bin/python benchmarks/factorisation.py --n 20 --repeats 3 --variant spd \
+        --variant cholesky --variant pardiso-spd --variant pardiso-ldlt \
+        --variant pardiso-spd:threads=2 --json out/pardiso_factor.json
+
+and ``--ab auto,auto@pardiso`` runs Newton with each direct solver in turns
+(``KIND@SOLVER``: NewtonOptions.factorisation @ direct_solver).
+
 ``--variant KIND[:KEY=VALUE,...]`` (repeatable; KIND ``lu``, ``cholesky`` (the matrix
 flagged symmetric: MUMPS SYM = 2, LDL^T with pivoting, what Newton uses) or ``spd``
 (flagged positive definite too: SYM = 1, LDL^T without pivoting); KEY an ICNTL
@@ -93,11 +107,22 @@ def dgemm_rate(sizes=(256, 512, 1024, 2048, 4096), seconds: float = 0.5) -> dict
 ORDERINGS = {"amd": 0, "amf": 2, "scotch": 3, "pord": 4, "metis": 5, "qamd": 6, "auto": 7}
 
 
+PARDISO_KINDS = {"pardiso-spd": 2, "pardiso-ldlt": -2, "pardiso-lu": 11}
+
+
 def parse_variant(text: str) -> tuple[str, dict, dict]:
-    """``KIND[:N=V,cntlN=V,...]`` -> (kind, {icntl N: int}, {cntl N: float})."""
+    """``KIND[:N=V,cntlN=V,...]`` -> (kind, {icntl N: int}, {cntl N: float}); for a
+    PARDISO kind ({iparm index: int} with "threads", {})."""
     kind, _, rest = text.partition(":")
-    if kind not in ("lu", "cholesky", "spd"):
-        raise SystemExit(f"--variant {text!r}: the kind must be lu, cholesky or spd")
+    if kind not in ("lu", "cholesky", "spd", *PARDISO_KINDS):
+        raise SystemExit(f"--variant {text!r}: the kind must be lu, cholesky, spd or "
+                         f"{', '.join(PARDISO_KINDS)}")
+    if kind in PARDISO_KINDS:
+        conf: dict = {}
+        for item in filter(None, rest.split(",")):
+            key, _, value = item.partition("=")
+            conf[key if key == "threads" else int(key)] = int(value)
+        return kind, conf, {}
     icntl, cntl = {}, {}
     for item in filter(None, rest.split(",")):
         key, _, value = item.partition("=")
@@ -182,6 +207,67 @@ def time_variant(M, rhs, kind: str, ordering: str | None, comm, tag: str,
     return out, sol
 
 
+def time_pardiso(M, rhs, kind: str, conf: dict, comm) -> tuple[dict, PETSc.Vec]:
+    """A PARDISO variant on a copy of M's values (one rank), as time_variant: analysis +
+    factorisation, a numeric-only refactorisation, the solve (5 more, the mean), with MKL's
+    figures. ``conf``: "threads" and iparm overrides (0-based index -> value)."""
+    from lambdamuscle.solvers import pardiso as pds
+
+    if comm.size > 1:
+        raise SystemExit("PARDISO variants run on one rank")
+    conf = dict(conf)
+    pds.set_pardiso_threads(conf.pop("threads", 1))  # (MKL's setting is process-wide)
+    mtype = PARDISO_KINDS[kind]
+    indptr, indices, vals = M.getValuesCSR()
+    pat = pds._Pattern(indptr, indices, mtype != pds.MTYPE_NONSYMMETRIC)
+    values = pat.values(vals)
+    h = pds.PardisoHandle(mtype, pat.indptr, pat.indices)
+    for k, v in conf.items():
+        h.iparm[k] = v
+    b = rhs.getArray(readonly=True).copy()
+    try:
+        t0 = time.perf_counter()
+        h.factorise(values)
+        t1 = time.perf_counter()
+        xa = h.solve(b)
+        t2 = time.perf_counter()
+        c3, t3 = time.process_time(), time.perf_counter()
+        h.factorise(values * 1.0)
+        t4, c4 = time.perf_counter(), time.process_time()
+        n_solves = 5
+        for _ in range(n_solves):
+            xa = h.solve(b)
+        t5, c5 = time.perf_counter(), time.process_time()
+        x = rhs.duplicate()
+        x.array[:] = xa
+        r = rhs.duplicate()
+        M.mult(x, r)
+        r.axpy(-1.0, rhs)
+        residual = r.norm() / rhs.norm()
+        r.destroy()
+        mflop = h.mflop
+        out = {"first_s": t1 - t0, "numeric_s": t4 - t3,
+               "solve_s": min(t2 - t1, (t5 - t4) / n_solves),
+               "numeric_cpu_s": c4 - c3, "solve_cpu_s": (c5 - c4) / n_solves,
+               "residual": residual, "iparm": {str(k): v for k, v in conf.items()},
+               "threads": pds.pardiso_threads(), "mtype": mtype,
+               "factor_entries": h.factor_entries, "mflop_factorisation": mflop,
+               "flops_factorisation": mflop * 1e6,
+               "gflops_numeric": mflop / 1e3 / (t4 - t3),
+               "gflops_per_cpu_s": mflop / 1e3 / (c4 - c3),
+               "perturbed_pivots": h.perturbed_pivots,
+               "negative_pivots": h.inertia[1] if mtype == pds.MTYPE_INDEFINITE else 0,
+               "memory_kb": h.memory_kb(),
+               "factor_mb_all_ranks": round(h.memory_kb()["peak_kb"] * 1024 / 1e6),
+               "factor_entries_blr": 0, "ordering_used": "metis", "reason": 4,
+               "mkl": pds.mkl_version()}
+    except pds.PardisoError as exc:
+        h.release()
+        raise PETSc.Error(int(exc.ierr)) from exc
+    h.release()
+    return out, x
+
+
 def newton_check(n: int, variant: str, comm) -> dict:
     """The cube's one step (as above) by Newton with the exact factor and with ``variant``'s
     MUMPS controls in ``NewtonOptions.petsc_options`` (LDL^T both): iterations, residual
@@ -225,9 +311,11 @@ def factorisation_ab(n: int, kinds: list[str], t_end: float, rounds: int, comm) 
     out: dict = {k: [] for k in kinds}
     first = None
     for rnd in range(rounds):
-        for kind in kinds:
+        for name in kinds:
+            kind, _, direct = name.partition("@")
             pr = cube_problem(n, comm)
             pr.newton_options.factorisation = kind
+            pr.newton_options.direct_solver = direct or "mumps"
             pr.build()
             c0, t0 = time.process_time(), time.perf_counter()
             summary = run_steps(pr, StepControl(t_end=t_end, dt=0.1, dt_max=0.1))
@@ -247,9 +335,9 @@ def factorisation_ab(n: int, kinds: list[str], t_end: float, rounds: int, comm) 
                  "indefinite_factors": int(choice.indefinite),
                  "difference_from_first": w.norm() / first.norm(),
                  "load_average": machine.load_average()}
-            out[kind].append(r)
+            out[name].append(r)
             if comm.rank == 0:
-                print(f"round {rnd} {kind}: {its} it., CPU/it "
+                print(f"round {rnd} {name}: {its} it., CPU/it "
                       f"{r['cpu_per_iteration_s_all_ranks']:.3f} s, wall/it "
                       f"{r['wall_per_iteration_s']:.3f} s, factor/it "
                       f"{r['factor_per_iteration_s']:.3f} s, fallbacks {r['fallbacks']}, "
@@ -332,7 +420,10 @@ def main() -> None:
     for rep in range(args.repeats):
         for name, kind, icntl, cntl in variants:
             try:
-                r, sol = time_variant(M, rhs, kind, None, comm, name, icntl, cntl)
+                if kind in PARDISO_KINDS:
+                    r, sol = time_pardiso(M, rhs, kind, icntl, comm)
+                else:
+                    r, sol = time_variant(M, rhs, kind, None, comm, name, icntl, cntl)
             except PETSc.Error as exc:
                 res[name] = [{"error": f"PETSc error {exc.ierr}"}]
                 continue

@@ -21,5 +21,5 @@ PY=$(find_python) || { echo "setup: need Python >= 3.12 (python3.12 on PATH or t
 echo "setup: using $PY ($("$PY" --version))"
 if [ ! -x .venv/bin/python ]; then "$PY" -m venv .venv; fi
 .venv/bin/python -m pip install --quiet --upgrade pip
-.venv/bin/python -m pip install --quiet -e ".[test]"
+.venv/bin/python -m pip install --quiet -e ".[test,pardiso]"
 echo "setup: done (.venv)"

@@ -4,7 +4,9 @@
   10 equal quasi-static steps to stretch 1.5; answers: reaction on x = 1, average P11, the
   L2 norm of the displacement. ``cube-N-iter``: the same with Newton's iterative linear solve
   (GMRES + fieldsplit Schur / GAMG, solvers/krylov.py), ``cube-N-gamg``: GMRES + GAMG on the
-  condensed displacement system; their info holds the Krylov iterations. Every cube case
+  condensed displacement system; their info holds the Krylov iterations. ``cube-N-pardiso``:
+  the direct solve with MKL PARDISO's factorisation (``direct_solver = "pardiso"``; one rank,
+  MUMPS on several; threads as MKL_NUM_THREADS says, 1 by the bench's default). Every cube case
   records the peak memory of each rank at the end of the run (before the reference
   factorisation).
 - ``face-dfm``, ``face-hill``: the Badin face, dynamic lip protrusion (experiments/protrusion
@@ -50,7 +52,7 @@ class Case:
     description: str
     n: int = 0         # cube resolution
     model: str = ""    # face muscle law
-    solver: str = "direct"  # cube: Newton's linear solve, "direct" | "iterative" | "gamg"
+    solver: str = "direct"  # cube: "direct" | "iterative" | "gamg" | "pardiso" (direct)
 
     @property
     def needs_badin(self) -> bool:
@@ -71,6 +73,9 @@ CASES: dict[str, Case] = {
     **{f"cube-{n}-gamg": Case(f"cube-{n}-gamg", "cube", f"muscle cube, {n}^3 hex, 10 "
                               "quasi-static steps, GMRES + GAMG on the condensed S",
                               n=n, solver="gamg") for n in (10, 20)},
+    **{f"cube-{n}-pardiso": Case(f"cube-{n}-pardiso", "cube", f"muscle cube, {n}^3 hex, 10 "
+                                 "quasi-static steps, MKL PARDISO factorisation (1 rank)",
+                                 n=n, solver="pardiso") for n in (3, 10, 20, 30)},
     "face-dfm": Case("face-dfm", "face", "Badin face, DFM orbicularis oris, dynamic "
                      "protrusion", model="dfm"),
     "face-hill": Case("face-hill", "face", "Badin face, Hill orbicularis oris, dynamic "
@@ -156,9 +161,10 @@ def _cube(case, timer, comm, warmup, t_end):
     from lambdamuscle.bench.cube import cube_answers, cube_control, cube_problem
 
     t0 = time.perf_counter()
-    linear = "iterative" if case.solver in ("iterative", "gamg") else case.solver
+    linear = {"iterative": "iterative", "gamg": "iterative"}.get(case.solver, "direct")
     pr = cube_problem(2 if warmup else case.n, comm, linear_solver=linear,
-                      petsc_options={"pc_type": "gamg"} if case.solver == "gamg" else None)
+                      petsc_options={"pc_type": "gamg"} if case.solver == "gamg" else None,
+                      direct_solver="pardiso" if case.solver == "pardiso" else "mumps")
     construct = time.perf_counter() - t0
     t_end = 1.0 if t_end is None else float(t_end)
     timer.run(pr, cube_control(t_end))

@@ -41,9 +41,11 @@ def febio_per_iteration_s(n: int, threads: int) -> float | None:
 
 
 def cube_problem(n: int, comm=None, linear_solver: str = "direct",
-                 petsc_options: dict | None = None, params: dict | None = None):
+                 petsc_options: dict | None = None, params: dict | None = None,
+                 direct_solver: str = "mumps"):
     """The cube of n^3 hexahedra (a SolidProblem, not yet built); ``linear_solver``: Newton's
     ("direct", "iterative" or "auto", :class:`~lambdamuscle.solvers.newton.NewtonOptions`),
+    ``direct_solver``: its factorisation ("mumps" or "pardiso"),
     ``petsc_options``: added to Newton's (e.g. {"pc_type": "gamg"}: GAMG on the condensed
     displacement system); ``params``: the Blemker parameters (:data:`PARAMS` by default)."""
     from lambdamuscle._dolfinx import MPI
@@ -62,7 +64,7 @@ def cube_problem(n: int, comm=None, linear_solver: str = "direct",
     def at(y):
         return lambda x: (np.abs(x[0]) < tol) & (np.abs(x[1] - y) < tol) & (np.abs(x[2]) < tol)
 
-    newton = NewtonOptions(linear_solver=linear_solver)
+    newton = NewtonOptions(linear_solver=linear_solver, direct_solver=direct_solver)
     newton.petsc_options.update(petsc_options or {})
     bcs = [Dirichlet("xmin", 0), Dirichlet(at(0.0), 1), Dirichlet(at(0.0), 2),
            Dirichlet(at(L), 2), Dirichlet("xmax", 0, lambda t: (STRETCH - 1.0) * L * t)]

@@ -195,8 +195,12 @@ def memory_report(pr) -> dict:
                  "K_in_csr_arrays": shared,
                  #: S formed in the tangent's cell loop (fem.matrix_assembly.CondensedS)
                  "S_formed_in_assembly": bool(getattr(lin, "_direct", False))}
-    pc = lin.ksp.getPC()
-    if pc.getType() in ("lu", "cholesky") and pc.getFactorSolverType() == "mumps":
+    choice = getattr(lin, "factor_choice", None)
+    if getattr(choice, "report", None) is not None:  # PARDISO (solvers/pardiso.py)
+        out["pardiso"] = choice.report()
+    pc = None if "pardiso" in out else lin.ksp.getPC()
+    if pc is not None and pc.getType() in ("lu", "cholesky") \
+            and pc.getFactorSolverType() == "mumps":
         try:
             F = pc.getFactorMatrix()
             used = getattr(getattr(lin, "factor_choice", None), "used", "")
@@ -210,7 +214,8 @@ def memory_report(pr) -> dict:
                             "ordering": int(F.getMumpsInfog(7))}
         except PETSc.Error:
             pass
-    choice = getattr(lin, "factor_choice", None)
+    if choice is not None:  # (a run asking for PARDISO on several ranks has MUMPS's)
+        out["direct_solver_used"] = "pardiso" if "pardiso" in out else "mumps"
     if choice is not None and choice.asymmetry is not None:
         out["asymmetry"] = float(choice.asymmetry)
     if choice is not None:  # over the whole run (FactorChoice's counters)
@@ -284,12 +289,55 @@ def _fresh_ksp_times(M: PETSc.Mat, rhs: PETSc.Vec, petsc_options: dict, repeats:
             "all_factor_s": factor, "all_solve_s": solve}
 
 
+def _fresh_pardiso_times(M: PETSc.Mat, rhs: PETSc.Vec, repeats: int, kind: str) -> dict:
+    """As _fresh_ksp_times for a run whose factorisations were PARDISO's: on M's values, a
+    fresh PardisoFactor (``factorisation`` = ``kind``, the one Newton used last: its
+    analysis + numeric factorisation) + one solve, best of ``repeats``, and a numeric-only
+    refactorisation (one rank)."""
+    from lambdamuscle.solvers.pardiso import PardisoFactor
+
+    factor, solve, numeric, cpu = [], [], [], []
+    report = {}
+    for _ in range(max(int(repeats), 1)):
+        A = M.duplicate(copy=True)
+        x = rhs.duplicate()
+        f = PardisoFactor(A.getComm(), factorisation=kind)
+        t0 = time.perf_counter()
+        c0 = time.process_time()
+        f.factorise(A)
+        t1 = time.perf_counter()
+        reason = f.solve(rhs, x)
+        t2 = time.perf_counter()
+        cpu.append(time.process_time() - c0)
+        factor.append(t1 - t0)
+        solve.append(t2 - t1)
+        A.scale(2.0)
+        A.scale(0.5)
+        t0 = time.perf_counter()
+        f.factorise(A)
+        numeric.append(time.perf_counter() - t0)
+        report = f.report()
+        f.destroy()
+        for obj in (A, x):
+            obj.destroy()
+        if reason < 0:
+            raise RuntimeError(f"reference PARDISO solve failed (reason {reason})")
+    best = min(range(len(factor)), key=lambda j: factor[j] + solve[j])
+    return {"repeats": len(factor), "unknowns": M.getSize()[0], "factor_s": factor[best],
+            "solve_s": solve[best], "factor_numeric_only_s": min(numeric),
+            "factor_and_solve_cpu_s_all_ranks": min(cpu),
+            "all_factor_s": factor, "all_solve_s": solve, "direct_solver": "pardiso",
+            "pardiso": report}
+
+
 def factor_solve_reference(pr, repeats: int = 3) -> dict:
     """Assemble the tangent at the final state once more and time a fresh KSP with the
     Newton solver's PETSc options on a copy of the matrix that Newton factorises (the
     reduced S of ``linear_system = "free" | "condensed"``, else K): setUp + one solve, best of
     ``repeats``, and the numeric-only refactorisation (what the Newton loop pays after its
-    first iteration). With a reduced system, ``full_tangent`` holds the same figures for the
+    first iteration); where Newton's factorisations were PARDISO's
+    (``direct_solver = "pardiso"``), a fresh PARDISO factor instead. With a reduced system,
+    ``full_tangent`` holds the same figures for the
     whole K (1 repeat), and ``reduction_s`` the time to form S from K. Times are the maximum
     over ranks."""
     from lambdamuscle.solvers.linear import ReducedSolve
@@ -306,10 +354,12 @@ def factor_solve_reference(pr, repeats: int = 3) -> dict:
     choice = getattr(lin, "factor_choice", None)
     if getattr(lin, "iterative", False):  # a Krylov solve: its own set-up and one solve
         return lin.reference_times(solver.b, solver.dw) | {"tangent_assembly_s": tangent_s}
+    pardiso = getattr(choice, "report", None) is not None
     if not isinstance(lin, ReducedSolve):
         lin.factorise()
         kind = choice.used if choice is not None else "lu"
-        out = _fresh_ksp_times(solver.A, solver.b, options, repeats, comm, "ref", kind)
+        out = _fresh_pardiso_times(solver.A, solver.b, repeats, kind) if pardiso else \
+            _fresh_ksp_times(solver.A, solver.b, options, repeats, comm, "ref", kind)
         return out | {"matrix": "full", "tangent_assembly_s": tangent_s,
                       "factorisation": FACTOR_LABELS.get(kind, kind)}
     lin.factorise()  # forms S at the final state (and factorises it, as Newton would)
@@ -318,10 +368,12 @@ def factor_solve_reference(pr, repeats: int = 3) -> dict:
     rhs = lin.S.createVecLeft()
     scatter = PETSc.Scatter().create(solver.b, lin.is_r, rhs, None)
     scatter.scatter(solver.b, rhs, PETSc.InsertMode.INSERT_VALUES, PETSc.ScatterMode.FORWARD)
-    out = _fresh_ksp_times(lin.S, rhs, options, repeats, comm, "ref", kind)
+    out = _fresh_pardiso_times(lin.S, rhs, repeats, kind) if pardiso else \
+        _fresh_ksp_times(lin.S, rhs, options, repeats, comm, "ref", kind)
     # (K itself is not SPD: its p, J blocks make it a saddle point; LDL^T there)
-    full = _fresh_ksp_times(solver.A, solver.b, options, 1, comm, "ref_full",
-                            "ldlt" if kind == "cholesky" else kind)
+    full_kind = "ldlt" if kind == "cholesky" else kind
+    full = _fresh_pardiso_times(solver.A, solver.b, 1, full_kind) if pardiso else \
+        _fresh_ksp_times(solver.A, solver.b, options, 1, comm, "ref_full", full_kind)
     for obj in (scatter, rhs):
         obj.destroy()
     return out | {"matrix": solver.options.linear_system, "tangent_assembly_s": tangent_s,

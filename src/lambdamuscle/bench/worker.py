@@ -109,6 +109,7 @@ def run_case(name: str, warmup: bool = False, t_end: float | None = None, repeat
                            "linear_system": pr.newton_options.linear_system,
                            "symmetric": pr.newton_options.symmetric,
                            "factorisation": pr.newton_options.factorisation,
+                           "direct_solver": pr.newton_options.direct_solver,
                            "convergence": pr.newton_options.convergence,
                            "linearised_step": pr.newton_options.linearised_step,
                            "petsc_options": dict(pr.newton_options.petsc_options)},

@@ -49,7 +49,7 @@ def newton_options(model: Model) -> NewtonOptions:
                          max_secant_updates=n.max_secant_updates,
                          linear_system=n.linear_system, symmetric=n.symmetric,
                          factorisation=n.factorisation,
-                         linear_solver=n.linear_solver,
+                         linear_solver=n.linear_solver, direct_solver=n.direct_solver,
                          convergence=n.convergence,
                          dtol=n.dtol, etol=n.etol, dtol_abs=n.dtol_abs,
                          etol_abs=n.etol_abs, linearised_step=n.linearised_step,

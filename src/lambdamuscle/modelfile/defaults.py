@@ -180,6 +180,7 @@ linearised_rtol = 1e-2
 linearised_accept = "first"  # "any": the same test accepts a step after a later update too
 linearised_refresh = false  # a kept tangent that fails the linearised test is refreshed
 linear_solver = "direct"    # "iterative": GMRES + fieldsplit Schur (GAMG) | "auto": by size
+direct_solver = "mumps"     # "pardiso": MKL PARDISO factorises (1 rank; MUMPS on several)
 continuation = "none"       # "pseudo-transient": a step Newton fails at dt <= dt / 8 is redone
                             # by pseudo-transient continuation (past limit points of the path)
 petsc_options = { ksp_type = "preonly", pc_type = "lu", pc_factor_mat_solver_type = "mumps" }

@@ -9,7 +9,14 @@ from __future__ import annotations
 
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    model_validator,
+)
 from pydantic_core import PydanticCustomError
 
 from lambdamuscle.fem.dynamics import DEFAULT_SCHEME, PREDICTORS, SCHEMES
@@ -20,6 +27,7 @@ from lambdamuscle.modelfile.units import UnitError, parse_quantity
 from lambdamuscle.solvers.krylov import LINEAR_SOLVERS
 from lambdamuscle.solvers.linear import LINEAR_SYSTEMS
 from lambdamuscle.solvers.newton import TANGENT_POLICIES
+from lambdamuscle.solvers.pardiso import DIRECT_SOLVERS, INSTALL_HINT, mkl_available
 from lambdamuscle.solvers.petsc_options import DIRECT_DEFAULTS
 from lambdamuscle.solvers.stepping import StepControl
 
@@ -62,6 +70,13 @@ def _choice(allowed, what: str):
                          f"{', '.join(allowed)}")
         return value
     return BeforeValidator(check)
+
+
+def _mkl_present(value: str) -> str:
+    """direct_solver = "pardiso" needs MKL (the ``pardiso`` extra) where the model is read."""
+    if value == "pardiso" and not mkl_available():
+        raise custom(f"'pardiso' needs Intel MKL, which is not installed: {INSTALL_HINT}")
+    return value
 
 
 class Strict(BaseModel):
@@ -294,6 +309,9 @@ class NewtonSpec(Strict):
     linearised_accept: Literal["first", "any"] = "first"
     linearised_refresh: bool = False
     linear_solver: Annotated[str, _choice(LINEAR_SOLVERS, "Newton linear solver")] = "direct"
+    #: the direct solves' factorisation: "mumps" or "pardiso" (MKL, one rank; solvers/pardiso)
+    direct_solver: Annotated[str, _choice(DIRECT_SOLVERS, "direct solver"),
+                             AfterValidator(_mkl_present)] = "mumps"
     #: a failed Newton step at or below dt / 8 is redone by pseudo-transient continuation
     continuation: Literal["none", "pseudo-transient"] = "none"
     #: added to DIRECT_DEFAULTS when the model is read (``merge_petsc_options``)

@@ -93,6 +93,12 @@ import numpy as np
 
 from lambdamuscle._dolfinx import PETSc, dolfinx
 from lambdamuscle.solvers.collective import any_rank, min_over_ranks
+from lambdamuscle.solvers.pardiso import (
+    DIRECT_SOLVERS,
+    PardisoError,
+    PardisoFactor,
+    choose_direct_solver,
+)
 
 LINEAR_SYSTEMS = ("condensed", "free", "full")
 
@@ -146,6 +152,8 @@ def diagnose_failure(ksp: PETSc.KSP, rank: bool = False) -> str:
     numerically singular matrix, its rank deficiency), or '' when it reports nothing.
     ``rank``: count the null pivots even when MUMPS reported no error (a solve that gave a
     non-finite update)."""
+    if isinstance(ksp, PardisoFactor):  # (no PETSc factor: PARDISO's own account)
+        return ksp.diagnosis()
     raised = False
     try:
         pc = ksp.getPC()
@@ -415,6 +423,55 @@ class FactorChoice:
         self._ldlt = None
 
 
+#: the PETSc options of a direct solve that PARDISO can stand in for (a factorisation
+#: applied once)
+PARDISO_PC_TYPES = ("lu", "cholesky")
+
+
+def _pardiso_options_ok(prefix: str) -> None:
+    """``direct_solver = "pardiso"`` replaces the KSP's factorisation: the options under
+    ``prefix`` must describe one (ksp_type preonly, pc_type lu or cholesky); ValueError
+    naming the option otherwise. (Reading them marks them used.)"""
+    opts = PETSc.Options()
+    ksp_type = opts.getString(prefix + "ksp_type", "preonly")
+    pc_type = opts.getString(prefix + "pc_type", "lu")
+    opts.getString(prefix + "pc_factor_mat_solver_type", "")
+    if ksp_type != "preonly" or pc_type not in PARDISO_PC_TYPES:
+        raise ValueError(
+            f"direct_solver = 'pardiso' replaces a direct factorisation (petsc_options "
+            f"ksp_type = 'preonly', pc_type = 'lu' or 'cholesky'); these petsc_options give "
+            f"ksp_type = {ksp_type!r}, pc_type = {pc_type!r}: use direct_solver = 'mumps' "
+            "with them")
+
+
+def factor_choice(comm, prefix: str, symmetric: str, factorisation: str,
+                  direct_solver: str = "mumps", operator: PETSc.Mat | None = None,
+                  report=None) -> FactorChoice | PardisoFactor:
+    """The factorisation of a direct solve: :class:`FactorChoice` (MUMPS through a KSP with
+    the options under ``prefix``) or, with ``direct_solver = "pardiso"`` on one rank,
+    :class:`~lambdamuscle.solvers.pardiso.PardisoFactor` (on several ranks MUMPS, the reason
+    said through ``report``, else as a warning on rank 0)."""
+    if direct_solver not in DIRECT_SOLVERS:
+        raise ValueError(f"direct_solver = {direct_solver!r}: allowed "
+                         f"{', '.join(DIRECT_SOLVERS)}")
+    if direct_solver == "pardiso":
+        _pardiso_options_ok(prefix)
+
+        def say(text: str) -> None:
+            if comm.getRank() != 0:
+                return
+            if report is not None:
+                report(text)
+            else:
+                import warnings
+
+                warnings.warn(text, RuntimeWarning, stacklevel=4)
+
+        if choose_direct_solver(direct_solver, comm.getSize(), say) == "pardiso":
+            return PardisoFactor(comm, factorisation, symmetric)
+    return FactorChoice(_new_ksp(comm, prefix, operator), symmetric, factorisation, prefix)
+
+
 def _new_ksp(comm, prefix: str, operator: PETSc.Mat | None = None) -> PETSc.KSP:
     """A KSP with the options under ``prefix`` (read now, so none is left unused)."""
     ksp = PETSc.KSP().create(comm)
@@ -431,10 +488,12 @@ class FullSolve:
     condensed = False
 
     def __init__(self, A: PETSc.Mat, prefix: str, symmetric: str = "auto",
-                 factorisation: str = "auto"):
+                 factorisation: str = "auto", direct_solver: str = "mumps", report=None):
         self.A = A
-        self.factor_choice = FactorChoice(_new_ksp(A.getComm(), prefix, A), symmetric,
-                                          factorisation, prefix)
+        #: what failed in the last factorise() (PARDISO's error), '' when nothing
+        self.failure_stage = ""
+        self.factor_choice = factor_choice(A.getComm(), prefix, symmetric, factorisation,
+                                           direct_solver, A, report)
 
     @property
     def ksp(self) -> PETSc.KSP:
@@ -448,7 +507,12 @@ class FullSolve:
     def factorise(self) -> None:
         """Set the KSP up on the current K (a direct solver factorises it); PETSc.Error
         when that fails."""
-        self.factor_choice.factorise(self.A)
+        self.failure_stage = ""
+        try:
+            self.factor_choice.factorise(self.A)
+        except PardisoError as exc:
+            self.failure_stage = str(exc)
+            raise
 
     def solve(self, b: PETSc.Vec, x: PETSc.Vec) -> int:
         return self.factor_choice.solve(b, x)
@@ -490,7 +554,7 @@ class ReducedSolve:
 
     def __init__(self, A: PETSc.Mat, n_owned: int, pairs: np.ndarray | None,
                  dirichlet: np.ndarray, prefix: str, symmetric: str = "auto",
-                 factorisation: str = "auto"):
+                 factorisation: str = "auto", direct_solver: str = "mumps", report=None):
         comm = A.getComm()
         self.A = A
         start = A.getOwnershipRange()[0]
@@ -513,8 +577,8 @@ class ReducedSolve:
         #: where the last factorise() failed, when it failed before the factorisation
         self.failure_stage = ""
         # its operator S is set at the first factorisation
-        self.factor_choice = FactorChoice(_new_ksp(comm, prefix), symmetric, factorisation,
-                                          prefix)
+        self.factor_choice = factor_choice(comm, prefix, symmetric, factorisation,
+                                           direct_solver, report=report)
         self._operator_set = False  # (not S is None: a first factorise may fail after S is made)
         self._axpy_structure = None
         #: seconds the last factorise() took to form S (blocks, D^-1, the triple product)
@@ -693,6 +757,13 @@ class ReducedSolve:
         elif self.condensed:
             self._blocks_s()
         self.last_reduction_s = time.perf_counter() - t0
+        if isinstance(self.factor_choice, PardisoFactor):
+            try:
+                self.factor_choice.factorise(self.S)
+            except PardisoError as exc:
+                self.failure_stage = str(exc)
+                raise
+            return
         if not self._operator_set or self.ksp.getOperators()[0].handle != self.S.handle:
             self.ksp.setOperators(self.S)  # (again when S changed from K_rr's copy)
             self._operator_set = True

@@ -118,6 +118,7 @@ from lambdamuscle.solvers.linear import (
     ksp_reason_name,
     null_pivots,
 )
+from lambdamuscle.solvers.pardiso import DIRECT_SOLVERS
 from lambdamuscle.solvers.petsc_options import clear_prefix_on_release
 
 #: the reason _linear_solve returns when PETSc raised an error in the solve, or the update
@@ -188,6 +189,9 @@ class NewtonOptions:
     #: the condensed displacement system, solvers/krylov.py) or "auto" (iterative from
     #: krylov.AUTO_MIN_UNKNOWNS unknowns on, where the space allows it)
     linear_solver: str = "direct"
+    #: the direct solves' factorisation: "mumps" (PETSc's KSP) or "pardiso" (MKL PARDISO,
+    #: one rank only: MUMPS on several, with the reason said; solvers/pardiso.py)
+    direct_solver: str = "mumps"
 
     def __post_init__(self) -> None:
         for name, allowed in (("tangent", TANGENT_POLICIES), ("symmetric", SYMMETRIC_MODES),
@@ -195,7 +199,8 @@ class NewtonOptions:
                               ("convergence", CONVERGENCE_TESTS),
                               ("linearised_accept", LINEARISED_ACCEPT),
                               ("linear_system", LINEAR_SYSTEMS),
-                              ("linear_solver", LINEAR_SOLVERS)):
+                              ("linear_solver", LINEAR_SOLVERS),
+                              ("direct_solver", DIRECT_SOLVERS)):
             v = getattr(self, name)
             if v not in allowed:
                 raise ValueError(f"NewtonOptions.{name} = {v!r}: allowed {', '.join(allowed)}")
@@ -310,10 +315,12 @@ class NewtonSolver:
                                           self.options.petsc_options)
         elif self.options.linear_system == "full" or (pairs is None and n_fixed == 0):
             self.linear = FullSolve(self.A, prefix, self.options.symmetric,
-                                    self.options.factorisation)
+                                    self.options.factorisation, self.options.direct_solver,
+                                    self.options.report)
         else:
             self.linear = ReducedSolve(self.A, self._n_owned, pairs, self._bc_dofs, prefix,
-                                       self.options.symmetric, self.options.factorisation)
+                                       self.options.symmetric, self.options.factorisation,
+                                       self.options.direct_solver, self.options.report)
 
     def _spd_fallbacks(self) -> int:
         choice = getattr(self.linear, "factor_choice", None)
