@@ -65,6 +65,13 @@ after the first is numeric only (PETSc's log: MatCholFctrSym once, MatCholFctrNu
 ``tests/solvers/test_factorisation.py``). The SYM = 1 and SYM = 2 factors are two KSPs on
 the same M with their own analyses, each made once.
 
+**PARDISO** (``direct_solver = "pardiso"``, one rank): the factorisation is MKL PARDISO's
+instead of MUMPS's (:class:`~lambdamuscle.solvers.pardiso.PardisoFactor`, chosen by
+:func:`factor_choice`), with the same ``factorisation`` choices mapped to its matrix types
+and the same S (or K); the PETSc options must be a direct factorisation (``ksp_type =
+"preonly"``, ``pc_type`` lu or cholesky), which PARDISO replaces. On several ranks MUMPS
+factorises, and the reason is reported (``report``, else a warning on rank 0).
+
 ``benchmarks/linear_system.py`` compares the three on the same tangent (figures in
 benchmarks/README.md).
 

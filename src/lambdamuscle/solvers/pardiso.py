@@ -3,9 +3,9 @@ direct_solver = "pardiso"``; ``pip install 'lambdamuscle[pardiso]'`` brings MKL)
 
 PETSc with MUMPS stays the engine; PARDISO replaces only MUMPS's factorisation of the matrix
 M that Newton factorises (the condensed S, or K), where the run has one rank. Measured reason
-(benchmarks/README.md): on the cube's condensed S the two make nearly the same fill, and
-PARDISO's numeric factorisation takes about 0.55 of MUMPS's time on one core (its
-supernodal kernels run at about twice the GFlop/s).
+(benchmarks/README.md, "PARDISO"): on the cube's condensed S the two make nearly the same
+fill, and PARDISO's numeric factorisation is the faster in the same process (its supernodal
+kernels reach more GFlop/s than MUMPS's).
 
 The binding is ``ctypes`` on MKL's single dynamic library ``mkl_rt`` (its C interface,
 LP64: 32-bit indices): ``pardisoinit`` and ``pardiso`` (MKL Developer Reference, "PARDISO -
@@ -45,9 +45,11 @@ it) raises :class:`PardisoError`, a ``PETSc.Error``: Newton handles it as a fail
 iteration, as a MUMPS failure. Only one rank: on several ranks the Newton solver uses MUMPS
 and says why (:func:`choose_direct_solver`).
 
-Threads: MKL's own rule (``MKL_NUM_THREADS``, else ``OMP_NUM_THREADS``, else the physical
-cores), or ``threads`` given to :class:`PardisoFactor` (``MKL_Domain_Set_Num_Threads`` for
-PARDISO's domain).
+Threads: ``threads`` given to :class:`PardisoFactor`, else ``MKL_NUM_THREADS``, else
+``OMP_NUM_THREADS`` (:func:`environment_threads`), else MKL's default (1 on the developers'
+2-core AMD machine); set with ``MKL_Domain_Set_Num_Threads`` for PARDISO's domain (the
+setting is the process's). ``lambdamuscle bench`` runs its workers with one thread unless
+these variables are set (``MKL_NUM_THREADS=2 lambdamuscle bench --case cube-20-pardiso``).
 """
 
 from __future__ import annotations
@@ -64,9 +66,10 @@ import numpy as np
 
 from lambdamuscle._dolfinx import PETSc
 
-__all__ = ["DIRECT_SOLVERS", "ERRORS", "INSTALL_HINT", "PardisoError", "PardisoFactor",
-           "PardisoHandle", "MKLNotFoundError", "choose_direct_solver", "find_mkl_rt",
-           "mkl_available", "mkl_version"]
+__all__ = ["DIRECT_SOLVERS", "ERRORS", "INSTALL_HINT", "MKLNotFoundError", "PardisoError",
+           "PardisoFactor", "PardisoHandle", "choose_direct_solver", "environment_threads",
+           "find_mkl_rt", "mkl_available", "mkl_version", "pardiso_threads",
+           "set_pardiso_threads"]
 
 #: NewtonOptions.direct_solver
 DIRECT_SOLVERS = ("mumps", "pardiso")
@@ -214,6 +217,16 @@ def set_pardiso_threads(n: int) -> None:
     _load().MKL_Domain_Set_Num_Threads(int(n), _MKL_DOMAIN_PARDISO)
 
 
+def environment_threads() -> int | None:
+    """The threads the environment asks for: MKL_NUM_THREADS, else OMP_NUM_THREADS (the first
+    number of a list), or None (then MKL's own default, 1 on the developers' machine)."""
+    for key in ("MKL_NUM_THREADS", "OMP_NUM_THREADS"):
+        text = os.environ.get(key, "").split(",")[0].strip()
+        if text.isdigit() and int(text) >= 1:
+            return int(text)
+    return None
+
+
 def choose_direct_solver(direct_solver: str, ranks: int, report=None) -> str:
     """The direct solver a run uses: ``direct_solver`` ("mumps" | "pardiso"), except
     "pardiso" on several ranks, which becomes "mumps" with the reason said through
@@ -319,6 +332,13 @@ class PardisoHandle:
             raise PardisoError(code, 22, detail)
         self.factorised = True
 
+    def free_factor(self) -> None:
+        """Phase 0: MKL frees the numeric factor (L and U); the analysis is kept, so the
+        next :meth:`factorise` is numeric only."""
+        if self.analysed:
+            self._call(0, None)
+        self.factorised = False
+
     def solve(self, b: np.ndarray) -> np.ndarray:
         """Phase 33: x = M^-1 b with the last factor; PardisoError when it fails."""
         rhs = np.array(b, dtype=np.float64, copy=True)
@@ -373,12 +393,12 @@ class _Pattern:
         self.source = (np.array(indptr, copy=True), np.array(indices, copy=True))
         n = len(indptr) - 1
         rows = np.repeat(np.arange(n), np.diff(indptr))
+        self.upper = upper
         if not upper:
             self.indptr, self.indices = self.source
-            self.take = None
             self.size = len(indices)
             return
-        keep = np.flatnonzero(indices >= rows)
+        keep = np.flatnonzero(indices >= rows).astype(np.int32)
         r, c = rows[keep], np.asarray(indices)[keep]
         has_diag = np.zeros(n, dtype=bool)
         has_diag[r[r == c]] = True
@@ -386,13 +406,18 @@ class _Pattern:
         # the missing diagonal entries (value 0) and the kept ones, sorted by row, column
         r_all = np.concatenate([r, missing])
         c_all = np.concatenate([c, missing])
-        src = np.concatenate([keep, np.full(len(missing), -1)])
+        src = np.concatenate([keep, np.full(len(missing), -1, dtype=np.int32)])
         order = np.lexsort((c_all, r_all))
         r_all, c_all, src = r_all[order], c_all[order], src[order]
         self.indptr = np.concatenate([[0], np.cumsum(np.bincount(r_all, minlength=n))])
         self.indices = c_all
         self.size = len(c_all)
-        self.take = src
+        #: the values' positions in M's: all present (np.take), or with inserted zeros
+        self.full = len(missing) == 0
+        self.take = src if self.full else None
+        self.dst = None if self.full else np.flatnonzero(src >= 0).astype(np.int32)
+        self.src = None if self.full else src[src >= 0]
+        self._buf = np.zeros(self.size)
 
     def matches(self, indptr: np.ndarray, indices: np.ndarray) -> bool:
         a, b = self.source
@@ -400,12 +425,13 @@ class _Pattern:
             np.array_equal(b, indices)
 
     def values(self, vals: np.ndarray) -> np.ndarray:
-        if self.take is None:
+        """PARDISO's values from M's, in a buffer kept (and reused) for the next call."""
+        if self.upper is False:
             return np.ascontiguousarray(vals, dtype=np.float64)
-        out = np.zeros(self.size)
-        present = self.take >= 0
-        out[present] = vals[self.take[present]]
-        return out
+        if self.full:
+            return np.take(vals, self.take, out=self._buf)
+        self._buf[self.dst] = vals[self.src]
+        return self._buf
 
 
 class PardisoFactor:
@@ -414,7 +440,8 @@ class PardisoFactor:
     ``solve(b, x)`` -> KSP reason, ``used``, ``negative_pivots``, ``fallbacks``,
     ``indefinite``, ``asymmetry``, ``destroy``), for a sequential AIJ matrix M. ``ksp`` is
     the object itself (it solves with the last factor). One handle per matrix type, each
-    analysed once for M's pattern (a new pattern is analysed again)."""
+    analysed once for M's pattern (a new pattern is analysed again); only the factor in use
+    is kept (the others' are freed by phase 0, their analyses kept)."""
 
     def __init__(self, comm, factorisation: str = "auto", symmetric: str = "auto",
                  threads: int | None = None):
@@ -431,6 +458,7 @@ class PardisoFactor:
             raise ValueError(f"PARDISO factorises on one rank; this communicator has {size} "
                              "(choose_direct_solver gives MUMPS there)")
         _load()
+        threads = threads if threads is not None else environment_threads()
         if threads is not None:
             set_pardiso_threads(threads)
         self.comm = comm
@@ -475,6 +503,10 @@ class PardisoFactor:
         return pat, pat.values(vals)
 
     def _factor(self, mtype: int, M: PETSc.Mat) -> PardisoHandle:
+        self._handle = None
+        for other, h in self._handles.items():  # one factor in memory at a time (freed
+            if other != mtype and h.factorised:  # before M's CSR is copied out)
+                h.free_factor()
         pat, values = self._csr(M, mtype != MTYPE_NONSYMMETRIC)
         h = self._handles.get(mtype)
         if h is None:
@@ -482,8 +514,11 @@ class PardisoFactor:
             self._handles[mtype] = h
         if not h.analysed:
             self.analyses += 1
-        self._handle = None
-        h.factorise(values)
+        try:
+            h.factorise(values)
+        except PardisoError:
+            h.free_factor()  # (what a failed factorisation left)
+            raise
         self._handle = h
         self.used = KIND[mtype]
         self.perturbed_pivots = h.perturbed_pivots
@@ -574,8 +609,7 @@ class PardisoFactor:
                "factor_entries": h.factor_entries, "mflop": h.mflop,
                "perturbed_pivots": h.perturbed_pivots, "threads": pardiso_threads(),
                "analyses": self.analyses, "memory_kb": h.memory_kb(),
-               "memory_kb_all_handles": int(sum(x.memory_kb()["peak_kb"]
-                                                for x in self._handles.values()))}
+               "factors_kept": sum(x.factorised for x in self._handles.values())}
         if h.mtype == MTYPE_INDEFINITE:
             out["inertia_positive_negative"] = list(h.inertia)
         return out
