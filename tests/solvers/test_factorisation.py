@@ -225,16 +225,18 @@ def cube_run(factorisation: str, n: int = 4) -> dict:
            "indefinite": choice.indefinite,
            "events": {k: after[k] - before[k] for k in after},
            "w_norm": float(w.norm())}
-    out["w"] = w.copy()
+    # this rank's values, not a Vec: a Vec copy keeps the mesh's communicator, which is
+    # freed with the problem once this returns (seen: "Invalid communicator" in a later copy)
+    out["w"] = w.array.copy()
     return out
 
 
 def compare_cube(n: int = 4) -> dict:
     """The cube by "auto" (Cholesky) and "ldlt": iterations, norms, solutions."""
     a, b = cube_run("auto", n), cube_run("ldlt", n)
-    d = a["w"].copy()
-    d.axpy(-1.0, b["w"])
-    diff = d.norm() / b["w"].norm()
+    comm = MPI.COMM_WORLD
+    diff = np.sqrt(comm.allreduce(float(np.square(a["w"] - b["w"]).sum()), op=MPI.SUM)
+                   / comm.allreduce(float(np.square(b["w"]).sum()), op=MPI.SUM))
     pairs = [(x, y) for ra, rb in zip(a["norms"], b["norms"], strict=True)
              for x, y in zip(ra, rb, strict=False) if y > 1e-6 * rb[0]]
     norm_diff = max(abs(x - y) / y for x, y in pairs)

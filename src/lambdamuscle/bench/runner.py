@@ -142,11 +142,15 @@ def febio_comparison(case: str, res: dict, many: dict | None = None) -> dict | N
     for run in (res, many):
         if run is None or run.get("status") != "ok" or run["ranks"] not in (1, 2):
             continue
-        febio = febio_per_iteration_s(n, run["ranks"])
+        # a PARDISO run's threads (MKL_NUM_THREADS): 1 rank x 2 threads against 2 threads
+        threads = int((run.get("memory") or {}).get("pardiso", {}).get("threads", 1))
+        cores = run["ranks"] * threads
+        febio = febio_per_iteration_s(n, cores)
         if febio is not None:
-            per[f"{run['ranks']}_rank_vs_{run['ranks']}_thread"] = {
-                "lambdamuscle_s": run["iteration_s"], "febio_pardiso_s": febio,
-                "ratio": run["iteration_s"] / febio}
+            key = f"{run['ranks']}_rank_vs_{cores}_thread" if threads == 1 else \
+                f"{run['ranks']}_rank_{threads}_threads_vs_{cores}_threads"
+            per[key] = {"lambdamuscle_s": run["iteration_s"], "febio_pardiso_s": febio,
+                        "ratio": run["iteration_s"] / febio}
     if per:
         out["per_iteration"] = per
     return out or None
