@@ -71,6 +71,12 @@ def _sparse(rows, cols, vals, n) -> PETSc.Mat:
 
 
 @needs_mkl
+def test_mkl_is_found_and_named():
+    assert "libmkl_rt" in pardiso.find_mkl_rt()
+    assert "Math Kernel Library" in pardiso.mkl_version()
+
+
+@needs_mkl
 def test_spd_matrix_is_factorised_by_cholesky():
     M = _with_eigenvalues(np.linspace(0.5, 9.0, 10), seed=2)
     solver = _full_solve(dense_matrix(M))
@@ -329,7 +335,7 @@ def test_pardiso_refuses_petsc_options_that_are_not_a_factorisation():
 def test_missing_mkl_names_the_extra(monkeypatch):
     monkeypatch.setattr(pardiso, "_LIB", None)
     monkeypatch.setattr(pardiso, "_candidates", lambda: ["/nonexistent/libmkl_rt.so.3"])
-    assert not pardiso.mkl_available()
+    assert not pardiso.mkl_available() and pardiso.find_mkl_rt() is None
     with pytest.raises(MKLNotFoundError, match=r"pip install 'lambdamuscle\[pardiso\]'"):
         choose_direct_solver("pardiso", 1)
     # several ranks need no MKL: MUMPS is used, with the reason

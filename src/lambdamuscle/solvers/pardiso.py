@@ -139,15 +139,11 @@ def _candidates() -> list[str]:
 
 
 def find_mkl_rt() -> str | None:
-    """The path (or soname) of an mkl_rt library that exists, or None; does not load it."""
+    """The mkl_rt library PARDISO uses: the first that exists in the environment's lib
+    folders, else the one the dynamic loader finds (loaded to tell), or None."""
     for c in _candidates():
-        if os.path.sep in c:
-            if Path(c).exists():
-                return c
-        elif _LIB is not None:
+        if os.path.sep in c and Path(c).exists():
             return c
-    if _LIB is not None:
-        return _LIB._name
     try:
         return _load()._name
     except MKLNotFoundError:
