@@ -1,5 +1,7 @@
 #!/usr/bin/env bash
 # Create .venv with Python >= 3.12 and install lambdamuscle (editable) with its test tools.
+# LAMBDAMUSCLE_EXTRAS adds optional extras, e.g. LAMBDAMUSCLE_EXTRAS=pardiso for MKL PARDISO
+# (about 1 GB of MKL libraries; CI installs it so that its tests run).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ok_python() {  # runs, and is Python >= 3.12
@@ -21,5 +23,8 @@ PY=$(find_python) || { echo "setup: need Python >= 3.12 (python3.12 on PATH or t
 echo "setup: using $PY ($("$PY" --version))"
 if [ ! -x .venv/bin/python ]; then "$PY" -m venv .venv; fi
 .venv/bin/python -m pip install --quiet --upgrade pip
-.venv/bin/python -m pip install --quiet -e ".[test,pardiso]"
+extras="test${LAMBDAMUSCLE_EXTRAS:+,$LAMBDAMUSCLE_EXTRAS}"
+case "$extras" in *[!a-z0-9,_-]*) echo "setup: LAMBDAMUSCLE_EXTRAS='$LAMBDAMUSCLE_EXTRAS': only extra names separated by commas (e.g. pardiso)" >&2; exit 1;; esac
+echo "setup: installing lambdamuscle[$extras]"
+.venv/bin/python -m pip install --quiet -e ".[$extras]"
 echo "setup: done (.venv)"
