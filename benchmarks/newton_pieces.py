@@ -9,13 +9,16 @@ alone and there is no triple product.
     .venv/bin/mpiexec -n 2 .venv/bin/python benchmarks/newton_pieces.py --case face-dfm
     .venv/bin/python benchmarks/newton_pieces.py --case cube-10 --json out/pieces.json
 
-``--ab`` (a cube case): instead, the whole cube run with the compiled cell loop
-(``fem.matrix_assembly``; on one rank with S formed in it) and without
-(``LAMBDAMUSCLE_CELL_LOOP=0``: DOLFINx's assembly, S from K's blocks), alternately in this
-process (``--rounds`` of each, the best kept): the stepping loop's CPU time per Newton
-iteration (summed over ranks), the split of its wall time, and the CPU overhead ratio
-against a fresh factorisation + solve of the final S (``bench.instrument``), so that both
-see the same load:
+``--ab`` (a cube case): instead, the whole cube run in three variants, alternately in this
+process (``--rounds`` of each, the best kept): ``split`` (the default: the compiled cell
+loop of ``fem.matrix_assembly`` with the tangent's material part contracted in the loop,
+``SplitKernels``, and the powers of J through one cube root, ``fem.powers``; on one rank
+with S formed in the loop), ``cell_loop`` (the loop on the whole tangent's FFCx kernel, the
+powers as UFL writes them: ``LAMBDAMUSCLE_SPLIT_TANGENT=0 LAMBDAMUSCLE_POWERS=0``) and
+``dolfinx`` (also ``LAMBDAMUSCLE_CELL_LOOP=0``: DOLFINx's assembly, S from K's blocks): the
+stepping loop's CPU time per Newton iteration (summed over ranks), the split of its wall
+time, and the CPU overhead ratio against a fresh factorisation + solve of the final S
+(``bench.instrument``), so that all see the same load:
 
     .venv/bin/python benchmarks/newton_pieces.py --case cube-10 --ab --json out/ab.json
 
@@ -70,9 +73,12 @@ def ab_compare(case: str, rounds: int, comm) -> dict:
 
     n = int(case.split("-")[1])
     best: dict = {}
+    keys = ("LAMBDAMUSCLE_CELL_LOOP", "LAMBDAMUSCLE_SPLIT_TANGENT", "LAMBDAMUSCLE_POWERS")
+    variants = (("split", ("1", "1", "1")), ("cell_loop", ("1", "0", "0")),
+                ("dolfinx", ("0", "0", "0")))
     for r in range(max(rounds, 1)):
-        for name, env in (("cell_loop", "1"), ("dolfinx", "0")):
-            os.environ["LAMBDAMUSCLE_CELL_LOOP"] = env
+        for name, env in variants:
+            os.environ.update(dict(zip(keys, env, strict=True)))
             pr = cube_problem(n, comm)
             timer = RunTimer()
             timer.run(pr, cube_control())
@@ -90,6 +96,8 @@ def ab_compare(case: str, rounds: int, comm) -> dict:
                        ref["factor_and_solve_cpu_s_all_ranks"],
                    "overhead_ratio_cpu": cpu / ref["factor_and_solve_cpu_s_all_ranks"],
                    "cell_loop": pr._solver._tangent.cell_loop is not None,
+                   "split_tangent": getattr(pr._solver._tangent.cell_loop, "split",
+                                            None) is not None,
                    "s_formed_in_assembly": bool(getattr(lin, "_direct", False)),
                    "answers": cube_answers(pr), "round": r}
             if comm.rank == 0:
@@ -99,10 +107,12 @@ def ab_compare(case: str, rounds: int, comm) -> dict:
                       f"{its} iterations", flush=True)
             if name not in best or cpu < best[name]["iteration_cpu_s_all_ranks"]:
                 best[name] = row
-    os.environ.pop("LAMBDAMUSCLE_CELL_LOOP", None)
-    a, b = best["cell_loop"]["answers"], best["dolfinx"]["answers"]
-    best["answers_max_relative_difference"] = max(
-        abs(a[k] - b[k]) / max(abs(a[k]), abs(b[k]), 1e-300) for k in a)
+    for k in keys:
+        os.environ.pop(k, None)
+    for other in ("cell_loop", "dolfinx"):
+        a, b = best["split"]["answers"], best[other]["answers"]
+        best[f"answers_max_relative_difference_split_{other}"] = max(
+            abs(a[k] - b[k]) / max(abs(a[k]), abs(b[k]), 1e-300) for k in a)
     return best
 
 

@@ -73,6 +73,8 @@ def compare(formulation: str) -> dict:
         for m in (D, ref):
             m.destroy()
     out["cell_loop_kept"] = asm.cell_loop is not None  # it passed its first-use check
+    # the split tangent (test_matrix_assembly_split.py) used and kept
+    out["split_kept"] = asm.cell_loop is not None and asm.cell_loop.split is not None
     asm.destroy()
     return out
 
@@ -133,6 +135,7 @@ def test_matches_petsc_assembly_on_two_ranks(tmp_path):
         assert max(r["differences"]) < 1e-13, formulation
         assert r["nonzeros"][0] == r["nonzeros"][1], formulation
         assert r["cell_loop_built"] and r["cell_loop_kept"], formulation
+        assert r["split_kept"], formulation
 
 
 def _reference(pr, bcs):

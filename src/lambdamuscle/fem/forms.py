@@ -11,11 +11,16 @@ by UFL.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 from lambdamuscle._dolfinx import ufl
 from lambdamuscle.fem.parameters import symbolic_copy
+from lambdamuscle.fem.powers import rewrite
 from lambdamuscle.fem.variations import (
     StressTerm,
     depends_outside_invariants,
+    direction_integrand,
+    tangent_ingredients,
     variation_integrands,
 )
 from lambdamuscle.materials.base import volumetric_pressure
@@ -44,11 +49,46 @@ def material_terms(pr, region: int, kin: Kinematics, p=None, dp=None) -> list[St
     return terms
 
 
-def _region_residual(pr, tag: int, kin, p, dp, v, du):
-    """(closed-form R, closed-form K, UFL-differentiated R) of a region's stresses."""
+@dataclass
+class TangentSplit:
+    """The tangent K split as K = rest + sum over regions of int_region Grad v : C : Grad du
+    (:func:`residual_forms` with ``split=True``): ``rest`` the UFL form of the remainder
+    (None where it is empty), ``parts`` per region (the subdomain ids of its measure, the
+    UFL vector of its tangent's ingredients: ``variations.tangent_ingredients`` of its
+    closed-form terms, then K = J^-1 (9) and |det J|), from which the element matrix of the
+    part is
+
+        A_(3i+a)(3j+b) = sum_q w_q |det J| grad phi_i . C_a.b. grad phi_j,
+        grad phi_i = K^T D phi_i
+
+    (D: reference derivatives of the displacement basis; ``fem.matrix_assembly``)."""
+
+    rest: object = None
+    parts: list = field(default_factory=list)
+
+
+def _ids(measure) -> tuple:
+    sid = measure.subdomain_id()
+    return tuple(sid) if isinstance(sid, tuple) else (sid,)
+
+
+def _ingredients(terms, kin, mesh):
+    """tangent_ingredients, then K = J^-1 (9, K_MJ row-major) and |det J| (52 values)."""
+    K = ufl.JacobianInverse(mesh)
+    v = tangent_ingredients(terms, kin)
+    return ufl.as_vector([v[i] for i in range(v.ufl_shape[0])]
+                         + [K[m, j] for m in range(3) for j in range(3)]
+                         + [abs(ufl.JacobianDeterminant(mesh))])
+
+
+def _region_residual(pr, tag: int, kin, p, dp, v, du, split: TangentSplit | None = None):
+    """(closed-form R, closed-form K, UFL-differentiated R) of a region's stresses; with
+    ``split``, the region's material tangent goes to ``split.parts`` and the rest of its
+    closed-form K (the direction part, the muscles on sets of their own) as a fourth value."""
     dx = pr.dx(tag)
     if pr.variations == "automatic":
-        return 0, 0, ufl.inner(pr.first_piola(tag, kin, p), ufl.grad(v)) * dx
+        out = (0, 0, ufl.inner(pr.first_piola(tag, kin, p), ufl.grad(v)) * dx)
+        return out + (None,) if split is not None else out
     closed, R, rm, km = [], 0, 0, 0
     for t in material_terms(pr, tag, kin, p, dp):
         own = getattr(t, "kin", None)  # a FibreFieldTerm: varied with its own kinematics
@@ -64,13 +104,20 @@ def _region_residual(pr, tag: int, kin, p, dp, v, du):
             closed.append(t)
     rc, kc = variation_integrands(closed, kin, ufl.grad(v), ufl.grad(du))
     rc, kc = rc * dx, kc * dx
+    rest = 0
+    if split is not None:
+        d = direction_integrand(closed, kin, ufl.grad(v))
+        rest = 0 if isinstance(d, int) else d * dx
+        split.parts.append((_ids(dx), _ingredients(closed, kin, pr.mesh)))
     if not isinstance(rm, int):   # muscles on sets of their own: on their cells only
         rc, kc = rc + rm * pr.dx.muscles(tag), kc + km * pr.dx.muscles(tag)
-    return rc, kc, R
+        rest = rest + km * pr.dx.muscles(tag)
+    return (rc, kc, R, rest) if split is not None else (rc, kc, R)
 
 
-def residual_forms(pr):
-    """(R, K): the residual form and its exact tangent."""
+def residual_forms(pr, split: bool = False):
+    """(R, K): the residual form and its exact tangent; ``split``: (R, K, TangentSplit), or
+    (R, K, None) with ``variations = "automatic"`` (no closed-form material tangent)."""
     u, p, Jt = pr.fields()
     tests = ufl.TestFunctions(pr.W) if pr.mixed else (ufl.TestFunction(pr.W),)
     v = tests[0]
@@ -78,9 +125,14 @@ def residual_forms(pr):
     du, dp = (ufl.split(dw)[0], ufl.split(dw)[1]) if pr.mixed else (dw, None)
     kin = pr.kinematics(u)
     closed_R, closed_K, R = 0, 0, 0
+    sp = TangentSplit() if split and pr.variations != "automatic" else None
+    rest = 0
     for tag, region in enumerate(pr.regions):
-        rc, kc, r = _region_residual(pr, tag, kin, p if pr.mixed else None, dp, v, du)
+        out = _region_residual(pr, tag, kin, p if pr.mixed else None, dp, v, du, sp)
+        rc, kc, r = out[:3]
         closed_R, closed_K, R = closed_R + rc, closed_K + kc, R + r
+        if sp is not None:
+            rest = rest + out[3]
         if pr.mixed:
             dx = pr.dx(tag)
             q, r = tests[1], tests[2]
@@ -91,5 +143,14 @@ def residual_forms(pr):
     for builder in pr.residual_terms:
         R = R + builder(pr, u, v)
     if isinstance(R, ufl.Form):
-        closed_K = closed_K + ufl.derivative(R, pr.w, dw)
-    return closed_R + R, closed_K
+        dR = ufl.derivative(R, pr.w, dw)
+        closed_K = closed_K + dR
+        rest = rest + dR
+    # the powers J^(k/3) through one cube root (fem.powers)
+    R, K = rewrite(closed_R + R), rewrite(closed_K)
+    if not split:
+        return R, K
+    if sp is not None:
+        sp.rest = None if isinstance(rest, int) else rewrite(rest)
+        sp.parts = [(ids, rewrite(e)) for ids, e in sp.parts]
+    return R, K, sp

@@ -36,6 +36,13 @@ dof transformations and rows of at most 254 entries; other forms take DOLFINx's 
 Its first assembly is compared with DOLFINx's: on any difference beyond round-off
 (1e-12 of the largest entry) the loop is dropped for DOLFINx's, on every rank.
 ``LAMBDAMUSCLE_CELL_LOOP=0`` turns it off (to compare).
+
+**The split tangent** (:class:`SplitKernels`, :func:`attach_split`; the rule there): where
+the problem's tangent form carries one, the loop forms each cell's displacement block from
+the material tangent's ingredients in its own C contraction and the rest of the element
+matrix from the rest's FFCx kernel, in the same pass. Checked as the loop is (against
+DOLFINx's assembly of the whole tangent); on a difference the loop goes on with the whole
+tangent's kernel. ``LAMBDAMUSCLE_SPLIT_TANGENT=0`` turns it off.
 """
 
 from __future__ import annotations
@@ -61,13 +68,12 @@ class CellLoop:
     compiled loop (module docstring). ``CellLoop.applies(form, csr)`` says whether it can;
     ``add(bcs)`` adds every cell's element matrix into ``csr.data`` (not zeroed here)."""
 
-    def __init__(self, form: dolfinx.fem.Form, csr):
+    def __init__(self, form: dolfinx.fem.Form, csr, split: SplitKernels | None = None):
         from lambdamuscle.fem.jit import cell_loop
 
         self.form = form
         self.csr = csr
         self.module = cell_loop()
-        cp = form._cpp_object
         V = form.function_spaces[0]  # DOLFINx's C++ space
         self.space = V
         self.bs = int(V.dofmap.bs)
@@ -77,15 +83,10 @@ class CellLoop:
         xdofs = geometry.dofmaps[0] if hasattr(geometry, "dofmaps") else geometry.dofmap
         self.xdofs = np.ascontiguousarray(xdofs, dtype=np.int32)
         self.indptr = np.ascontiguousarray(csr.indptr, dtype=np.int64)
-        ufcx = form.ufcx_form
-        first = ufcx.form_integral_offsets[0]  # cell integrals come first (ufcx order)
-        ffi = form.module.ffi
-        self.integrals = []
-        for i in range(cp.num_integrals(_cell(), 0)):
-            kernel = ufcx.form_integrals[first + i].tabulate_tensor_float64
-            self.integrals.append((i, int(ffi.cast("uintptr_t", kernel)),
-                                   np.ascontiguousarray(cp.domains(_cell(), i),
-                                                        dtype=np.int32)))
+        #: per integral: (its index in the kernels' form, kernel address, cells, the split
+        #: part's expression or None); kernel 0: no kernel (the split part alone)
+        self.split = split
+        self.integrals = _integrals(form) if split is None else split.integrals(form)
         self._offsets: list[np.ndarray] | None = None
         self._bc_key: tuple | None = None
         #: a CondensedS filled by each assembly, or None
@@ -134,7 +135,7 @@ class CellLoop:
         rowmap = np.where(marked, -1, np.arange(len(marked))).astype(np.int32)
         indices = np.ascontiguousarray(self.csr.indices, dtype=np.int32)
         return [self.offsets_of(cells, rowmap, marked.astype(np.uint8), self.indptr, indices)
-                for _, _, cells in self.integrals]
+                for _, _, cells, _ in self.integrals]
 
     def offsets_of(self, cells: np.ndarray, rowmap: np.ndarray, colskip: np.ndarray,
                    indptr: np.ndarray, indices: np.ndarray) -> np.ndarray:
@@ -184,9 +185,12 @@ class CellLoop:
             self._offsets = None
             self._offsets = self._compute_offsets(marked)
             self._bc_key = key
-        cp = self.form._cpp_object
-        coeffs = dolfinx.cpp.fem.pack_coefficients(cp)
-        consts = np.ascontiguousarray(dolfinx.cpp.fem.pack_constants(cp), dtype=np.float64)
+        kform = self.form if self.split is None else self.split.rest
+        coeffs, consts = {}, np.zeros(0)
+        if kform is not None:
+            cp = kform._cpp_object
+            coeffs = dolfinx.cpp.fem.pack_coefficients(cp)
+            consts = np.ascontiguousarray(dolfinx.cpp.fem.pack_constants(cp), dtype=np.float64)
         x = np.ascontiguousarray(self.x, dtype=np.float64)
         data = self.csr.data
         lib, ffi = self.module.lib, self.module.ffi
@@ -194,13 +198,18 @@ class CellLoop:
         def ptr(a, kind):
             return ffi.cast(kind, a.ctypes.data)
 
-        for (i, kernel, cells), offsets in zip(self.integrals, self._offsets, strict=True):
+        for (i, kernel, cells, expr), offsets in zip(self.integrals, self._offsets,
+                                                    strict=True):
             if not len(cells):
                 continue
-            c = np.ascontiguousarray(coeffs[(_cell(), i)], dtype=np.float64)
+            c = np.zeros(1)
+            if kernel:
+                c = np.ascontiguousarray(coeffs[(_cell(), i)], dtype=np.float64)
             stride = c.shape[1] if c.ndim == 2 else 0
             if c.size == 0:
                 c = np.zeros(1)
+            sp, keep = (ffi.NULL, None) if expr is None else \
+                self.split.struct(expr, cells, ffi)
             args = (kernel, len(cells), ptr(cells, "int32_t*"), ptr(c, "double*"), stride,
                     ptr(consts, "double*") if consts.size else ffi.NULL,
                     ptr(x, "double*"), ptr(self.xdofs, "int32_t*"), self.xdofs.shape[1],
@@ -209,17 +218,177 @@ class CellLoop:
                     ptr(data, "double*"))
             target = self.condensed
             if target is None:
-                rc = lib.lm_add_cells(*args)
+                rc = lib.lm_add_cells(*args, sp)
             else:  # one integral (CondensedS): S formed in the same pass
                 target.values[:] = 0.0
                 status = np.zeros(1, dtype=np.int32)
                 rc = lib.lm_add_cells_condensed(
                     *args, target.ep, target.eq, ptr(target.srows, "int32_t*"),
                     ptr(target.indptr, "int64_t*"), ptr(target.offsets, "uint8_t*"),
-                    ptr(target.values, "double*"), ptr(status, "int32_t*"))
+                    ptr(target.values, "double*"), ptr(status, "int32_t*"), sp)
                 target.usable = rc == 0 and status[0] == 0
+            del keep
             if rc != 0:
                 raise RuntimeError("the cell loop refused the element size")
+
+
+def _integrals(form: dolfinx.fem.Form) -> list[tuple]:
+    """(index, kernel address, cells, None) of a form's cell integrals."""
+    cp = form._cpp_object
+    ufcx = form.ufcx_form
+    first = ufcx.form_integral_offsets[0]  # cell integrals come first (ufcx order)
+    ffi = form.module.ffi
+    out = []
+    for i in range(cp.num_integrals(_cell(), 0)):
+        kernel = ufcx.form_integrals[first + i].tabulate_tensor_float64
+        out.append((i, int(ffi.cast("uintptr_t", kernel)),
+                    np.ascontiguousarray(cp.domains(_cell(), i), dtype=np.int32), None))
+    return out
+
+
+def _integral_ids(form: dolfinx.fem.Form) -> list[int]:
+    """The subdomain ids of a form's cell integrals, in the order of ``_integrals``."""
+    ufcx = form.ufcx_form
+    first = ufcx.form_integral_offsets[0]
+    return [int(ufcx.form_integral_ids[first + i])
+            for i in range(form._cpp_object.num_integrals(_cell(), 0))]
+
+
+class SplitKernels:
+    """The tangent split as ``fem.forms.TangentSplit`` (K = rest + the regions' material
+    parts), compiled for the cell loop: ``rest`` the remainder's DOLFINx form (or None), each
+    region's ingredients (F, a0, a_k, b_kl, J^-1, |det J|: ``fem.variations.
+    tangent_ingredients``) as a DOLFINx expression at the points of the forms' quadrature
+    rule, the reference derivatives D of the displacement basis there. In each cell the loop
+    adds the rest's element matrix and (``fem.jit``: ``lm_material_tangent``,
+    ``lm_split_add``)
+
+        A_(3i+a)(3j+b) += sum_q w_q |det J| sum_JL P_iJ C_aJbL P_jL,   P_i = J^-T D phi_i
+
+    with C formed in C from the ingredients (the closed-form derivatives of the five
+    invariants), the sum over L first (27 nu products a point), then one product a matrix
+    entry and J: about 2.4x fewer floating-point operations than the generated kernel of the
+    whole tangent (81 coefficients times each of the 64 (i, j) pairs a point on Q1), in loops
+    the compiler vectorises, and the law's scalar code without the 81 coefficients. The
+    displacement dofs come first in the element, node by node (Q1/P0/P0 and the displacement
+    formulation); a layout that is not is caught by the loop's first-use check, as any other
+    difference: the loop then takes the whole tangent's kernel."""
+
+    def __init__(self, rest, parts: list[tuple[tuple, object]], tab: np.ndarray,
+                 weights: np.ndarray):
+        self.rest = rest
+        self.parts = parts
+        self.tab = np.ascontiguousarray(tab, dtype=np.float64)  # (nq, nu, 3)
+        self.weights = np.ascontiguousarray(weights, dtype=np.float64)
+        self.nq, self.nu = self.tab.shape[:2]
+        self.work = np.empty(52 * self.nq + 81 + 30 * self.nu)
+        from lambdamuscle.fem.jit import cell_loop
+
+        ffi = cell_loop().ffi  # casts the expressions' kernel pointers to addresses
+        self._kernels = {}
+        for _, expr in parts:
+            self._kernels[id(expr)] = int(ffi.cast(
+                "uintptr_t", expr._ufcx_expression.tabulate_tensor_float64))
+
+    def integrals(self, form: dolfinx.fem.Form) -> list[tuple]:
+        """The loop's integrals for ``form`` (the whole tangent): one per cell integral of
+        it (its subdomain's cells), with the rest's kernel of the same subdomain (0: none)
+        and the region's expression (None: none); KeyError where they do not match."""
+        cp = form._cpp_object
+        ids = _integral_ids(form)
+        rest = {}
+        if self.rest is not None:
+            rcp = self.rest._cpp_object
+            if set(rcp.integral_types) != {_cell()}:
+                raise KeyError("the rest of the tangent has other than cell integrals")
+            rest = dict(zip(_integral_ids(self.rest), _integrals(self.rest), strict=True))
+            if set(rest) - set(ids):
+                raise KeyError("the rest of the tangent has subdomains the tangent has not")
+        out = []
+        for i, sid in enumerate(ids):
+            cells = np.ascontiguousarray(cp.domains(_cell(), i), dtype=np.int32)
+            exprs = [e for pids, e in self.parts if sid in pids]
+            if len(exprs) > 1:
+                raise KeyError(f"two regions on subdomain {sid}")
+            ri, kernel = -1, 0
+            if sid in rest:
+                ri, kernel, rcells, _ = rest[sid]
+                if not np.array_equal(rcells, cells):
+                    raise KeyError(f"the rest's cells of subdomain {sid} are other cells")
+            if not exprs and not kernel:
+                raise KeyError(f"nothing for subdomain {sid}")
+            out.append((ri, kernel, cells, exprs[0] if exprs else None))
+        return out
+
+    def struct(self, expr, cells: np.ndarray, ffi):
+        """The C struct of ``expr`` on ``cells`` for ``lm_add_cells`` (coefficients packed
+        now), and the arrays it points into (to keep while it is used)."""
+        cp = expr._cpp_object
+        mesh = expr._lambdamuscle_mesh
+        c = np.ascontiguousarray(dolfinx.cpp.fem.pack_coefficients(cp, mesh._cpp_object, cells),
+                                 dtype=np.float64)
+        k = np.ascontiguousarray(dolfinx.cpp.fem.pack_constants(cp), dtype=np.float64)
+        stride = c.shape[1] if c.ndim == 2 else 0
+        if c.size == 0:
+            c = np.zeros(1)
+        if k.size == 0:
+            k = np.zeros(1)
+        sp = ffi.new("lm_split_t*")
+        sp.kernel = self._kernels[id(expr)]
+        sp.coeffs = ffi.cast("double*", c.ctypes.data)
+        sp.cstride = stride
+        sp.consts = ffi.cast("double*", k.ctypes.data)
+        sp.nq, sp.nu = self.nq, self.nu
+        sp.tab = ffi.cast("double*", self.tab.ctypes.data)
+        sp.weights = ffi.cast("double*", self.weights.ctypes.data)
+        sp.work = ffi.cast("double*", self.work.ctypes.data)
+        return sp, (c, k)
+
+
+#: the attribute of a tangent form holding its SplitKernels (``attach_split``)
+SPLIT_ATTRIBUTE = "lambdamuscle_split"
+
+
+def attach_split(form: dolfinx.fem.Form, problem) -> SplitKernels | None:
+    """Compile the tangent split of a SolidProblem (``fem.forms.TangentSplit``) and attach it
+    to its compiled tangent ``form``, for the cell loop. The rule: it is formed where the
+    tangent has cell integrals only (the loop's condition), the material laws are varied in
+    closed form (``variations = "invariant"``) and the displacement element is a vector
+    element (the first sub-element of the mixed one) of at most 21 nodes; not with
+    ``LAMBDAMUSCLE_SPLIT_TANGENT=0``. Returns it, or None."""
+    import basix
+
+    from lambdamuscle.fem import forms
+    from lambdamuscle.fem.jit import compile_expression, compile_form
+
+    if os.environ.get("LAMBDAMUSCLE_SPLIT_TANGENT", "1").strip() in ("0", "off", "no"):
+        return None
+    cp = form._cpp_object
+    if set(cp.integral_types) != {_cell()} or problem.variations == "automatic":
+        return None
+    element = problem.W.ufl_element()
+    if problem.mixed:
+        element = element.sub_elements[0]
+    if getattr(element, "block_size", 1) != 3 or not element.sub_elements:
+        return None
+    scalar = element.sub_elements[0]
+    if scalar.dim > 21:
+        return None
+    split = forms.residual_forms(problem, split=True)[2]
+    if split is None or not split.parts:
+        return None
+    points, weights = basix.make_quadrature(scalar.cell_type, int(problem.quadrature_degree),
+                                            polyset_type=scalar.polyset_type)
+    rest = compile_form(split.rest) if split.rest is not None else None
+    parts = []
+    for ids, C in split.parts:
+        expr = compile_expression(C, points)
+        expr._lambdamuscle_mesh = problem.mesh
+        parts.append((ids, expr))
+    tab = np.transpose(scalar.tabulate(1, points)[1:4], (1, 2, 0))
+    kernels = SplitKernels(rest, parts, tab, weights)
+    setattr(form, SPLIT_ATTRIBUTE, kernels)
+    return kernels
 
 
 class CondensedS:
@@ -301,7 +470,7 @@ class CondensedS:
         if len(lengths) and lengths.max() >= SKIP:
             raise KeyError("rows of S too long for byte offsets")
         # the element positions of each cell's two cell-wise dofs: the same in every cell
-        _, _, cells = loop.integrals[0]
+        cells = loop.integrals[0][2]
         d = loop._unrolled(cells)
         owner = np.full(n, -1, dtype=np.int64)
         owner[pairs[:, 0]], owner[pairs[:, 1]] = 0, 1
@@ -361,6 +530,14 @@ class CSRMatrixAssembler:
         loop = CellLoop(form, self.csr) if CellLoop.applies(form, self.csr) else None
         if imap.comm.allreduce(loop is None, op=MPI.LOR):
             loop = None
+        split = getattr(form, SPLIT_ATTRIBUTE, None)
+        if loop is not None and split is not None:
+            try:
+                with_split, failed = CellLoop(form, self.csr, split), False
+            except KeyError:
+                with_split, failed = None, True
+            if not imap.comm.allreduce(failed, op=MPI.LOR):
+                loop = with_split
         self.cell_loop = loop
         #: on one rank K is a PETSc matrix on the CSR's own column and value arrays: one copy
         #: of the entries, no COO maps (a second copy and 16 bytes an entry otherwise)
@@ -424,7 +601,15 @@ class CSRMatrixAssembler:
         scale = float(np.abs(values).max()) if values.size else 0.0
         bad = mine is None or bool(np.any(np.abs(mine - values) > 1e-12 * scale))
         if self.csr.index_map(0).comm.allreduce(bad, op=MPI.LOR):
-            self.cell_loop = None
+            if loop.split is None:
+                self.cell_loop = None
+                return
+            # the split part differs: the loop on the whole tangent's kernel instead (its
+            # first assembly compared in turn)
+            plain = CellLoop(self.form, self.csr)
+            plain.condensed = loop.condensed
+            self.cell_loop = plain
+            self._assemble_csr(bcs, diag)
 
     def assemble(self, bcs: Sequence[dolfinx.fem.DirichletBC] = (), diag: float = 1.0
                  ) -> PETSc.Mat:

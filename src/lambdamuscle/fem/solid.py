@@ -34,6 +34,7 @@ from lambdamuscle.fem.conditions import Conditions, collapse, locate_component_d
 from lambdamuscle.fem.fe_mesh import FEMesh
 from lambdamuscle.fem.fibre_field import RegionMeasure, build_fibre_field
 from lambdamuscle.fem.jit import compile_form
+from lambdamuscle.fem.matrix_assembly import attach_split
 from lambdamuscle.fem.parameters import Parameters
 from lambdamuscle.fem.regions import MaterialRegion, ModelError, tag_cells
 from lambdamuscle.fem.spaces import create_spaces
@@ -369,6 +370,7 @@ class SolidProblem:
         self.residual_ufl, self.jacobian_ufl = R, K
         self.residual_form = compile_form(R)
         self.jacobian_form = compile_form(K)
+        attach_split(self.jacobian_form, self)  # the tangent's material part for the loop
         add = self.add_nodal_forces if self.conditions.nodal else None
         if self.contact is not None:  # contact: non-UFL residual and tangent entries
             self.contact.build()

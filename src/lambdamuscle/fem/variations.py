@@ -147,31 +147,10 @@ def variation_integrands(terms: Sequence[StressTerm] | Iterable[StressTerm], kin
                          A, B):
     """(R, K): the residual integrand (linear in the test gradient A) and the tangent integrand
     (bilinear in A and the trial gradient B) of the sum of ``terms``."""
-    x = kin.invariants
-    names = list(x)
-    a = dict.fromkeys(names, 0)
-    b: dict[tuple[str, str], object] = {}
-    direction = 0
-    for t in terms:
-        phi_k = {k: _scalar_derivative(t.phi, x[k]) for k in names}
-        s_l = {k: _scalar_derivative(t.s, x[k]) for k in names}
-        dphi = 0
-        for k in names:
-            if _is_zero(phi_k[k]):
-                continue
-            a[k] = a[k] + t.s * phi_k[k]
-            dphi = dphi + phi_k[k] * first_variation(k, kin, A)
-            for m in names:
-                phi_km = _scalar_derivative(phi_k[k], x[m])
-                term = 0
-                if not _is_zero(s_l[m]):
-                    term = s_l[m] * phi_k[k]
-                if not _is_zero(phi_km):
-                    term = term + t.s * phi_km
-                if not isinstance(term, int):
-                    b[(k, m)] = b.get((k, m), 0) + term
-        if t.s_direction is not None:
-            direction = direction + t.s_direction * dphi
+    terms = list(terms)
+    names = list(kin.invariants)
+    a, b = invariant_coefficients(terms, kin)
+    direction = direction_integrand(terms, kin, A)
     gA = {k: first_variation(k, kin, A) for k in names}
     gB = {k: first_variation(k, kin, B) for k in names}
     R = 0
@@ -189,3 +168,72 @@ def variation_integrands(terms: Sequence[StressTerm] | Iterable[StressTerm], kin
     for k, t in inner.items():
         K = K + gA[k] * t
     return R, K
+
+
+def direction_integrand(terms: Sequence[StressTerm] | Iterable[StressTerm], kin: Kinematics, A):
+    """sum_t Ds_t[DF] Dphi_t[dF]: the part of the tangent integrand of ``terms`` that is not
+    bilinear in the two gradients (the pressure's own trial function times cof F : A);
+    0 when no term has an ``s_direction``."""
+    x = kin.invariants
+    out = 0
+    for t in terms:
+        if t.s_direction is None:
+            continue
+        dphi = 0
+        for k in x:
+            phi_k = _scalar_derivative(t.phi, x[k])
+            if not _is_zero(phi_k):
+                dphi = dphi + phi_k * first_variation(k, kin, A)
+        out = out + t.s_direction * dphi
+    return out
+
+
+def invariant_coefficients(terms: Sequence[StressTerm] | Iterable[StressTerm],
+                           kin: Kinematics) -> tuple[dict, dict]:
+    """(a, b): the coefficients a_k and b_kl of the module docstring, by invariant name
+    (a[k] 0, pairs absent where they vanish)."""
+    x = kin.invariants
+    names = list(x)
+    a = dict.fromkeys(names, 0)
+    b: dict[tuple[str, str], object] = {}
+    for t in terms:
+        phi_k = {k: _scalar_derivative(t.phi, x[k]) for k in names}
+        s_l = {k: _scalar_derivative(t.s, x[k]) for k in names}
+        for k in names:
+            if _is_zero(phi_k[k]):
+                continue
+            a[k] = a[k] + t.s * phi_k[k]
+            for m in names:
+                phi_km = _scalar_derivative(phi_k[k], x[m])
+                term = 0
+                if not _is_zero(s_l[m]):
+                    term = s_l[m] * phi_k[k]
+                if not _is_zero(phi_km):
+                    term = term + t.s * phi_km
+                if not isinstance(term, int):
+                    b[(k, m)] = b.get((k, m), 0) + term
+    return a, b
+
+
+#: the order of the primitive invariants in :func:`tangent_ingredients`
+INGREDIENT_INVARIANTS = ("I1", "K2", "I4", "I5", "J")
+#: the length of :func:`tangent_ingredients`' vector
+INGREDIENTS = 9 + 3 + 5 + 25
+
+
+def tangent_ingredients(terms: Sequence[StressTerm] | Iterable[StressTerm], kin: Kinematics):
+    """The vector (F (9, row-major), a0 (3; 0 without fibres), a_k (5), b_kl (25, row-major))
+    with k, l in the order I1, K2, I4, I5, J (0 where absent) from which the material tangent
+    of the bilinear part of the tangent integrand (all but the direction part) follows,
+
+        C_aJbL = sum_k a_k d2x_k/dF_aJ dF_bL + sum_kl b_kl (dx_k/dF_aJ) (dx_l/dF_bL),
+
+    K[A, B] = A : C : B, with the closed-form derivatives of the invariants (module
+    docstring; in components in ``fem.jit``'s ``lm_material_tangent``)."""
+    a, b = invariant_coefficients([StressTerm(t.s, t.phi) for t in terms], kin)
+    F = kin.F
+    out = [F[i, j] for i in range(3) for j in range(3)]
+    out += [kin.a0[i] for i in range(3)] if kin.a0 is not None else [0.0] * 3
+    out += [a.get(k, 0) for k in INGREDIENT_INVARIANTS]
+    out += [b.get((k, m), 0) for k in INGREDIENT_INVARIANTS for m in INGREDIENT_INVARIANTS]
+    return ufl.as_vector([0.0 if isinstance(e, int) else e for e in out])
