@@ -22,6 +22,14 @@ time, and the CPU overhead ratio against a fresh factorisation + solve of the fi
 
     .venv/bin/python benchmarks/newton_pieces.py --case cube-10 --ab --json out/ab.json
 
+``--pieces-ab`` (a cube case, one rank): the cube built twice in this process, ``split``
+(the defaults) and ``cell_loop`` (``LAMBDAMUSCLE_SPLIT_TANGENT=0 LAMBDAMUSCLE_POWERS=0``),
+taken 3 steps, then the tangent and the residual assembly of each timed alternately
+(``--rounds`` x 5 calls, the least CPU time kept: the figure least moved by other processes
+on a loaded machine), with the matrices' difference:
+
+    .venv/bin/python benchmarks/newton_pieces.py --case cube-10 --pieces-ab --rounds 8
+
 ``face-dfm`` / ``face-hill``: the Badin face (``--t-end`` of protrusion first, default 0.1 s,
 with ``linearised_step = true, linearised_rtol = 0.05, convergence = "increment"``);
 ``cube-N``: the bench cube run to its end. Each piece is repeated ``--repeats`` times (the
@@ -116,6 +124,53 @@ def ab_compare(case: str, rounds: int, comm) -> dict:
     return best
 
 
+def pieces_ab(case: str, rounds: int) -> dict:
+    """Tangent and residual assembly, split against cell_loop (module docstring)."""
+    import os
+
+    import numpy as np
+
+    from lambdamuscle.bench.cube import cube_control, cube_problem
+
+    keys = ("LAMBDAMUSCLE_SPLIT_TANGENT", "LAMBDAMUSCLE_POWERS")
+    problems = {}
+    for name, env in (("split", "1"), ("cell_loop", "0")):
+        os.environ.update(dict.fromkeys(keys, env))
+        pr = cube_problem(int(case.split("-")[1]), MPI.COMM_SELF)
+        RunTimer().run(pr, cube_control(0.3))
+        problems[name] = pr
+    for k in keys:
+        os.environ.pop(k, None)
+
+    def least(f, n=5):
+        best = float("inf")
+        for _ in range(n):
+            c0 = time.process_time()
+            f()
+            best = min(best, time.process_time() - c0)
+        return best * 1e3
+
+    out = {name: {"tangent_cpu_ms": [], "residual_cpu_ms": []} for name in problems}
+    for _ in range(max(rounds, 1)):
+        for name, pr in problems.items():
+            ns = pr._solver
+            out[name]["tangent_cpu_ms"].append(least(ns.assemble_tangent))
+            out[name]["residual_cpu_ms"].append(least(ns.assemble_residual))
+    for name, pr in problems.items():
+        row = out[name]
+        row["tangent_cpu_ms_least"] = min(row["tangent_cpu_ms"])
+        row["residual_cpu_ms_least"] = min(row["residual_cpu_ms"])
+        loop = pr._solver._tangent.cell_loop
+        row["cell_loop"] = loop is not None
+        row["split_tangent"] = getattr(loop, "split", None) is not None
+        print(f"{name:10s} tangent {row['tangent_cpu_ms_least']:.2f} ms CPU, residual "
+              f"{row['residual_cpu_ms_least']:.2f} ms CPU (least of {5 * rounds})", flush=True)
+    a = problems["split"]._solver._tangent.csr.data
+    b = problems["cell_loop"]._solver._tangent.csr.data
+    out["tangent_max_relative_difference"] = float(np.abs(a - b).max() / np.abs(b).max())
+    return out
+
+
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--case", default="face-dfm",
@@ -126,8 +181,17 @@ def main() -> None:
     p.add_argument("--ab", action="store_true",
                    help="cube: the run with and without the cell loop, alternately")
     p.add_argument("--rounds", type=int, default=2)
+    p.add_argument("--pieces-ab", action="store_true",
+                   help="cube, one rank: tangent and residual, split against cell_loop")
     args = p.parse_args()
     comm = MPI.COMM_WORLD
+    if args.pieces_ab:
+        out = {"case": args.case, "load_average_start": machine.load_average(),
+               **pieces_ab(args.case, args.rounds), "load_average_end": machine.load_average()}
+        if args.json:
+            Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+            Path(args.json).write_text(json.dumps(out, indent=1))
+        return
     if args.ab:
         load0 = machine.load_average()
         out = {"case": args.case, "ranks": comm.size, "load_average_start": load0,
