@@ -349,16 +349,16 @@ class SplitKernels:
 SPLIT_ATTRIBUTE = "lambdamuscle_split"
 
 
-def attach_split(form: dolfinx.fem.Form, problem) -> SplitKernels | None:
-    """Compile the tangent split of a SolidProblem (``fem.forms.TangentSplit``) and attach it
-    to its compiled tangent ``form``, for the cell loop. The rule: it is formed where the
+def attach_split(form: dolfinx.fem.Form, problem, split) -> SplitKernels | None:
+    """Compile the tangent split of a SolidProblem (``split``: the ``fem.forms.TangentSplit``
+    of the same call of ``residual_forms`` as the tangent, or None) and attach it to its
+    compiled tangent ``form``, for the cell loop. The rule: it is formed where the
     tangent has cell integrals only (the loop's condition), the material laws are varied in
     closed form (``variations = "invariant"``) and the displacement element is a vector
     element (the first sub-element of the mixed one) of at most 21 nodes; not with
     ``LAMBDAMUSCLE_SPLIT_TANGENT=0``. Returns it, or None."""
     import basix
 
-    from lambdamuscle.fem import forms
     from lambdamuscle.fem.jit import compile_expression, compile_form
 
     if os.environ.get("LAMBDAMUSCLE_SPLIT_TANGENT", "1").strip() in ("0", "off", "no"):
@@ -374,7 +374,6 @@ def attach_split(form: dolfinx.fem.Form, problem) -> SplitKernels | None:
     scalar = element.sub_elements[0]
     if scalar.dim > 21:
         return None
-    split = forms.residual_forms(problem, split=True)[2]
     if split is None or not split.parts:
         return None
     points, weights = basix.make_quadrature(scalar.cell_type, int(problem.quadrature_degree),

@@ -311,9 +311,10 @@ class SolidProblem:
         """The stresses of a region as terms s dphi/dF (:func:`.forms.material_terms`)."""
         return forms.material_terms(self, region, kin, p, dp)
 
-    def _forms(self):
-        """(R, K): the residual form and its exact tangent (:func:`.forms.residual_forms`)."""
-        return forms.residual_forms(self)
+    def _forms(self, split: bool = False):
+        """(R, K): the residual form and its exact tangent (:func:`.forms.residual_forms`);
+        ``split``: (R, K, the tangent's split or None)."""
+        return forms.residual_forms(self, split=split)
 
     # ------------------------------------------------------------------ dofs and values
     def interpolate_displacement(self, u: Callable[[np.ndarray], np.ndarray]) -> None:
@@ -365,12 +366,12 @@ class SolidProblem:
             return
         self.conditions = Conditions(self, self.dirichlet, self.loads)
         self.bcs = self.conditions.bcs
-        R, K = self._forms()
+        R, K, split = self._forms(split=True)  # built once: builders may keep state
         #: the UFL residual and tangent (for derivatives: sensitivities, inverse problems)
         self.residual_ufl, self.jacobian_ufl = R, K
         self.residual_form = compile_form(R)
         self.jacobian_form = compile_form(K)
-        attach_split(self.jacobian_form, self)  # the tangent's material part for the loop
+        attach_split(self.jacobian_form, self, split)  # its material part for the loop
         add = self.add_nodal_forces if self.conditions.nodal else None
         if self.contact is not None:  # contact: non-UFL residual and tangent entries
             self.contact.build()
