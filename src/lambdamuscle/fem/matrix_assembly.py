@@ -378,7 +378,10 @@ def attach_split(form: dolfinx.fem.Form, problem, split) -> SplitKernels | None:
         return None
     points, weights = basix.make_quadrature(scalar.cell_type, int(problem.quadrature_degree),
                                             polyset_type=scalar.polyset_type)
-    rest = compile_form(split.rest) if split.rest is not None else None
+    # the rest may have no integrals (a displacement-only space of a law without
+    # direction terms): then the parts are the whole tangent
+    empty = split.rest is None or split.rest.empty()
+    rest = None if empty else compile_form(split.rest)
     parts = []
     for ids, C in split.parts:
         expr = compile_expression(C, points)
