@@ -22,8 +22,10 @@ time, and the CPU overhead ratio against a fresh factorisation + solve of the fi
 
     .venv/bin/python benchmarks/newton_pieces.py --case cube-10 --ab --json out/ab.json
 
-``--pieces-ab`` (a cube case, one rank): the cube built twice in this process, ``split``
-(the defaults) and ``cell_loop`` (``LAMBDAMUSCLE_SPLIT_TANGENT=0 LAMBDAMUSCLE_POWERS=0``),
+``--pieces-ab`` (a cube case, one rank): the cube built three times in this process,
+``split`` (the defaults), ``cell_loop_powers`` (``LAMBDAMUSCLE_SPLIT_TANGENT=0``: the whole
+tangent's kernel, with the powers rewritten) and ``cell_loop``
+(``LAMBDAMUSCLE_SPLIT_TANGENT=0 LAMBDAMUSCLE_POWERS=0``),
 taken 3 steps, then the tangent and the residual assembly of each timed alternately
 (``--rounds`` x 5 calls, the least CPU time kept: the figure least moved by other processes
 on a loaded machine), with the matrices' difference:
@@ -124,6 +126,11 @@ def ab_compare(case: str, rounds: int, comm) -> dict:
     return best
 
 
+#: pieces_ab's variants: (name, (LAMBDAMUSCLE_SPLIT_TANGENT, LAMBDAMUSCLE_POWERS))
+PIECES_VARIANTS = (("split", ("1", "1")), ("cell_loop_powers", ("0", "1")),
+                   ("cell_loop", ("0", "0")))
+
+
 def pieces_ab(case: str, rounds: int) -> dict:
     """Tangent and residual assembly, split against cell_loop (module docstring)."""
     import os
@@ -134,8 +141,8 @@ def pieces_ab(case: str, rounds: int) -> dict:
 
     keys = ("LAMBDAMUSCLE_SPLIT_TANGENT", "LAMBDAMUSCLE_POWERS")
     problems = {}
-    for name, env in (("split", "1"), ("cell_loop", "0")):
-        os.environ.update(dict.fromkeys(keys, env))
+    for name, env in PIECES_VARIANTS:
+        os.environ.update(dict(zip(keys, env, strict=True)))
         pr = cube_problem(int(case.split("-")[1]), MPI.COMM_SELF)
         RunTimer().run(pr, cube_control(0.3))
         problems[name] = pr

@@ -15,11 +15,11 @@ from dataclasses import dataclass, field
 
 from lambdamuscle._dolfinx import ufl
 from lambdamuscle.fem.parameters import symbolic_copy
-from lambdamuscle.fem.powers import rewrite
 from lambdamuscle.fem.variations import (
     StressTerm,
     depends_outside_invariants,
     direction_integrand,
+    invariant_coefficients,
     tangent_ingredients,
     variation_integrands,
 )
@@ -72,13 +72,27 @@ def _ids(measure) -> tuple:
     return tuple(sid) if isinstance(sid, tuple) else (sid,)
 
 
-def _ingredients(terms, kin, mesh):
-    """tangent_ingredients, then K = J^-1 (9, K_MJ row-major) and |det J| (52 values)."""
+class _StripVariables(ufl.corealg.multifunction.MultiFunction):
+    expr = ufl.corealg.multifunction.MultiFunction.reuse_if_untouched
+
+    def variable(self, o, e, label):
+        return e
+
+
+def _ingredients(terms, kin, mesh, coefficients):
+    """tangent_ingredients, then K = J^-1 (9, K_MJ row-major) and |det J| (52 values),
+    without ``ufl.variable`` wrappers: FFCx's signature of an expression (its JIT cache key)
+    numbers the variables' labels by the count of labels made in the process before, so an
+    expression with variables would be compiled anew in every process that made another
+    number of them first (a form's signature renumbers them)."""
+    from ufl.corealg.map_dag import map_expr_dag
+
     K = ufl.JacobianInverse(mesh)
-    v = tangent_ingredients(terms, kin)
-    return ufl.as_vector([v[i] for i in range(v.ufl_shape[0])]
-                         + [K[m, j] for m in range(3) for j in range(3)]
-                         + [abs(ufl.JacobianDeterminant(mesh))])
+    v = tangent_ingredients(terms, kin, coefficients)
+    vec = ufl.as_vector([v[i] for i in range(v.ufl_shape[0])]
+                        + [K[m, j] for m in range(3) for j in range(3)]
+                        + [abs(ufl.JacobianDeterminant(mesh))])
+    return map_expr_dag(_StripVariables(), vec)
 
 
 def _region_residual(pr, tag: int, kin, p, dp, v, du, split: TangentSplit | None = None):
@@ -102,13 +116,14 @@ def _region_residual(pr, tag: int, kin, p, dp, v, du, split: TangentSplit | None
             R = R + ufl.inner(t.s * ufl.diff(t.phi, kin.F), ufl.grad(v)) * dx
         else:
             closed.append(t)
-    rc, kc = variation_integrands(closed, kin, ufl.grad(v), ufl.grad(du))
+    coefficients = invariant_coefficients(closed, kin)  # formed once: R, K and the split
+    rc, kc = variation_integrands(closed, kin, ufl.grad(v), ufl.grad(du), coefficients)
     rc, kc = rc * dx, kc * dx
     rest = 0
     if split is not None:
         d = direction_integrand(closed, kin, ufl.grad(v))
         rest = 0 if isinstance(d, int) else d * dx
-        split.parts.append((_ids(dx), _ingredients(closed, kin, pr.mesh)))
+        split.parts.append((_ids(dx), _ingredients(closed, kin, pr.mesh, coefficients)))
     if not isinstance(rm, int):   # muscles on sets of their own: on their cells only
         rc, kc = rc + rm * pr.dx.muscles(tag), kc + km * pr.dx.muscles(tag)
         rest = rest + km * pr.dx.muscles(tag)
@@ -146,11 +161,9 @@ def residual_forms(pr, split: bool = False):
         dR = ufl.derivative(R, pr.w, dw)
         closed_K = closed_K + dR
         rest = rest + dR
-    # the powers J^(k/3) through one cube root (fem.powers)
-    R, K = rewrite(closed_R + R), rewrite(closed_K)
+    R, K = closed_R + R, closed_K
     if not split:
         return R, K
     if sp is not None:
-        sp.rest = None if isinstance(rest, int) else rewrite(rest)
-        sp.parts = [(ids, rewrite(e)) for ids, e in sp.parts]
+        sp.rest = None if isinstance(rest, int) else rest
     return R, K, sp

@@ -349,6 +349,12 @@ class SplitKernels:
 SPLIT_ATTRIBUTE = "lambdamuscle_split"
 
 
+def split_enabled() -> bool:
+    """False where ``LAMBDAMUSCLE_SPLIT_TANGENT`` is 0, off or no (then the split is not
+    even formed)."""
+    return os.environ.get("LAMBDAMUSCLE_SPLIT_TANGENT", "1").strip() not in ("0", "off", "no")
+
+
 def attach_split(form: dolfinx.fem.Form, problem, split) -> SplitKernels | None:
     """Compile the tangent split of a SolidProblem (``split``: the ``fem.forms.TangentSplit``
     of the same call of ``residual_forms`` as the tangent, or None) and attach it to its
@@ -361,7 +367,7 @@ def attach_split(form: dolfinx.fem.Form, problem, split) -> SplitKernels | None:
 
     from lambdamuscle.fem.jit import compile_expression, compile_form
 
-    if os.environ.get("LAMBDAMUSCLE_SPLIT_TANGENT", "1").strip() in ("0", "off", "no"):
+    if not split_enabled():
         return None
     cp = form._cpp_object
     if set(cp.integral_types) != {_cell()} or problem.variations == "automatic":

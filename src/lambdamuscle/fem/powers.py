@@ -66,6 +66,21 @@ class _Rewrite(ufl.corealg.multifunction.MultiFunction):
         return self.reuse_if_untouched(o, base, exponent)
 
 
+def rewrite_expressions(exprs: list) -> list:
+    """The expressions of ``exprs`` (UFL expressions without unexpanded derivatives, or plain
+    numbers, passed through) with their powers rewritten, in one pass over their shared
+    nodes; unchanged where :func:`enabled` is false."""
+    if not enabled():
+        return list(exprs)
+    from ufl.corealg.map_dag import map_expr_dags
+
+    where = [i for i, e in enumerate(exprs) if isinstance(e, ufl.core.expr.Expr)]
+    out = list(exprs)
+    for i, e in zip(where, map_expr_dags(_Rewrite(), [exprs[i] for i in where]), strict=True):
+        out[i] = e
+    return out
+
+
 def rewrite(obj):
     """A form or an expression with its powers rewritten (module docstring); derivatives are
     expanded first. Unchanged where :func:`enabled` is false."""

@@ -34,7 +34,7 @@ from lambdamuscle.fem.conditions import Conditions, collapse, locate_component_d
 from lambdamuscle.fem.fe_mesh import FEMesh
 from lambdamuscle.fem.fibre_field import RegionMeasure, build_fibre_field
 from lambdamuscle.fem.jit import compile_form
-from lambdamuscle.fem.matrix_assembly import attach_split
+from lambdamuscle.fem.matrix_assembly import attach_split, split_enabled
 from lambdamuscle.fem.parameters import Parameters
 from lambdamuscle.fem.regions import MaterialRegion, ModelError, tag_cells
 from lambdamuscle.fem.spaces import create_spaces
@@ -366,7 +366,8 @@ class SolidProblem:
             return
         self.conditions = Conditions(self, self.dirichlet, self.loads)
         self.bcs = self.conditions.bcs
-        R, K, split = self._forms(split=True)  # built once: builders may keep state
+        # built once (builders may keep state); the split only where it may be used
+        R, K, split = self._forms(split=True) if split_enabled() else (*self._forms(), None)
         #: the UFL residual and tangent (for derivatives: sensitivities, inverse problems)
         self.residual_ufl, self.jacobian_ufl = R, K
         self.residual_form = compile_form(R)

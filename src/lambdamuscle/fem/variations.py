@@ -38,6 +38,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 from lambdamuscle._dolfinx import ufl
+from lambdamuscle.fem.powers import rewrite_expressions
 from lambdamuscle.materials.kinematics import Kinematics
 
 
@@ -143,13 +144,48 @@ def _scalar_derivative(e, x):
     return _expanded(ufl.diff(e, x))
 
 
+class _Derivatives:
+    """d e / d x of scalar expressions with respect to invariant variables, as
+    :func:`_scalar_derivative` gives them, with less symbolic work: each expression is lowered
+    (``apply_algebra_lowering``) once, not once per derivative (a derivative is lowered
+    already), and a derivative with respect to a variable that does not occur in the
+    expression is zero without a traversal by ``apply_derivatives``."""
+
+    def __init__(self) -> None:
+        self._lowered: dict = {}
+        self._labels: dict = {}
+
+    def _prepare(self, e):
+        key = id(e)
+        if key not in self._lowered:
+            from ufl.algorithms.apply_algebra_lowering import apply_algebra_lowering
+            from ufl.corealg.traversal import unique_pre_traversal
+
+            low = apply_algebra_lowering(e)
+            self._lowered[key] = (e, low)  # e kept: its id stays unique
+            self._labels[key] = {o.ufl_operands[1] for o in unique_pre_traversal(low)
+                                 if isinstance(o, ufl.classes.Variable)}
+        return self._lowered[key][1], self._labels[key]
+
+    def __call__(self, e, x):
+        if isinstance(e, int | float) or _is_zero(e):
+            return ufl.classes.Zero()
+        from ufl.algorithms.apply_derivatives import apply_derivatives
+
+        low, labels = self._prepare(e)
+        if x.label() not in labels:
+            return ufl.classes.Zero()
+        return apply_derivatives(ufl.diff(low, x))
+
+
 def variation_integrands(terms: Sequence[StressTerm] | Iterable[StressTerm], kin: Kinematics,
-                         A, B):
+                         A, B, coefficients: tuple[dict, dict] | None = None):
     """(R, K): the residual integrand (linear in the test gradient A) and the tangent integrand
-    (bilinear in A and the trial gradient B) of the sum of ``terms``."""
+    (bilinear in A and the trial gradient B) of the sum of ``terms``; ``coefficients``: their
+    :func:`invariant_coefficients` where already formed (they are formed here otherwise)."""
     terms = list(terms)
     names = list(kin.invariants)
-    a, b = invariant_coefficients(terms, kin)
+    a, b = invariant_coefficients(terms, kin) if coefficients is None else coefficients
     direction = direction_integrand(terms, kin, A)
     gA = {k: first_variation(k, kin, A) for k in names}
     gB = {k: first_variation(k, kin, B) for k in names}
@@ -196,15 +232,20 @@ def invariant_coefficients(terms: Sequence[StressTerm] | Iterable[StressTerm],
     names = list(x)
     a = dict.fromkeys(names, 0)
     b: dict[tuple[str, str], object] = {}
+    diff = _Derivatives()
     for t in terms:
-        phi_k = {k: _scalar_derivative(t.phi, x[k]) for k in names}
-        s_l = {k: _scalar_derivative(t.s, x[k]) for k in names}
+        phi_k = {k: diff(t.phi, x[k]) for k in names}
+        s_l = {k: diff(t.s, x[k]) for k in names}
+        second: dict[tuple[str, str], object] = {}  # phi_km = phi_mk: each pair once
+        for i, k in enumerate(names):
+            for m in names[i:]:
+                second[(k, m)] = second[(m, k)] = diff(phi_k[k], x[m])
         for k in names:
             if _is_zero(phi_k[k]):
                 continue
             a[k] = a[k] + t.s * phi_k[k]
             for m in names:
-                phi_km = _scalar_derivative(phi_k[k], x[m])
+                phi_km = second[(k, m)]
                 term = 0
                 if not _is_zero(s_l[m]):
                     term = s_l[m] * phi_k[k]
@@ -212,7 +253,10 @@ def invariant_coefficients(terms: Sequence[StressTerm] | Iterable[StressTerm],
                     term = term + t.s * phi_km
                 if not isinstance(term, int):
                     b[(k, m)] = b.get((k, m), 0) + term
-    return a, b
+    # the powers J^(k/3) of the derivatives through one cube root (fem.powers)
+    na = len(a)
+    values = rewrite_expressions(list(a.values()) + list(b.values()))
+    return dict(zip(a, values[:na], strict=True)), dict(zip(b, values[na:], strict=True))
 
 
 #: the order of the primitive invariants in :func:`tangent_ingredients`
@@ -221,7 +265,8 @@ INGREDIENT_INVARIANTS = ("I1", "K2", "I4", "I5", "J")
 INGREDIENTS = 9 + 3 + 5 + 25
 
 
-def tangent_ingredients(terms: Sequence[StressTerm] | Iterable[StressTerm], kin: Kinematics):
+def tangent_ingredients(terms: Sequence[StressTerm] | Iterable[StressTerm], kin: Kinematics,
+                        coefficients: tuple[dict, dict] | None = None):
     """The vector (F (9, row-major), a0 (3; 0 without fibres), a_k (5), b_kl (25, row-major))
     with k, l in the order I1, K2, I4, I5, J (0 where absent) from which the material tangent
     of the bilinear part of the tangent integrand (all but the direction part) follows,
@@ -229,8 +274,9 @@ def tangent_ingredients(terms: Sequence[StressTerm] | Iterable[StressTerm], kin:
         C_aJbL = sum_k a_k d2x_k/dF_aJ dF_bL + sum_kl b_kl (dx_k/dF_aJ) (dx_l/dF_bL),
 
     K[A, B] = A : C : B, with the closed-form derivatives of the invariants (module
-    docstring; in components in ``fem.jit``'s ``lm_material_tangent``)."""
-    a, b = invariant_coefficients([StressTerm(t.s, t.phi) for t in terms], kin)
+    docstring; in components in ``fem.jit``'s ``lm_material_tangent``). ``coefficients``: as
+    for :func:`variation_integrands` (the direction parts do not enter them)."""
+    a, b = invariant_coefficients(terms, kin) if coefficients is None else coefficients
     F = kin.F
     out = [F[i, j] for i in range(3) for j in range(3)]
     out += [kin.a0[i] for i in range(3)] if kin.a0 is not None else [0.0] * 3
