@@ -1,8 +1,9 @@
 """The tangent filled through DOLFINx's CSR matrix and PETSc's COO interface equals
 dolfinx.fem.petsc.assemble_matrix's, on 1 and 2 ranks, for the mixed space (block size 1)
 and the displacement space (block size 3), with Dirichlet dofs on ghosts too; the compiled
-cell loop is the one used there (and equals DOLFINx's assembly on two material regions, with
-other Dirichlet conditions, and gives way to DOLFINx's on forms it does not take).
+cell loop is the one used there (on 2 ranks also with the opt-in split tangent; and equals
+DOLFINx's assembly on two material regions, with other Dirichlet conditions, and gives way
+to DOLFINx's on forms it does not take).
 
 Run as a script (``mpiexec -n 2 python test_matrix_assembly.py OUT.json``), it writes the
 comparison for the ranks it runs on (for an OUT named ``condensed.json``: the cube with S
@@ -135,7 +136,8 @@ def test_matches_petsc_assembly_on_two_ranks(tmp_path):
         assert max(r["differences"]) < 1e-13, formulation
         assert r["nonzeros"][0] == r["nonzeros"][1], formulation
         assert r["cell_loop_built"] and r["cell_loop_kept"], formulation
-        assert r["split_kept"], formulation
+        assert r["split_kept"] == formulation.endswith("split=1"), formulation
+    assert len(res) == 4
 
 
 def _reference(pr, bcs):
@@ -336,6 +338,11 @@ if __name__ == "__main__":
         if MPI.COMM_WORLD.rank == 0:
             Path(sys.argv[1]).write_text(json.dumps(result))
         sys.exit(0)
-    result = {f: compare(f) for f in ("mixed", "displacement")}
+    import os
+
+    result = {}
+    for split in ("0", "1"):  # the cell loop on the whole kernel, and the (opt-in) split
+        os.environ["LAMBDAMUSCLE_SPLIT_TANGENT"] = split
+        result |= {f"{f}/split={split}": compare(f) for f in ("mixed", "displacement")}
     if MPI.COMM_WORLD.rank == 0:
         Path(sys.argv[1]).write_text(json.dumps(result))

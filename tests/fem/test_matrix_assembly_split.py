@@ -26,6 +26,12 @@ LAWS = {
 }
 
 
+@pytest.fixture(autouse=True)
+def _split_on(monkeypatch):
+    """The split is opt-in (fem.matrix_assembly): on for these tests."""
+    monkeypatch.setenv("LAMBDAMUSCLE_SPLIT_TANGENT", "1")
+
+
 def _problem(material, formulation="mixed", muscles=(), dynamics=None, n=2):
     mesh = lm.create_fe_mesh(lm.box_mesh(L, L, L, n, n, n))
     bcs = [lm.Dirichlet("xmin", i) for i in range(3)] + [lm.Dirichlet("ymax", 1, 1e-5)]
@@ -97,10 +103,16 @@ def test_wrong_split_falls_back_to_the_whole_kernel():
     asm.destroy()
 
 
-def test_split_switched_off(monkeypatch):
-    monkeypatch.setenv("LAMBDAMUSCLE_SPLIT_TANGENT", "0")
+@pytest.mark.parametrize("env", [None, "0", "off"])
+def test_split_off_by_default_and_switched_off(monkeypatch, env):
+    if env is None:
+        monkeypatch.delenv("LAMBDAMUSCLE_SPLIT_TANGENT")
+    else:
+        monkeypatch.setenv("LAMBDAMUSCLE_SPLIT_TANGENT", env)
     pr = _problem(LAWS["neo-hookean"](), n=1)
     assert getattr(pr.jacobian_form, SPLIT_ATTRIBUTE, None) is None
+    asm = pr._solver._tangent
+    assert asm.cell_loop is not None and asm.cell_loop.split is None
 
 
 def test_cube_answers_with_and_without_split(monkeypatch):

@@ -42,7 +42,11 @@ the problem's tangent form carries one, the loop forms each cell's displacement 
 the material tangent's ingredients in its own C contraction and the rest of the element
 matrix from the rest's FFCx kernel, in the same pass. Checked as the loop is (against
 DOLFINx's assembly of the whole tangent); on a difference the loop goes on with the whole
-tangent's kernel. ``LAMBDAMUSCLE_SPLIT_TANGENT=0`` turns it off.
+tangent's kernel. It is **opt-in** (``LAMBDAMUSCLE_SPLIT_TANGENT=1``): it saves 15 % of
+cube-10's tangent assembly (2.3 ms of 15.8 ms CPU a call), and its build (the ingredients'
+expression and the rest form compiled, with a warm JIT cache) costs 0.25 s of CPU per
+problem, so a run pays for it after about 110 tangent assemblies on 1000 cells; the
+bench's cube runs take 31 (benchmarks/README.md, "The split tangent").
 """
 
 from __future__ import annotations
@@ -350,9 +354,10 @@ SPLIT_ATTRIBUTE = "lambdamuscle_split"
 
 
 def split_enabled() -> bool:
-    """False where ``LAMBDAMUSCLE_SPLIT_TANGENT`` is 0, off or no (then the split is not
-    even formed)."""
-    return os.environ.get("LAMBDAMUSCLE_SPLIT_TANGENT", "1").strip() not in ("0", "off", "no")
+    """True where ``LAMBDAMUSCLE_SPLIT_TANGENT`` is 1, on or yes (module docstring: opt-in);
+    otherwise the split is not even formed."""
+    return os.environ.get("LAMBDAMUSCLE_SPLIT_TANGENT", "0").strip().lower() in ("1", "on",
+                                                                               "yes")
 
 
 def attach_split(form: dolfinx.fem.Form, problem, split) -> SplitKernels | None:
@@ -361,8 +366,8 @@ def attach_split(form: dolfinx.fem.Form, problem, split) -> SplitKernels | None:
     compiled tangent ``form``, for the cell loop. The rule: it is formed where the
     tangent has cell integrals only (the loop's condition), the material laws are varied in
     closed form (``variations = "invariant"``) and the displacement element is a vector
-    element (the first sub-element of the mixed one) of at most 21 nodes; not with
-    ``LAMBDAMUSCLE_SPLIT_TANGENT=0``. Returns it, or None."""
+    element (the first sub-element of the mixed one) of at most 21 nodes; and
+    only with ``LAMBDAMUSCLE_SPLIT_TANGENT=1`` (:func:`split_enabled`). Returns it, or None."""
     import basix
 
     from lambdamuscle.fem.jit import compile_expression, compile_form
