@@ -9,12 +9,13 @@ alone and there is no triple product.
     .venv/bin/mpiexec -n 2 .venv/bin/python benchmarks/newton_pieces.py --case face-dfm
     .venv/bin/python benchmarks/newton_pieces.py --case cube-10 --json out/pieces.json
 
-``--ab`` (a cube case): instead, the whole cube run in three variants, alternately in this
-process (``--rounds`` of each, the best kept): ``split`` (the default: the compiled cell
-loop of ``fem.matrix_assembly`` with the tangent's material part contracted in the loop,
-``SplitKernels``, and the powers of J through one cube root, ``fem.powers``; on one rank
-with S formed in the loop), ``cell_loop`` (the loop on the whole tangent's FFCx kernel, the
-powers as UFL writes them: ``LAMBDAMUSCLE_SPLIT_TANGENT=0 LAMBDAMUSCLE_POWERS=0``) and
+``--ab`` (a cube case): instead, the whole cube run in four variants, alternately in this
+process (``--rounds`` of each, the best kept): ``split`` (opt-in,
+``LAMBDAMUSCLE_SPLIT_TANGENT=1``: the compiled cell loop of ``fem.matrix_assembly`` with the
+tangent's material part contracted in the loop, ``SplitKernels``, and the powers of J
+through one cube root, ``fem.powers``; on one rank with S formed in the loop),
+``cell_loop_powers`` (the defaults: the loop on the whole tangent's FFCx kernel, with the
+powers), ``cell_loop`` (the powers as UFL writes them: ``LAMBDAMUSCLE_POWERS=0``) and
 ``dolfinx`` (also ``LAMBDAMUSCLE_CELL_LOOP=0``: DOLFINx's assembly, S from K's blocks): the
 stepping loop's CPU time per Newton iteration (summed over ranks), the split of its wall
 time, and the CPU overhead ratio against a fresh factorisation + solve of the final S
@@ -22,11 +23,11 @@ time, and the CPU overhead ratio against a fresh factorisation + solve of the fi
 
     .venv/bin/python benchmarks/newton_pieces.py --case cube-10 --ab --json out/ab.json
 
-``--pieces-ab`` (a cube case, one rank): the cube built three times in this process,
-``split`` (the defaults), ``cell_loop_powers`` (``LAMBDAMUSCLE_SPLIT_TANGENT=0``: the whole
-tangent's kernel, with the powers rewritten) and ``cell_loop``
-(``LAMBDAMUSCLE_SPLIT_TANGENT=0 LAMBDAMUSCLE_POWERS=0``),
-taken 3 steps, then the tangent and the residual assembly of each timed alternately
+``--pieces-ab`` (one rank; a cube, or a face case protruded to ``--t-end``): the problem
+built three times in this process, ``split`` (the opt-in ``LAMBDAMUSCLE_SPLIT_TANGENT=1``),
+``cell_loop_powers`` (the defaults: the whole tangent's kernel, with the powers rewritten)
+and ``cell_loop`` (``LAMBDAMUSCLE_POWERS=0``: the powers as UFL writes them),
+taken 3 steps (a cube), then the tangent and the residual assembly of each timed alternately
 (``--rounds`` x 5 calls, the least CPU time kept: the figure least moved by other processes
 on a loaded machine), with the matrices' difference:
 
@@ -84,8 +85,8 @@ def ab_compare(case: str, rounds: int, comm) -> dict:
     n = int(case.split("-")[1])
     best: dict = {}
     keys = ("LAMBDAMUSCLE_CELL_LOOP", "LAMBDAMUSCLE_SPLIT_TANGENT", "LAMBDAMUSCLE_POWERS")
-    variants = (("split", ("1", "1", "1")), ("cell_loop", ("1", "0", "0")),
-                ("dolfinx", ("0", "0", "0")))
+    variants = (("split", ("1", "1", "1")), ("cell_loop_powers", ("1", "0", "1")),
+                ("cell_loop", ("1", "0", "0")), ("dolfinx", ("0", "0", "0")))
     for r in range(max(rounds, 1)):
         for name, env in variants:
             os.environ.update(dict(zip(keys, env, strict=True)))
@@ -119,7 +120,7 @@ def ab_compare(case: str, rounds: int, comm) -> dict:
                 best[name] = row
     for k in keys:
         os.environ.pop(k, None)
-    for other in ("cell_loop", "dolfinx"):
+    for other in ("cell_loop_powers", "cell_loop", "dolfinx"):
         a, b = best["split"]["answers"], best[other]["answers"]
         best[f"answers_max_relative_difference_split_{other}"] = max(
             abs(a[k] - b[k]) / max(abs(a[k]), abs(b[k]), 1e-300) for k in a)
@@ -131,7 +132,7 @@ PIECES_VARIANTS = (("split", ("1", "1")), ("cell_loop_powers", ("0", "1")),
                    ("cell_loop", ("0", "0")))
 
 
-def pieces_ab(case: str, rounds: int) -> dict:
+def pieces_ab(case: str, rounds: int, t_end: float = 0.1) -> dict:
     """Tangent and residual assembly, split against cell_loop (module docstring)."""
     import os
 
@@ -143,8 +144,11 @@ def pieces_ab(case: str, rounds: int) -> dict:
     problems = {}
     for name, env in PIECES_VARIANTS:
         os.environ.update(dict(zip(keys, env, strict=True)))
-        pr = cube_problem(int(case.split("-")[1]), MPI.COMM_SELF)
-        RunTimer().run(pr, cube_control(0.3))
+        if case.startswith("cube-"):
+            pr = cube_problem(int(case.split("-")[1]), MPI.COMM_SELF)
+            RunTimer().run(pr, cube_control(0.3))
+        else:  # a face case, protruded to t_end
+            pr = build(case, t_end, MPI.COMM_SELF)
         problems[name] = pr
     for k in keys:
         os.environ.pop(k, None)
@@ -189,12 +193,13 @@ def main() -> None:
                    help="cube: the run with and without the cell loop, alternately")
     p.add_argument("--rounds", type=int, default=2)
     p.add_argument("--pieces-ab", action="store_true",
-                   help="cube, one rank: tangent and residual, split against cell_loop")
+                   help="one rank: tangent and residual of the variants, alternately")
     args = p.parse_args()
     comm = MPI.COMM_WORLD
     if args.pieces_ab:
         out = {"case": args.case, "load_average_start": machine.load_average(),
-               **pieces_ab(args.case, args.rounds), "load_average_end": machine.load_average()}
+               **pieces_ab(args.case, args.rounds, args.t_end),
+               "load_average_end": machine.load_average()}
         if args.json:
             Path(args.json).parent.mkdir(parents=True, exist_ok=True)
             Path(args.json).write_text(json.dumps(out, indent=1))

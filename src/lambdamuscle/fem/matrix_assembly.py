@@ -42,11 +42,11 @@ the problem's tangent form carries one, the loop forms each cell's displacement 
 the material tangent's ingredients in its own C contraction and the rest of the element
 matrix from the rest's FFCx kernel, in the same pass. Checked as the loop is (against
 DOLFINx's assembly of the whole tangent); on a difference the loop goes on with the whole
-tangent's kernel. It is **opt-in** (``LAMBDAMUSCLE_SPLIT_TANGENT=1``): it saves 15 % of
-cube-10's tangent assembly (2.3 ms of 15.8 ms CPU a call), and its build (the ingredients'
-expression and the rest form compiled, with a warm JIT cache) costs 0.25 s of CPU per
-problem, so a run pays for it after about 110 tangent assemblies on 1000 cells; the
-bench's cube runs take 31 (benchmarks/README.md, "The split tangent").
+tangent's kernel. It is **opt-in** (``LAMBDAMUSCLE_SPLIT_TANGENT=1``): it saves at most
+15 % of cube-10's tangent assembly and nothing measurable on cube-20's, while its build (the
+ingredients' expression and the rest form compiled, with a warm JIT cache) costs more than
+the bench's cube runs of 31 assemblies gain (benchmarks/README.md, "The split tangent and
+the powers").
 """
 
 from __future__ import annotations
