@@ -33,6 +33,12 @@ on a loaded machine), with the matrices' difference:
 
     .venv/bin/python benchmarks/newton_pieces.py --case cube-10 --pieces-ab --rounds 8
 
+``--build-ab`` (a cube case, one rank): ``SolidProblem.build``'s CPU time with the opt-in
+split and without it, alternately (``--rounds`` of each after a warming round; the JIT cache
+warm):
+
+    .venv/bin/python benchmarks/newton_pieces.py --case cube-10 --build-ab --rounds 6
+
 ``face-dfm`` / ``face-hill``: the Badin face (``--t-end`` of protrusion first, default 0.1 s,
 with ``linearised_step = true, linearised_rtol = 0.05, convergence = "increment"``);
 ``cube-N``: the bench cube run to its end. Each piece is repeated ``--repeats`` times (the
@@ -182,6 +188,38 @@ def pieces_ab(case: str, rounds: int, t_end: float = 0.1) -> dict:
     return out
 
 
+def build_ab(case: str, rounds: int) -> dict:
+    """CPU time of ``SolidProblem.build`` of a cube, with the split (opt-in) and without
+    (the default), alternately in this process after a first round that warms it (forms in
+    the JIT cache); least and median of ``rounds``."""
+    import os
+
+    from lambdamuscle.bench.cube import cube_problem
+
+    times: dict[str, list[float]] = {"split": [], "default": []}
+    for r in range(max(rounds, 1) + 1):
+        for name, env in (("split", "1"), ("default", "0")):
+            os.environ["LAMBDAMUSCLE_SPLIT_TANGENT"] = env
+            pr = cube_problem(int(case.split("-")[1]), MPI.COMM_SELF)
+            c0 = time.process_time()
+            pr.build()
+            if r:
+                times[name].append(time.process_time() - c0)
+    os.environ.pop("LAMBDAMUSCLE_SPLIT_TANGENT", None)
+    out = {}
+    for name, t in times.items():
+        t = sorted(t)
+        out[name] = {"build_cpu_s_least": t[0], "build_cpu_s_median": t[len(t) // 2],
+                     "build_cpu_s": t}
+    out["split_extra_cpu_s_least"] = out["split"]["build_cpu_s_least"] - \
+        out["default"]["build_cpu_s_least"]
+    print(f"build CPU s, least / median of {len(t)}: split "
+          f"{out['split']['build_cpu_s_least']:.3f} / {out['split']['build_cpu_s_median']:.3f},"
+          f" default {out['default']['build_cpu_s_least']:.3f} / "
+          f"{out['default']['build_cpu_s_median']:.3f}", flush=True)
+    return out
+
+
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--case", default="face-dfm",
@@ -194,8 +232,17 @@ def main() -> None:
     p.add_argument("--rounds", type=int, default=2)
     p.add_argument("--pieces-ab", action="store_true",
                    help="one rank: tangent and residual of the variants, alternately")
+    p.add_argument("--build-ab", action="store_true",
+                   help="cube, one rank: the build's CPU time with and without the split")
     args = p.parse_args()
     comm = MPI.COMM_WORLD
+    if args.build_ab:
+        out = {"case": args.case, "load_average_start": machine.load_average(),
+               **build_ab(args.case, args.rounds), "load_average_end": machine.load_average()}
+        if args.json:
+            Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+            Path(args.json).write_text(json.dumps(out, indent=1))
+        return
     if args.pieces_ab:
         out = {"case": args.case, "load_average_start": machine.load_average(),
                **pieces_ab(args.case, args.rounds, args.t_end),
