@@ -3,7 +3,8 @@ kernel plus the material tangent C from its ingredients, contracted in the loop)
 DOLFINx's assembly of the whole tangent to round-off, for every material law, mixed and
 displacement spaces, muscles (DFM, Hill) with dynamics, and after the Dirichlet conditions
 change; a wrong split is caught at its first assembly and the loop falls back to the whole
-tangent's kernel; the cube's Newton iterations and answers are those without it. Two ranks:
+tangent's kernel; the cube's Newton iterations and answers are those without it; the
+ingredients' JIT key does not depend on the process's history. Two ranks:
 ``test_matrix_assembly.py``'s script asserts that the split is used and kept there."""
 
 from __future__ import annotations
@@ -132,3 +133,23 @@ def test_cube_answers_with_and_without_split(monkeypatch):
     assert it1 == it0
     for k in a1:
         assert abs(a1[k] - a0[k]) <= 1e-12 * abs(a0[k]), k
+
+
+def test_ingredients_have_one_jit_key_in_any_process_history():
+    """FFCx keys a compiled expression on its signature, which numbers ufl.variable labels
+    by how many were made before in the process (a form's renumbers them): the ingredients
+    carry no variables, so a problem built after other labels were made has the same key
+    (it had a new one, i.e. was compiled anew, in every test of a suite)."""
+    from ffcx.naming import compute_signature
+
+    from lambdamuscle._dolfinx import ufl
+    from lambdamuscle.fem import forms
+
+    keys = []
+    for extra in (0, 7):
+        for _ in range(extra):
+            ufl.variable(ufl.as_ufl(1.0))
+        pr = _problem(LAWS["blemker"](), n=1)
+        _, _, split = forms.residual_forms(pr, split=True)
+        keys.append(compute_signature([(split.parts[0][1], np.zeros((1, 3)))], "key"))
+    assert keys[0] == keys[1]

@@ -1,6 +1,6 @@
 """fem.powers: x^(k/3) through one cube root and small integer powers as products give
 pow's values to a few ulp, keep NaN for a negative base, leave other powers alone, and
-are switched off by LAMBDAMUSCLE_POWERS=0."""
+are switched off by LAMBDAMUSCLE_POWERS=0; a Blemker problem's forms keep one cube root."""
 
 from __future__ import annotations
 
@@ -65,3 +65,31 @@ def test_switched_off(monkeypatch):
     x = ufl.variable(ufl.as_ufl(2.0))
     e = x ** (-2.0 / 3.0)
     assert powers.rewrite(e) is e
+
+
+def _form_exponents(form) -> set:
+    from ufl.algorithms import expand_derivatives
+
+    out = set()
+    for integral in expand_derivatives(form).integrals():
+        out |= {v for _, v in _fractional_powers(integral.integrand())}
+    return out
+
+
+def test_problem_forms_take_one_cube_root(monkeypatch):
+    """The powers are rewritten on the invariant coefficients (fem.variations): a Blemker
+    problem's residual and tangent keep x^(1/3) alone; without the rewrite they hold J^(k/3)
+    for several k."""
+
+    def forms():
+        mesh = lm.create_fe_mesh(lm.box_mesh(1.0, 1.0, 1.0, 1, 1, 1))
+        pr = lm.SolidProblem(mesh, [lm.MaterialRegion("all", lm.Blemker(g1=500.0, g2=700.0,
+                                                                          kappa=1e6))],
+                             fibres=(1.0, 0.0, 0.0), dirichlet=[lm.Dirichlet("xmin", 0)])
+        return pr._forms()
+
+    for form in forms():
+        assert _form_exponents(form) == {1.0 / 3.0}
+    monkeypatch.setenv("LAMBDAMUSCLE_POWERS", "0")
+    for form in forms():
+        assert len(_form_exponents(form)) >= 4
