@@ -253,7 +253,8 @@ def _cube(direct_solver: str, n: int = 4, t_end: float = 0.3) -> dict:
 @needs_mkl
 def test_cube_iterates_equal_mumps():
     """The cube (3 of its 10 steps) with PARDISO and with MUMPS (both "auto"): the same
-    iterations, residual norms to 1e-6 (those above 1e-6 of the first), final w to 1e-10;
+    iterations, residual norms to 1e-6 (those above 1e-6 of the step's largest: the first
+    step starts at |R| ~ 1e-11, before its Dirichlet increment acts), final w to 1e-10;
     PARDISO analysed each of its two matrix types once (the first iterate of a step has an
     indefinite S: the SPD factor fails there and the L D L^T one is used)."""
     p, m = _cube("pardiso"), _cube("mumps")
@@ -261,7 +262,7 @@ def test_cube_iterates_equal_mumps():
     assert p["iterations"] == m["iterations"]
     for rp, rm in zip(p["norms"], m["norms"], strict=True):
         for x, y in zip(rp, rm, strict=True):
-            if y > 1e-6 * rm[0]:
+            if y > 1e-6 * max(rm):
                 assert abs(x - y) <= 1e-6 * y, (x, y)
     assert np.abs(p["w"] - m["w"]).max() <= 1e-10 * np.abs(m["w"]).max()
     assert p["fallbacks"] >= 1 and p["analyses"] == 2
