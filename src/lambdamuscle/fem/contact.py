@@ -82,7 +82,12 @@ projections start from the last evaluation's closest points on the same facets
 facet, as for the mildly warped facets of a surface in contact: a strongly warped facet
 far from the point can have two, and a warm start may then end in the other one). Tests:
 the kept search and warm starts against a fresh search and cold projections over a
-sequence of states (tests/fem/test_contact_search.py).
+sequence of states (tests/fem/test_contact_search.py). The per-point work (candidate
+order, projections, shares, pressures, residual and tangent entries) runs in C
+(:mod:`.contact_kernels`, the same operations in the same order as the NumPy reference,
+which ``LAMBDAMUSCLE_CONTACT_KERNELS=0`` selects; tests/fem/test_contact_kernels.py); the
+kd-tree search stays SciPy's. A non-finite surface position evaluates nothing and makes
+the residual NaN at the surfaces' rows (a failed Newton iteration, not an error).
 
 Parallel: the two surfaces are small; their facets, reference coordinates and global dofs are
 gathered on every rank, every rank evaluates the whole contact, and each adds only the rows
@@ -103,6 +108,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from lambdamuscle._dolfinx import MPI, PETSc
+from lambdamuscle.fem import contact_kernels
 from lambdamuscle.fem.boundary import BoundaryError, Where
 from lambdamuscle.fem.contact_search import (
     FacetSearch,
@@ -257,6 +263,7 @@ class ContactSet:
             raise ContactError(f"contact names must be unique: {names}")
         self._built = False
         self.dropped = 0
+        self.nonfinite = False
         #: per pair, per pass: the multipliers lambda_N (Pa) of the slave points (augmented
         #: Lagrangian; zeros for a penalty pair)
         self._lam: list[list[np.ndarray]] | None = None
@@ -500,7 +507,16 @@ class ContactSet:
             return
         self._key = key
         self.evaluations += 1
+        compiled = contact_kernels.enabled()
         self.state = []
+        #: a surface position is not finite (a NaN update): no contact is evaluated and
+        #: the residual is NaN at the surfaces' rows (a failed Newton iteration)
+        self.nonfinite = not all(np.isfinite(u).all() for pair in us for u in pair)
+        if self.nonfinite:
+            for i in range(len(self.pairs)):
+                self.state.append([self._pass_nonfinite(s, m, bs_, bm, w)
+                                   for s, m, bs_, bm, w in self._passes(i)])
+            return
         for i in range(len(self.pairs)):
             eps, h, radius = self._eps[i]
             tol = self.pairs[i].tangential_tolerance * h
@@ -510,29 +526,93 @@ class ContactSet:
             passes = []
             for k, (s, m, bs_, bm, w) in enumerate(self._passes(i)):
                 xs, xm = x[id(s)], x[id(m)]
-                f, N, n, d, g, near = self._closest(i, k, xs, xm, radius, tol)
-                ns = nodal_normals(s.facets, xs, len(xs))
-                share = np.zeros(len(xs))
-                # the point's share: 1 on the master surface and facing it, going to 0
-                # continuously beyond its edge (tangential offset tol .. 2 tol) and as the
-                # normals turn (cos -FACING_RAMP .. 0), so no force jumps on or off
-                dn, gn, nn = d[near], g[near], n[near]
-                tangential = np.linalg.norm(dn - gn[:, None] * nn, axis=1)
-                cos = np.einsum("ij,ij->i", ns[near], nn)
-                share[near] = np.clip(2.0 - tangential / max(tol, 1e-300), 0.0, 1.0) * \
-                    np.clip(-cos / FACING_RAMP, 0.0, 1.0) * (np.abs(gn) <= radius)
-                share[self._shared(s, m)] = 0.0  # a node is not its own master
-                valid = share > 0
-                # p = <lambda_N - eps g_N> (lambda_N = 0: the penalty)
-                raw = np.zeros(len(xs))
-                raw[valid] = np.maximum(self._lam[i][k][valid] - eps * g[valid], 0.0)
-                active = raw > 0
-                pressure = raw * share
-                passes.append(dict(slave=s, master=m, bc_s=bs_, bc_m=bm, weight=w,
-                                   facet=f, N=N, n=n, g=g, valid=valid, active=active,
-                                   share=share, pressure=pressure, raw=raw,
-                                   force=pressure * w * s.area))
+                evaluate = self._pass_compiled if compiled else self._pass_numpy
+                p = evaluate(i, k, s, m, xs, xm, w, eps, radius, tol)
+                p.update(slave=s, master=m, bc_s=bs_, bc_m=bm, weight=w)
+                passes.append(p)
             self.state.append(passes)
+
+    @staticmethod
+    def _pass_nonfinite(s: _Surface, m: _Surface, bs_, bm, w: float) -> dict:
+        """A pass at a non-finite state: no point valid, the gaps NaN."""
+        P = len(s.X)
+        none = np.zeros(P, dtype=bool)
+        return dict(slave=s, master=m, bc_s=bs_, bc_m=bm, weight=w,
+                    facet=np.full(P, -1, dtype=np.int64), N=np.zeros((P, 4)),
+                    n=np.zeros((P, 3)), g=np.full(P, np.nan), valid=none, active=none,
+                    share=np.zeros(P), pressure=np.zeros(P), raw=np.zeros(P),
+                    force=np.zeros(P))
+
+    def _pass_numpy(self, i: int, k: int, s: _Surface, m: _Surface, xs: np.ndarray,
+                    xm: np.ndarray, w: float, eps: float, radius: float, tol: float) -> dict:
+        """Pass k of pair i at slave positions xs, master positions xm (the NumPy
+        reference of :meth:`_pass_compiled`): facet, N, n, g, valid, active, share,
+        pressure, raw, force per slave point."""
+        f, N, n, d, g, near = self._closest(i, k, xs, xm, radius, tol)
+        ns = nodal_normals(s.facets, xs, len(xs))
+        share = np.zeros(len(xs))
+        # the point's share: 1 on the master surface and facing it, going to 0
+        # continuously beyond its edge (tangential offset tol .. 2 tol) and as the
+        # normals turn (cos -FACING_RAMP .. 0), so no force jumps on or off
+        dn, gn, nn = d[near], g[near], n[near]
+        tangential = np.linalg.norm(dn - gn[:, None] * nn, axis=1)
+        nsn = ns[near]
+        cos = nsn[:, 0] * nn[:, 0] + nsn[:, 1] * nn[:, 1] + nsn[:, 2] * nn[:, 2]
+        share[near] = np.clip(2.0 - tangential / max(tol, 1e-300), 0.0, 1.0) * \
+            np.clip(-cos / FACING_RAMP, 0.0, 1.0) * (np.abs(gn) <= radius)
+        share[self._shared(s, m)] = 0.0  # a node is not its own master
+        valid = share > 0
+        # p = <lambda_N - eps g_N> (lambda_N = 0: the penalty)
+        raw = np.zeros(len(xs))
+        raw[valid] = np.maximum(self._lam[i][k][valid] - eps * g[valid], 0.0)
+        active = raw > 0
+        pressure = raw * share
+        return dict(facet=f, N=N, n=n, g=g, valid=valid, active=active, share=share,
+                    pressure=pressure, raw=raw, force=pressure * w * s.area)
+
+    def _pass_compiled(self, i: int, k: int, s: _Surface, m: _Surface, xs: np.ndarray,
+                       xm: np.ndarray, w: float, eps: float, radius: float,
+                       tol: float) -> dict:
+        """Pass k of pair i as :meth:`_pass_numpy`, the per-point work in C
+        (:mod:`.contact_kernels`; the kd-tree search stays :class:`FacetSearch`'s)."""
+        mod = contact_kernels.kernels()
+        ffi, lib = mod.ffi, mod.lib
+        ptr = contact_kernels.ptr
+        P = len(xs)
+        centres, fr = contact_kernels.facet_centres(m.facets, xm)
+        reach = float(np.hypot(radius, 2.0 * tol)) * (1.0 + 1e-9) + fr * (1.0 + 1e-9)
+        search = self._searches[i][k]
+        kept = np.ascontiguousarray(search.kept_candidates(xs, centres), dtype=np.int64)
+        kk = int(min(search.k, len(centres)))
+        ns = contact_kernels.nodal_normals(s.facets, xs)
+        warm = bool(self.warm_start)
+        last = self._last_proj[i][k] if warm else None
+        if last is None or last[0].shape != (P, kk):
+            last = (np.full((P, kk), -1, dtype=np.int64), np.zeros((P, kk)),
+                    np.zeros((P, kk)))
+        if warm:
+            self._last_proj[i][k] = last
+        shared = self._shared(s, m).view(np.uint8)
+        lam = np.ascontiguousarray(self._lam[i][k], dtype=float)
+        f = np.empty(P, dtype=np.int64)
+        N, n = np.empty((P, 4)), np.empty((P, 3))
+        g, share, raw, pressure, force = (np.empty(P) for _ in range(5))
+        flags = np.empty(P, dtype=np.uint8)
+        rc = lib.lm_contact_pass(
+            P, ptr(ffi, xs), ptr(ffi, ns), ptr(ffi, xm), ptr(ffi, m.facets),
+            ptr(ffi, centres), reach, kept.shape[1], ptr(ffi, kept), kk, int(warm),
+            ptr(ffi, last[0]), ptr(ffi, last[1]), ptr(ffi, last[2]), ptr(ffi, shared),
+            ptr(ffi, lam), ptr(ffi, s.area), float(eps), float(w), float(tol),
+            float(radius), FACING_RAMP, ptr(ffi, f), ptr(ffi, N), ptr(ffi, n), ptr(ffi, g),
+            ptr(ffi, share), ptr(ffi, raw), ptr(ffi, pressure), ptr(ffi, force),
+            ptr(ffi, flags))
+        if rc != 0:
+            raise ContactError(f"contact {self.pairs[i].name!r}: the compiled pass needs "
+                               f"at most 64 candidate facets and 256 kept ones (k = {kk}, "
+                               f"kept = {kept.shape[1]})")
+        return dict(facet=f, N=N, n=n, g=g, valid=(flags & 2) != 0,
+                    active=(flags & 4) != 0, share=share, pressure=pressure, raw=raw,
+                    force=force, flags=flags)
 
     def _shared(self, s: _Surface, m: _Surface) -> np.ndarray:
         """Which slave nodes of ``s`` are nodes of the master ``m`` too (surfaces that meet
@@ -540,7 +620,7 @@ class ContactSet:
         cache = self.__dict__.setdefault("_shared_nodes", {})
         key = (id(s), id(m))
         if key not in cache:
-            cache[key] = np.isin(s.gdofs[:, 0], m.gdofs[:, 0])
+            cache[key] = np.ascontiguousarray(np.isin(s.gdofs[:, 0], m.gdofs[:, 0]))
         return cache[key]
 
     # ------------------------------------------------------------------ augmented Lagrangian
@@ -662,6 +742,15 @@ class ContactSet:
     def add_residual(self, b: np.ndarray) -> None:
         """Add the contact forces to the local residual array b (owned rows only)."""
         self.update()
+        if self.nonfinite:
+            for a, c in self.surfaces:
+                for srf in (a, c):
+                    d = srf.gdofs[(srf.gdofs >= self._r0) & (srf.gdofs < self._r1)]
+                    b[d - self._r0] = np.nan
+            return
+        if contact_kernels.enabled():
+            self._add_residual_compiled(b)
+            return
         for passes in self.state:
             for p in passes:
                 act = np.flatnonzero(p["active"])
@@ -677,6 +766,58 @@ class ContactSet:
                 own = (dofs >= self._r0) & (dofs < self._r1)
                 np.add.at(b, dofs[own] - self._r0, vals[own])
 
+    @staticmethod
+    def _flags(p: dict) -> np.ndarray:
+        """The compiled pass's point flags (bit 2: active) of a pass's state."""
+        flags = p.get("flags")
+        return flags if flags is not None else (p["active"].astype(np.uint8) * 4)
+
+    def _add_residual_compiled(self, b: np.ndarray) -> None:
+        """:meth:`add_residual`'s scatter in C (:mod:`.contact_kernels`)."""
+        mod = contact_kernels.kernels()
+        ffi, ptr = mod.ffi, contact_kernels.ptr
+        bp = ptr(ffi, b)
+        for passes in self.state:
+            for p in passes:
+                s, m = p["slave"], p["master"]
+                mod.lib.lm_contact_residual(
+                    len(s.X), ptr(ffi, self._flags(p)), ptr(ffi, p["force"]),
+                    ptr(ffi, p["n"]), ptr(ffi, p["N"]), ptr(ffi, p["facet"]),
+                    ptr(ffi, s.gdofs), ptr(ffi, m.gdofs), ptr(ffi, m.facets), self._r0,
+                    self._r1, bp)
+
+    def _coo_values_compiled(self) -> tuple[np.ndarray, int]:
+        """:meth:`coo_values`'s entries in C (:mod:`.contact_kernels`): (values, entries
+        outside the pattern on this rank)."""
+        mod = contact_kernels.kernels()
+        ffi, ptr = mod.ffi, contact_kernels.ptr
+        out = np.zeros(len(self._keys))
+        rowptr, cols = self._pattern_rows()
+        dropped = 0
+        for i, passes in enumerate(self.state):
+            eps = self._eps[i][0]
+            for p in passes:
+                s, m = p["slave"], p["master"]
+                dropped += int(mod.lib.lm_contact_tangent(
+                    len(s.X), ptr(ffi, self._flags(p)), ptr(ffi, p["share"]),
+                    ptr(ffi, s.area), float(eps), float(p["weight"]), ptr(ffi, p["n"]),
+                    ptr(ffi, p["N"]), ptr(ffi, p["facet"]), ptr(ffi, s.gdofs),
+                    ptr(ffi, m.gdofs), ptr(ffi, m.facets), ptr(ffi, p["bc_s"].view(np.uint8)),
+                    ptr(ffi, p["bc_m"].view(np.uint8)), self._r0, self._r1,
+                    ptr(ffi, rowptr), ptr(ffi, cols), ptr(ffi, out)))
+        return out, dropped
+
+    def _pattern_rows(self) -> tuple[np.ndarray, np.ndarray]:
+        """The extra pattern by owned row: its entries of global row r are
+        cols[rowptr[r - r0]:rowptr[r - r0 + 1]] (sorted, the order of ``_keys``)."""
+        cached = getattr(self, "_rows_of_keys", None)
+        if cached is None or cached[0] is not self._keys:
+            starts = (np.arange(self._r0, self._r1 + 1, dtype=np.int64) * self._nglobal)
+            rowptr = np.searchsorted(self._keys, starts).astype(np.int64)
+            cols = np.ascontiguousarray(self._keys % self._nglobal, dtype=np.int64)
+            cached = self._rows_of_keys = (self._keys, rowptr, cols)
+        return cached[1], cached[2]
+
     def coo_pattern(self) -> tuple[np.ndarray, np.ndarray]:
         """(rows, cols): global indices of the extra tangent entries (rows owned here)."""
         rows = (self._keys // self._nglobal).astype(PETSc.IntType)
@@ -687,6 +828,10 @@ class ContactSet:
         """The extra tangent entries at the current state, in :meth:`coo_pattern` order;
         Dirichlet rows and columns are zero."""
         self.update()
+        if contact_kernels.enabled():
+            out, dropped = self._coo_values_compiled()
+            self.dropped = self.comm.allreduce(dropped, op=MPI.SUM)
+            return out
         out = np.zeros(len(self._keys))
         dropped = 0
         for i, passes in enumerate(self.state):

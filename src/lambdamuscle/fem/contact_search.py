@@ -258,22 +258,26 @@ class FacetSearch:
         dc = np.sqrt(np.max(_dot(c - self._c0, c - self._c0))) if len(c) else 0.0
         return float(max(dx, dc))
 
-    def candidates(self, x: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(facet indices (P, k), centre distances (P, k)) of the k nearest centres c (F, 3)
-        of each point x (P, 3), nearest first."""
-        k = int(min(self.k, len(c)))
+    def kept_candidates(self, x: np.ndarray, c: np.ndarray) -> np.ndarray:
+        """The kept candidates (P, K) of points x (P, 3) among the facet centres c (F, 3),
+        searched again first when something moved past the limit (class docstring): the
+        current k nearest are among them."""
         fresh = (self._x0 is None or self._x0.shape != x.shape or self._c0.shape != c.shape
                  or not self._moved(x, c) <= self._limit)
         if fresh:
             self._search(x, c)
         else:
             self.reused += 1
-        idx = self._idx
+        return self._idx
+
+    def candidates(self, x: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(facet indices (P, k), centre distances (P, k)) of the k nearest centres c (F, 3)
+        of each point x (P, 3), nearest first; equal distances in the kept order (as the
+        compiled pass of :mod:`.contact_kernels` orders them)."""
+        k = int(min(self.k, len(c)))
+        idx = self.kept_candidates(x, c)
         diff = c[idx] - x[:, None, :]
-        dist = np.sqrt(np.einsum("pkj,pkj->pk", diff, diff))
-        if idx.shape[1] > k:
-            part = np.argpartition(dist, k - 1, axis=1)[:, :k]
-            idx = np.take_along_axis(idx, part, axis=1)
-            dist = np.take_along_axis(dist, part, axis=1)
-        order = np.argsort(dist, axis=1, kind="stable")
+        dist = np.sqrt(diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1]
+                       + diff[..., 2] * diff[..., 2])
+        order = np.argsort(dist, axis=1, kind="stable")[:, :k]
         return np.take_along_axis(idx, order, axis=1), np.take_along_axis(dist, order, axis=1)
