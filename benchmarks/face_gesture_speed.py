@@ -151,7 +151,9 @@ def run_variant(law: str, t_end: float, newton: dict, contact: dict, comm,
                                      default=0.0),
                    linearised=bool(rec.newton.linearised) if rec.newton else False,
                    measures={k: state["m"].get(k) for k in MEASURES},
-                   teeth_penetration_m=pen_teeth)
+                   teeth_penetration_m=pen_teeth,
+                   tangent_entries_dropped=max((int(r["tangent_entries_dropped"])
+                                                for r in res.values()), default=0))
         steps.append(row)
         out_s[0] += time.perf_counter() - t0
 
@@ -169,6 +171,10 @@ def run_variant(law: str, t_end: float, newton: dict, contact: dict, comm,
            # the kd-tree candidate searches done and kept (FacetSearch), all passes
            "contact_searches": _searches(pr, "searches"),
            "contact_searches_kept": _searches(pr, "reused"),
+           # the most contact tangent entries outside the extra pattern at a step's end
+           "tangent_entries_dropped_max": max((s["tangent_entries_dropped"] for s in steps),
+                                              default=0),
+           "contact_pattern_entries": int(len(pr.contact._keys)) if pr.contact else 0,
            "answers": {**{k: m.get(k) for k in MEASURES},
                        "max_penetration_m": state["pen"],
                        "max_penetration_edge_m": state["pen_edge"],

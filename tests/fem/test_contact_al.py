@@ -245,3 +245,55 @@ def test_re_solves_after_augmentations_keep_the_steps_increment_references():
         out[resume] = (res.iterations, r["force_N"])
     assert out[True][0] < out[False][0], out
     assert abs(out[True][1] - out[False][1]) <= 1e-4 * abs(out[False][1]), out
+
+
+#: above the largest penetration of one step's pressure increment, below twice it
+TOL_STEPS = 1.2e-7
+
+
+def _stepped(augment_at_start: bool):
+    """The blocks pushed in 8 steps to PUSH, then held 4 steps: the augmentations of each
+    step and the final results."""
+    import lambdamuscle as lm
+    from contact_meshes import two_blocks
+
+    pair = ContactPair("blocks", "interface_lower", "interface_upper", facing_a=UP,
+                       facing_b=DOWN, modulus=E, factor=10.0, penetration_tol=TOL_STEPS,
+                       max_augmentations=30, augment_at_start=augment_at_start)
+    pr = SolidProblem(create_fe_mesh(two_blocks(2, 3)),
+                      [MaterialRegion("all", make_material("neo-hookean", **NH))],
+                      dirichlet=[Dirichlet("bottom", 2), Dirichlet("x0", 0),
+                                 Dirichlet("y0", 1),
+                                 Dirichlet("top", 2, lambda t: -PUSH * min(t, 1.0))],
+                      contacts=[pair], newton=TIGHT)
+    augs: list[int] = []
+    lm.run_steps(pr, lm.StepControl(t_end=1.5, dt=0.125, dt_max=0.125),
+                 on_step=lambda rec: augs.append(int(sum(pr.contact.augmentations))))
+    return augs, pr.contact_results()["blocks"], pr
+
+
+def test_augment_at_start_carries_the_pressures_into_the_next_step():
+    """One multiplier update at each solve's start (the last step's equilibrium): every
+    loaded step then meets a tolerance between the penetration of its pressure increment
+    and twice that without a re-solve (the penalty carries only the step's change of
+    pressure), while without it the penetration left by each step adds up until an update
+    is needed; the answer is the same to within what the tolerance allows (eps tol A of
+    force), the penetration within it."""
+    with_, r1, pr = _stepped(True)
+    without, r0, _ = _stepped(False)
+    assert len(with_) == len(without) == 12
+    print("augmentations per step, with / without:", with_, without)
+    assert sum(with_) < sum(without), (with_, without)
+    assert all(a <= b for a, b in zip(with_, without, strict=True)), (with_, without)
+    assert sum(with_[8:]) == 0  # held: nothing to update
+    eps = r1["penalty_Pa_per_m"]
+    assert r1["max_penetration_m"] <= TOL_STEPS and r0["max_penetration_m"] <= TOL_STEPS
+    assert abs(r1["force_N"] - r0["force_N"]) <= 2 * eps * TOL_STEPS * L * L
+    # a repeated solve at the converged state: its start update, then no re-solve needed
+    res = pr.solve()
+    assert res.converged and pr.contact_results()["blocks"]["max_penetration_m"] <= TOL_STEPS
+
+
+def test_augment_at_start_must_be_a_bool():
+    with pytest.raises(ContactError, match="augment_at_start = 1 must be true or false"):
+        ContactPair("c", "a", "b", modulus=1.0, augment_at_start=1)

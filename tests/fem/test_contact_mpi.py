@@ -68,10 +68,14 @@ def test_two_ranks_match_one(tmp_path, kind):
     np.testing.assert_allclose(two["gap"], one["gap"], rtol=1e-8, atol=1e-15)
     np.testing.assert_allclose(two["reaction_top"], one["reaction_top"], rtol=1e-9,
                                atol=1e-15)
-    assert len(two["norms"]) == len(one["norms"])
-    for a, b in zip(one["norms"], two["norms"], strict=True):
-        if a > 1e-8 * max(one["norms"]):
-            assert b == pytest.approx(a, rel=1e-6)
+    # the residual history above round-off (an iteration more or less at |R| ~ 1e-16,
+    # where the sums' order on 2 ranks decides a tolerance of 1e-15, is not a difference)
+    def above(norms):
+        return [a for a in norms if a > 1e-8 * max(one["norms"])]
+
+    assert len(above(two["norms"])) == len(above(one["norms"])) >= 3
+    for a, b in zip(above(one["norms"]), above(two["norms"]), strict=True):
+        assert b == pytest.approx(a, rel=1e-6)
 
 
 if __name__ == "__main__":
