@@ -254,8 +254,9 @@ TOL_STEPS = 1.2e-7
 def _stepped(augment_at_start: bool):
     """The blocks pushed in 8 steps to PUSH, then held 4 steps: the augmentations of each
     step and the final results."""
-    import lambdamuscle as lm
     from contact_meshes import two_blocks
+
+    import lambdamuscle as lm
 
     pair = ContactPair("blocks", "interface_lower", "interface_upper", facing_a=UP,
                        facing_b=DOWN, modulus=E, factor=10.0, penetration_tol=TOL_STEPS,
