@@ -44,13 +44,7 @@ and Newton solves again, until the largest penetration max(-g_N) of the pair, an
 largest open gap g_N of a point that still carries pressure (a stale multiplier), are at
 most ``penetration_tol`` (m) over the points in full contact (share 1), or
 ``max_augmentations`` updates are spent: then the step has
-failed (the stepper cuts it back) with a message that says so. With ``augment_at_start``
-(the default) each solve begins with one such update at its starting state, before any
-Newton iteration: in a time-stepping run that state is the last step's equilibrium, so the
-multipliers start the step at its pressures and the penalty part eps (-g_N) only carries
-the step's change of pressure (one Uzawa update a step, carried forward; without it a
-held contact of pressure p sits at a penetration p / eps, so the steps whose pressure grows
-past eps tol need an update and a re-solve each). At convergence p is the
+failed (the stepper cuts it back) with a message that says so. At convergence p is the
 Lagrange multiplier of the discrete problem up to the remaining penetration: p - lambda_N =
 eps (-g_N) <= eps tol. The multipliers are history (:meth:`ContactSet.save`/``restore``:
 kept from step to step as the next step's first guess, in checkpoints, restored on
@@ -179,9 +173,6 @@ class ContactPair:
     penetration_tol: float = 5e-5
     #: augmented Lagrangian: the multiplier updates a step may take
     max_augmentations: int = 10
-    #: augmented Lagrangian: each solve first updates the multipliers once at its starting
-    #: state (the last step's equilibrium), without a solve (module docstring)
-    augment_at_start: bool = True
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
@@ -200,9 +191,6 @@ class ContactPair:
             raise ContactError(f"contact {self.name!r}: max_augmentations = "
                                f"{self.max_augmentations} must be a whole number >= 0")
         self.max_augmentations = int(self.max_augmentations)
-        if not isinstance(self.augment_at_start, bool):
-            raise ContactError(f"contact {self.name!r}: augment_at_start = "
-                               f"{self.augment_at_start!r} must be true or false")
         if self.penalty is None:
             if self.modulus is None or not self.modulus > 0:
                 raise ContactError(f"contact {self.name!r}: penalty = {self.penalty}, "
@@ -688,7 +676,6 @@ class ContactSet:
         self.augmentations = [0] * len(self.pairs)
         if not al:
             return newton(True)
-        self._augment_at_start([i for i in al if self.pairs[i].augment_at_start])
         iterations, norms, updates, energies = 0, [], [], []
         while True:
             res = newton(sum(self.augmentations) == 0)
@@ -719,20 +706,6 @@ class ContactSet:
             for i in over:
                 self.augment(i)
                 self.augmentations[i] += 1
-
-    def _augment_at_start(self, pairs: list[int]) -> None:
-        """One Uzawa update of the pairs' multipliers at the current state (a solve's start:
-        the last converged state, whose pressures they become), before any solve; then
-        _release. Deterministic in the state and the multipliers, so a cut-back (which
-        restores both) or a resumed checkpoint repeats it exactly."""
-        if not pairs:
-            return
-        self.update()
-        if self.nonfinite:
-            return
-        for i in pairs:
-            self.augment(i)
-        self._release(pairs)
 
     def _release(self, pairs: list[int]) -> None:
         """lambda_N = 0 at the points without pressure (they left contact, or project onto

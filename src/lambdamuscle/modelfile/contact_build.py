@@ -10,7 +10,6 @@
     factor = 10.0                      # default 10 (augmented Lagrangian), 100 (penalty)
     penetration_tol = "0.05 mm"        # augmented Lagrangian: the largest penetration left
     max_augmentations = 10             # augmented Lagrangian: multiplier updates a step
-    augment_at_start = true            # augmented Lagrangian: one update as a solve starts
     two_pass = true
     search_radius = "3 mm"             # optional; default 1.5 h
 
@@ -84,6 +83,5 @@ def contact_pairs(model, md: MeshData) -> list[ContactPair]:
                         facing_b=_facing(c.facing_b), two_pass=c.two_pass,
                         search_radius=c.search_radius, method=c.method,
                         penetration_tol=c.penetration_tol,
-                        max_augmentations=c.max_augmentations,
-                        augment_at_start=c.augment_at_start)
+                        max_augmentations=c.max_augmentations)
             for c in getattr(model.spec, "contact", [])]

@@ -124,7 +124,6 @@ components = "xyz"          # fixed: "xyz", "x", [0, 2], ["x", "z"]
 # factor = 10.0             #   penalty = eps (Pa/m); default 10 (augmented), 100 (penalty)
 # penetration_tol = 5e-5    # m: augmented Lagrangian, the largest penetration a step keeps
 # max_augmentations = 10    # augmented Lagrangian: multiplier updates a step may take
-# augment_at_start = true   # augmented Lagrangian: one update at each solve's start state
 # two_pass = true           # false: surface_a is the only slave
 # search_radius = 0.003     # m (default 1.5 h): pairs within it get tangent entries
 

@@ -248,7 +248,6 @@ class ContactSpec(Strict):
     search_radius: Q("length", gt=0) | None = None
     penetration_tol: Q("length", gt=0) = 5e-5      # augmented Lagrangian
     max_augmentations: Annotated[int, Field(ge=0, le=1000)] = 10
-    augment_at_start: bool = True                  # augmented Lagrangian
 
     @model_validator(mode="after")
     def _stiffness(self):
