@@ -245,3 +245,4 @@ def test_re_solves_after_augmentations_keep_the_steps_increment_references():
         out[resume] = (res.iterations, r["force_N"])
     assert out[True][0] < out[False][0], out
     assert abs(out[True][1] - out[False][1]) <= 1e-4 * abs(out[False][1]), out
+

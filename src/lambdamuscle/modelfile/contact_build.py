@@ -11,7 +11,7 @@
     penetration_tol = "0.05 mm"        # augmented Lagrangian: the largest penetration left
     max_augmentations = 10             # augmented Lagrangian: multiplier updates a step
     two_pass = true
-    search_radius = "3 mm"             # optional; default 3 h
+    search_radius = "3 mm"             # optional; default 1.5 h
 
 Checked against the mesh before anything runs: the sets must exist and hold whole boundary
 faces (that face the given way), and the two surfaces must face each other at their closest

@@ -125,7 +125,7 @@ components = "xyz"          # fixed: "xyz", "x", [0, 2], ["x", "z"]
 # penetration_tol = 5e-5    # m: augmented Lagrangian, the largest penetration a step keeps
 # max_augmentations = 10    # augmented Lagrangian: multiplier updates a step may take
 # two_pass = true           # false: surface_a is the only slave
-# search_radius = 0.003     # m (default 3 h): pairs within it get tangent entries
+# search_radius = 0.003     # m (default 1.5 h): pairs within it get tangent entries
 
 [analysis]
 type = "quasi-static"       # "quasi-static" | "dynamic"
