@@ -28,7 +28,6 @@ reference instead.
 from __future__ import annotations
 
 import functools
-import hashlib
 import os
 
 import numpy as np
@@ -515,35 +514,10 @@ def compile_arguments() -> list[str]:
 @functools.cache
 def kernels():
     """The compiled module (``.lib``, ``.ffi``), built once per source and compiler
-    arguments into :func:`.jit.cache_dir` (built in a private folder, then renamed into
-    place: several processes may build it at once)."""
-    import importlib.util
-    import sys
-    import tempfile
-    from pathlib import Path
+    arguments into :func:`.jit.cache_dir` (:func:`.jit.compiled_module`)."""
+    from lambdamuscle.fem.jit import compiled_module
 
-    import cffi
-
-    from lambdamuscle.fem.jit import cache_dir
-
-    args = compile_arguments()
-    key = hashlib.sha1((SOURCE + CDEF + " ".join(args)).encode()).hexdigest()[:16]
-    name = f"_lm_contact_{key}"
-    folder = cache_dir()
-    folder.mkdir(parents=True, exist_ok=True)
-    target = folder / f"{name}.so"
-    if not target.exists():
-        ffi = cffi.FFI()
-        ffi.cdef(CDEF)
-        ffi.set_source(name, SOURCE, extra_compile_args=args)
-        with tempfile.TemporaryDirectory(dir=folder) as tmp:
-            built = Path(ffi.compile(tmpdir=tmp))
-            os.replace(built, target)
-    spec = importlib.util.spec_from_file_location(name, target)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[name] = module
-    spec.loader.exec_module(module)
-    return module
+    return compiled_module("_lm_contact", SOURCE, CDEF, compile_arguments())
 
 
 _CTYPES = {np.dtype(np.float64): "double[]", np.dtype(np.int64): "int64_t[]",

@@ -482,9 +482,18 @@ def cache_dir():
 @functools.cache
 def cell_loop():
     """The compiled cell loop (a cffi module: ``.lib.lm_add_cells``, ``.ffi``), built once
-    per source and compiler arguments into :func:`cache_dir` and loaded from there. Several
-    processes may build it at once: each builds in a folder of its own and moves the shared
-    library into place (an atomic rename)."""
+    per source and compiler arguments into :func:`cache_dir` and loaded from there
+    (:func:`compiled_module`)."""
+    # -O3: the loops of lm_split_add vectorised (DOLFINx's kernels keep their own flags)
+    args = [a for a in compile_args() if not a.startswith("-g")] + ["-O3"]
+    return compiled_module("_lm_cell_loop", CELL_LOOP_SOURCE, CELL_LOOP_CDEF, args)
+
+
+def compiled_module(prefix: str, source: str, cdef: str, args: list[str]):
+    """The cffi module of C ``source`` with declarations ``cdef``, compiled with ``args``
+    into :func:`cache_dir` as ``{prefix}_{hash of source, cdef and args}.so`` unless there,
+    and loaded. Several processes may build it at once: each builds in a folder of its own
+    and moves the shared library into place (an atomic rename)."""
     import importlib.util
     import sys
     import tempfile
@@ -492,18 +501,15 @@ def cell_loop():
 
     import cffi
 
-    # -O3: the loops of lm_split_add vectorised (DOLFINx's kernels keep their own flags)
-    args = [a for a in compile_args() if not a.startswith("-g")] + ["-O3"]
-    key = hashlib.sha1((CELL_LOOP_SOURCE + CELL_LOOP_CDEF + " ".join(args)).encode()
-                       ).hexdigest()[:16]
-    name = f"_lm_cell_loop_{key}"
+    key = hashlib.sha1((source + cdef + " ".join(args)).encode()).hexdigest()[:16]
+    name = f"{prefix}_{key}"
     folder = cache_dir()
     folder.mkdir(parents=True, exist_ok=True)
     target = folder / f"{name}.so"
     if not target.exists():
         ffi = cffi.FFI()
-        ffi.cdef(CELL_LOOP_CDEF)
-        ffi.set_source(name, CELL_LOOP_SOURCE, extra_compile_args=args)
+        ffi.cdef(cdef)
+        ffi.set_source(name, source, extra_compile_args=args)
         with tempfile.TemporaryDirectory(dir=folder) as tmp:
             built = Path(ffi.compile(tmpdir=tmp))
             os.replace(built, target)

@@ -93,7 +93,6 @@ only when they agree (1e-10 in the max-row-sum norm).
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
@@ -105,6 +104,11 @@ from lambdamuscle.solvers.pardiso import (
     PardisoError,
     PardisoFactor,
     choose_direct_solver,
+)
+from lambdamuscle.solvers.solve_check import (  # noqa: F401 (SOLVE_RTOL: this module's API too)
+    SOLVE_RTOL,
+    residual_norms,
+    solve_accepted,
 )
 
 LINEAR_SYSTEMS = ("condensed", "free", "full")
@@ -193,10 +197,6 @@ SYMMETRIC_MODES = ("auto", "off")
 FACTORISATIONS = ("auto", "cholesky", "ldlt", "lu")
 #: ||M x - M^T x|| <= SYMMETRY_RTOL ||M x||: symmetric for the factorisation
 SYMMETRY_RTOL = 1e-10
-#: a solve with an unpivoted factor of an indefinite M is accepted when ||M x - b|| <=
-#: SOLVE_RTOL ||b|| (FactorChoice.solve); the pivoted factors of the cube's and the face's S
-#: give 1e-12 .. 2e-8 (kappa / mu ~ 1e4 makes S ill-conditioned), an unstable one O(1)
-SOLVE_RTOL = 1e-6
 
 
 def asymmetry(M: PETSc.Mat) -> float:
@@ -398,14 +398,8 @@ class FactorChoice:
         reason = self.ksp.getConvergedReason()
         if not self._verify:
             return reason
-        r = b.duplicate()
-        try:
-            self._M.mult(x, r)
-            r.axpy(-1.0, b)
-            nr, nb = r.norm(), b.norm()  # (collective: the same decision on every rank)
-        finally:
-            r.destroy()
-        if reason >= 0 and math.isfinite(nr) and nr <= SOLVE_RTOL * nb:
+        nr, nb = residual_norms(self._M, x, b)
+        if reason >= 0 and solve_accepted(nr, nb):
             return reason
         self._fall_back()
         self.ksp.solve(b, x)

@@ -56,7 +56,6 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
-import math
 import os
 import sys
 import weakref
@@ -65,6 +64,7 @@ from pathlib import Path
 import numpy as np
 
 from lambdamuscle._dolfinx import PETSc
+from lambdamuscle.solvers.solve_check import SOLVE_RTOL, residual_norms, solve_accepted
 
 __all__ = ["DIRECT_SOLVERS", "ERRORS", "INSTALL_HINT", "MKLNotFoundError", "PardisoError",
            "PardisoFactor", "PardisoHandle", "choose_direct_solver", "environment_threads",
@@ -92,8 +92,6 @@ NOT_FINITE = -100
 MTYPE_SPD, MTYPE_INDEFINITE, MTYPE_NONSYMMETRIC = 2, -2, 11
 #: the kinds a factor is reported as (FactorChoice.used): mtype -> name
 KIND = {MTYPE_SPD: "cholesky", MTYPE_INDEFINITE: "ldlt", MTYPE_NONSYMMETRIC: "lu"}
-#: ||M x - b|| <= SOLVE_RTOL ||b|| for a solve with perturbed pivots (linear.SOLVE_RTOL)
-SOLVE_RTOL = 1e-6
 #: MKL's thread domain of PARDISO (mkl_service.h: MKL_DOMAIN_PARDISO)
 _MKL_DOMAIN_PARDISO = 4
 #: the KSP reasons a solve returns: KSP_CONVERGED_ITS, KSP_DIVERGED_PC_FAILED
@@ -573,14 +571,8 @@ class PardisoFactor:
             return REASON_FAILED
         if not self._verify:
             return REASON_OK
-        r = b.duplicate()
-        try:
-            self._M.mult(x, r)
-            r.axpy(-1.0, b)
-            nr, nb = r.norm(), b.norm()
-        finally:
-            r.destroy()
-        if math.isfinite(nr) and nr <= SOLVE_RTOL * nb:
+        nr, nb = residual_norms(self._M, x, b)
+        if solve_accepted(nr, nb):
             return REASON_OK
         self.last_error = (f"PARDISO solve with {h.perturbed_pivots} perturbed pivots: "
                            f"||M x - b|| = {nr:.3e} > {SOLVE_RTOL:g} ||b|| = {nb:.3e}")
